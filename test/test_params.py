@@ -1,0 +1,42 @@
+"""Parameter files and validation: one source of truth, clear errors."""
+
+from pathlib import Path
+
+from ehservo_ros.core.paramspec import ParameterError, to_flat
+from ehservo_ros.core.plant_params import load_plant_params, PlantParams
+import pytest
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+
+
+def test_shipped_plant_yaml_is_the_reference_plant():
+    loaded = load_plant_params(CONFIG / 'plant.yaml')
+    assert to_flat(loaded) == pytest.approx(to_flat(PlantParams()), rel=1e-12)
+
+
+@pytest.mark.parametrize('text, words', [
+    ('hydraulics:\n  oil_volume: -4.0e-4', ['hydraulics.oil_volume', '-0.0004', '0 < value']),
+    ('hydraulics:\n  displacement: 0.0', ['hydraulics.displacement', '0.0', '0 < value']),
+    ('hydraulics:\n  inertia: .nan', ['hydraulics.inertia', 'nan', 'finite']),
+    ('friction:\n  k7: 1.0', ['friction.k7', 'unknown']),
+    ('hydraulics:\n  inertia: fast', ['hydraulics.inertia', 'fast', 'number']),
+    ('integrator:\n  substeps: 2.5', ['integrator.substeps', '2.5', 'integer']),
+])
+def test_invalid_plant_file_names_parameter_value_and_range(tmp_path, text, words):
+    body = '\n'.join('    ' + line for line in text.splitlines())
+    path = tmp_path / 'bad.yaml'
+    path.write_text('plant_node:\n  ros__parameters:\n' + body + '\n')
+    with pytest.raises(ParameterError) as info:
+        load_plant_params(path)
+    for word in words:
+        assert word in str(info.value)
+    assert isinstance(info.value, ValueError)
+
+
+def test_missing_section_and_missing_file(tmp_path):
+    path = tmp_path / 'other.yaml'
+    path.write_text('controller_node:\n  ros__parameters: {}\n')
+    with pytest.raises(ParameterError, match='plant_node: ros__parameters'):
+        load_plant_params(path)
+    with pytest.raises(ParameterError, match='cannot read'):
+        load_plant_params(tmp_path / 'nope.yaml')
