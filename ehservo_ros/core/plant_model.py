@@ -1,0 +1,117 @@
+"""
+The nonlinear plant model of the reference (reference-plant.md sec. 1) as a state function.
+
+State ``x = [theta, omega, p_L, xv, dxv]``: shaft angle [rad], shaft speed [rad/s], load
+pressure [Pa], normalised spool position [-] and its rate [1/s]. Input ``u``: valve command
+[V]. :func:`plant_rhs` follows python-control's ``f(t, x, u, params)`` convention and works
+on a single state (shape ``(5,)``) or a batch (shape ``(5, N)``, one column per plant).
+
+Modelling choices where the reference leaves room:
+
+* The command is clipped to ``+-u_max`` before the amplifier.
+* The spool is position-limited at ``|xv| = 1`` by the flow it meters: the orifice uses
+  ``clip(xv, -1, 1)``; the valve's own second-order dynamics are linear. With the command
+  limit equal to the rated current (the reference plant) ``xv`` overshoots 1 by at most
+  the 4.6 % of a zeta = 0.7 step, so the choice only matters in saturation.
+* The orifice's square-root argument is floored at 0 (no reverse flow through a metering
+  edge when the load pressure exceeds supply).
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .friction import friction_torque
+
+__all__ = [
+    'STATE_NAMES',
+    'N_STATES',
+    'THETA',
+    'OMEGA',
+    'P_L',
+    'XV',
+    'DXV',
+    'load_torque',
+    'valve_flow',
+    'plant_rhs',
+    'PlantConstants',
+]
+
+STATE_NAMES = ('theta', 'omega', 'p_L', 'xv', 'dxv')
+N_STATES = 5
+THETA, OMEGA, P_L, XV, DXV = range(N_STATES)
+
+
+@dataclass(frozen=True)
+class PlantConstants:
+    """Derived constants of :class:`~ehservo_ros.core.plant_params.HydraulicParams`."""
+
+    c_p: float      # 4 beta_e / V_t [Pa/m^3]
+    q_gain: float   # Q_n / sqrt(dp_n) [m^3/(s sqrt(Pa))]
+    i_per_v: float  # K_a / i_n [1/V]
+
+    @classmethod
+    def of(cls, hyd):
+        """Compute the constants of the hydraulic parameters ``hyd``."""
+        return cls(c_p=4.0 * hyd.bulk_modulus / hyd.oil_volume,
+                   q_gain=hyd.rated_flow / math.sqrt(hyd.rated_pressure_drop),
+                   i_per_v=hyd.amplifier_gain / hyd.rated_current)
+
+
+def load_torque(t, load):
+    """Return the external load torque T_L(t) [N*m] (reference sec. 1)."""
+    sin = np.sin if isinstance(t, np.ndarray) else math.sin
+    return load.constant + load.sine_amplitude * sin(2.0 * math.pi * load.sine_frequency * t)
+
+
+def valve_flow(xv, p_load, hyd):
+    """
+    Return the load flow Q_L [m^3/s] through the orifice (reference sec. 1).
+
+    ``Q_L = Q_n xv sqrt((P_s - sign(xv) p_L) / dp_n)`` with ``xv`` limited to [-1, 1] and
+    the square-root argument floored at 0.
+    """
+    xv = np.clip(xv, -1.0, 1.0)
+    arg = np.maximum(hyd.supply_pressure - np.sign(xv) * p_load, 0.0)
+    return hyd.rated_flow * xv * np.sqrt(arg / hyd.rated_pressure_drop)
+
+
+def plant_rhs(t, x, u, params):
+    """
+    Return dx/dt of the full nonlinear plant (reference sec. 1, seed eqs. 1-6, 8).
+
+    Parameters
+    ----------
+    t : float
+        Time [s] (for the load torque).
+    x : array_like, shape (5,) or (5, N)
+        State ``[theta, omega, p_L, xv, dxv]``.
+    u : float or array_like, shape (N,)
+        Valve command [V]; clipped to ``+-command_limit``.
+    params : PlantParams
+        The plant.
+
+    Returns
+    -------
+    numpy.ndarray
+        dx/dt, same shape as ``x``.
+
+    """
+    hyd = params.hydraulics
+    x = np.asarray(x, dtype=float)
+    theta_dot = x[OMEGA]
+    omega, p_load, xv, dxv = x[OMEGA], x[P_L], x[XV], x[DXV]
+    u = np.clip(u, -hyd.command_limit, hyd.command_limit)
+    current_ratio = hyd.amplifier_gain * u / hyd.rated_current
+    w = hyd.valve_natural_frequency
+    ddxv = w * w * (current_ratio - xv) - 2.0 * hyd.valve_damping * w * dxv
+    q_load = valve_flow(xv, p_load, hyd)
+    # seed eq. 2: Q_L = D_m omega + C_tm p_L + V_t/(4 beta_e) dp_L/dt
+    dp = 4.0 * hyd.bulk_modulus / hyd.oil_volume * (
+        q_load - hyd.displacement * omega - hyd.leakage * p_load)
+    # seed eq. 3 with the friction of eq. 8
+    domega = (hyd.displacement * p_load - hyd.viscous_damping * omega
+              - friction_torque(omega, params.friction) - load_torque(t, params.load)
+              ) / hyd.inertia
+    return np.stack([theta_dot, domega, dp, dxv, ddxv])
