@@ -86,7 +86,7 @@ class Spec:
                 raise ParameterError(
                     f'parameter {name!r} = {value!r} is not allowed: {self.allowed()}')
             return
-        if isinstance(value, bool):
+        if isinstance(value, (bool, str)):
             return
         try:
             number = float(value)

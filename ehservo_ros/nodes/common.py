@@ -1,0 +1,78 @@
+"""
+What every node of the stack shares: QoS, stamps, executors and the fatal-error exit.
+
+The QoS of every data topic is reliable, keep-last with a deep queue (``qos_depth``,
+default 1000), volatile; the reference topic is transient-local as well so that a controller
+that joins late still receives the references already published (docs/interface.md).
+"""
+
+from builtin_interfaces.msg import Time
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+__all__ = [
+    'EXECUTORS',
+    'MODES',
+    'data_qos',
+    'stamp_from_ns',
+    'ns_from_stamp',
+    'step_ns',
+    'make_executor',
+    'spin_until_done',
+]
+
+MODES = ('lockstep', 'realtime')
+EXECUTORS = ('single', 'events')
+
+
+def data_qos(depth=1000, *, transient_local=False):
+    """Return the QoS of the stack's data topics: reliable, keep-last ``depth``."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=int(depth),
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient_local
+                    else DurabilityPolicy.VOLATILE))
+
+
+def stamp_from_ns(ns):
+    """Return a ``builtin_interfaces/Time`` for an integer time in nanoseconds."""
+    ns = int(ns)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def ns_from_stamp(stamp):
+    """Return the integer nanoseconds of a ``builtin_interfaces/Time``."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def step_ns(dt):
+    """Return a control period [s] in integer nanoseconds (stamps of step k are k * this)."""
+    return int(round(dt * 1e9))
+
+
+def make_executor(kind='single'):
+    """
+    Return an executor by name.
+
+    ``'single'`` is rclpy's ``SingleThreadedExecutor``; ``'events'`` is the
+    ``EventsExecutor`` of ``rclpy.experimental`` (Jazzy).
+    """
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def spin_until_done(node, kind='single'):
+    """Spin ``node`` until it sets ``node.done`` (a ``rclpy.task.Future``) or shutdown."""
+    executor = make_executor(kind)
+    executor.add_node(node)
+    try:
+        done = getattr(node, 'done', None)
+        if done is None:
+            executor.spin()
+        else:
+            executor.spin_until_future_complete(done)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()

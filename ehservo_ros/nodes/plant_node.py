@@ -1,0 +1,286 @@
+"""
+plant_node: the simulated reference plant, owner of ``/clock`` in lockstep.
+
+Subscribes the valve command (``std_msgs/Float64`` [V]) and publishes
+``sensor_msgs/JointState`` (angle [rad], speed [rad/s], hydraulic torque ``D_m p_L`` [N*m] in
+``effort``; ``header.stamp`` = plant time). The physics is
+:class:`~ehservo_ros.core.plant.PlantSimulator`; this node only moves messages.
+
+Two modes (``node.mode``):
+
+* ``lockstep``: the plant publishes ``/clock`` and the state of step k, then waits for exactly
+  one command; when it arrives it advances one control period and publishes step k + 1. Before
+  step 0 it waits until ``node.wait_subscribers`` subscriptions listen on the state topic and a
+  publisher is on the command topic, so nothing is lost at start-up.
+* ``realtime``: a wall-clock timer at ``1 / integrator.step`` steps the plant with the last
+  command held; a command that has not arrived by the next tick is a missed deadline.
+
+Parameters: every field of ``PlantParams`` (config/plant.yaml) and of :class:`PlantNodeParams`
+under ``node.``.
+"""
+
+from dataclasses import dataclass
+import math
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from ehservo_ros.core.paramspec import nested, param, ParameterError
+from ehservo_ros.core.plant import PlantSimulator
+from ehservo_ros.core.plant_params import PlantParams
+from ehservo_ros.nodes.common import (data_qos, EXECUTORS, MODES, spin_until_done,
+                                      stamp_from_ns, step_ns)
+from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
+from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
+from ehservo_ros.rosenv import ensure_loopback
+import rclpy
+from rclpy.clock import Clock, ClockType
+import rclpy.duration
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+__all__ = ['LockstepParams', 'PlantNodeParams', 'PlantNode', 'main']
+
+
+@dataclass(frozen=True)
+class LockstepParams:
+    """Start-up gate of the lockstep handshake."""
+
+    wait_subscribers: int = param(1, 'subscriptions on the state topic required before step 0',
+                                  '-', low=0, high=100)
+    wait_clock_subscribers: int = param(0, 'subscriptions on /clock required before step 0',
+                                        '-', low=0, high=100)
+    wait_command_publishers: int = param(1, 'publishers on the command topic required before '
+                                         'step 0', '-', low=0, high=100)
+    start_delay: float = param(0.3, 'wall time to wait after the graph is complete, so that '
+                               'every reader is matched', 's', low=0.0, high=60.0)
+    start_timeout: float = param(0.0, 'give up (exit 1) if the graph is not complete after '
+                                 'this wall time; 0 waits forever', 's', low=0.0, high=3600.0)
+
+
+@dataclass(frozen=True)
+class PlantNodeParams:
+    """Node-level parameters of plant_node (``node.*`` in config/plant.yaml)."""
+
+    mode: str = param('lockstep', 'time mode', '-', choices=MODES)
+    joint_name: str = param('axis', 'JointState name of the shaft')
+    command_topic: str = param('/valve_command', 'valve command topic (std_msgs/Float64, V)')
+    state_topic: str = param('/joint_states', 'joint state topic (sensor_msgs/JointState)')
+    qos_depth: int = param(1000, 'keep-last depth of every topic', '-', low=1, high=100000)
+    stop_time: float = param(0.0, 'plant time at which stepping stops; 0 runs forever', 's',
+                             low=0.0, high=1e7)
+    exit_when_done: bool = param(False, 'exit (code 0) once stop_time is reached and every '
+                                 'subscriber has acknowledged')
+    diagnostics_period: float = param(1.0, 'wall-clock period of /diagnostics', 's',
+                                      low=0.01, high=3600.0)
+    executor: str = param('single', 'rclpy executor', '-', choices=EXECUTORS)
+    lockstep: LockstepParams = nested(LockstepParams, 'lockstep start-up gate')
+
+
+class PlantNode(Node):
+    """The plant as a ROS node; see the module docstring for the protocol."""
+
+    def __init__(self, **kwargs):
+        super().__init__('plant_node', **kwargs)
+        self.node_params = ParamBinding(
+            self, PlantNodeParams, prefix='node.',
+            read_only=('mode', 'joint_name', 'command_topic', 'state_topic', 'qos_depth',
+                       'executor', 'lockstep.'))
+        self.plant_params = ParamBinding(self, PlantParams, read_only=('integrator.',),
+                                         on_change=self._plant_params_changed)
+        check_unknown_overrides(self, [self.node_params, self.plant_params])
+        cfg = self.node_params.value
+        self.sim = PlantSimulator(self.plant_params.value)
+        self.dt = self.plant_params.value.integrator.step
+        self.dt_ns = step_ns(self.dt)
+        self.k = 0
+        self.u = 0.0
+        self.started = False
+        self.finished = False
+        self.done = Future()
+        self.awaiting_since = None
+        self.stats = LoopStats('ehservo/plant_node',
+                               0.0 if cfg.mode == 'lockstep' else self.dt)
+        qos = data_qos(cfg.qos_depth)
+        self.state_pub = self.create_publisher(JointState, cfg.state_topic, qos)
+        self.clock_pub = self.create_publisher(ClockMsg, '/clock', qos)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)
+        self.cmd_sub = self.create_subscription(Float64, cfg.command_topic, self._on_command,
+                                                qos)
+        self.state_msg = JointState()
+        self.state_msg.name = [cfg.joint_name]
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.diag_timer = self.create_timer(cfg.diagnostics_period, self._publish_diagnostics,
+                                            clock=self.steady)
+        if cfg.mode == 'lockstep':
+            self._gate_since = None
+            self._gate_t0 = time.monotonic()
+            self.gate_timer = self.create_timer(0.02, self._gate, clock=self.steady)
+        else:
+            self.t0_ns = None
+            self.step_timer = self.create_timer(self.dt, self._realtime_tick, clock=self.steady)
+        self.get_logger().info(
+            f'plant_node: {cfg.mode}, step {self.dt * 1e3:g} ms, state on {cfg.state_topic}, '
+            f'command on {cfg.command_topic}')
+
+    # -- parameters -------------------------------------------------------------------------
+    def _plant_params_changed(self, new, old):
+        """Rebuild the simulator with the new parameters, keeping state and time."""
+        sim = PlantSimulator(new)
+        sim.reset(x0=self.sim.x, t0=self.sim.t)
+        self.sim = sim
+
+    # -- publishing -------------------------------------------------------------------------
+    def _publish_state(self, stamp_ns):
+        """Publish the measurement of the current state stamped ``stamp_ns``."""
+        meas = self.sim.measure()
+        msg = self.state_msg
+        msg.header.stamp = stamp_from_ns(stamp_ns)
+        msg.position = [float(meas.angle)]
+        msg.velocity = [float(meas.speed)]
+        msg.effort = [float(meas.torque)]
+        self.state_pub.publish(msg)
+        self.awaiting_since = time.perf_counter()
+        return msg.header.stamp
+
+    def _publish_step(self):
+        """Lockstep: publish the state of step k, then /clock = t_k."""
+        stamp = self._publish_state(self.k * self.dt_ns)
+        self.clock_pub.publish(ClockMsg(clock=stamp))
+
+    def _publish_diagnostics(self):
+        cfg = self.node_params.value
+        s = self.stats
+        s.extra['step'] = self.k
+        s.extra['plant_time_s'] = self.k * self.dt
+        s.extra['finite_state'] = bool(all(math.isfinite(float(v)) for v in
+                                           list(self.sim.x.ravel())))
+        if cfg.mode == 'lockstep' and not self.started:
+            s.message = 'waiting for the graph (lockstep start gate)'
+        elif self.finished:
+            s.message = f'stopped at t = {self.k * self.dt:g} s'
+        else:
+            s.message = f'running ({cfg.mode})'
+        self.diag_pub.publish(diagnostics_array(self.get_clock().now().to_msg(),
+                                                [s.status()]))
+
+    # -- lockstep ---------------------------------------------------------------------------
+    def _graph_ready(self):
+        cfg = self.node_params.value
+        gate = cfg.lockstep
+        return (self.state_pub.get_subscription_count() >= gate.wait_subscribers
+                and self.clock_pub.get_subscription_count() >= gate.wait_clock_subscribers
+                and self.count_publishers(cfg.command_topic) >= gate.wait_command_publishers)
+
+    def _gate(self):
+        """Start step 0 once the graph is complete and has settled."""
+        gate = self.node_params.value.lockstep
+        now = time.monotonic()
+        if not self._graph_ready():
+            self._gate_since = None
+            if gate.start_timeout and now - self._gate_t0 > gate.start_timeout:
+                self.get_logger().error('lockstep start gate timed out: graph incomplete')
+                self.exit_code = 1
+                self._finish()
+            return
+        if self._gate_since is None:
+            self._gate_since = now
+        if now - self._gate_since < gate.start_delay:
+            return
+        self.gate_timer.cancel()
+        self.started = True
+        self.stats.tick()
+        self._publish_step()
+        self._check_stop()
+
+    def _on_command(self, msg):
+        cfg = self.node_params.value
+        now = time.perf_counter()
+        u = msg.data
+        if not math.isfinite(u):
+            # a spring-centred spool returns to null when the command is unusable
+            self.stats.rejected += 1
+            u = 0.0
+        if self.awaiting_since is not None:
+            self.stats.latency(now - self.awaiting_since)
+            self.awaiting_since = None
+        elif self.started and not self.finished and cfg.mode == 'lockstep':
+            # a second command for the same step: keep the first (documented rule)
+            self.stats.rejected += 1
+            return
+        if cfg.mode != 'lockstep':
+            self.u = u
+            return
+        if not self.started or self.finished:
+            return
+        self.stats.tick(now)
+        self.u = u
+        self.sim.step(u)
+        self.k += 1
+        self.stats.computed(now)
+        self._publish_step()
+        self._check_stop()
+
+    def _check_stop(self):
+        stop = self.node_params.value.stop_time
+        if stop > 0.0 and self.k >= int(round(stop / self.dt)) and not self.finished:
+            self.finished = True
+            self.get_logger().info(f'reached stop_time: {self.k} steps, t = '
+                                   f'{self.k * self.dt:g} s')
+            if self.node_params.value.exit_when_done:
+                self.exit_code = 0
+                self._finish()
+
+    def _finish(self):
+        """Let every subscriber acknowledge what was published, then end spinning."""
+        for pub in (self.state_pub, self.clock_pub):
+            pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5.0))
+        self._publish_diagnostics()
+        self.diag_pub.wait_for_all_acked(rclpy.duration.Duration(seconds=1.0))
+        if not self.done.done():
+            self.done.set_result(True)
+
+    # -- real time --------------------------------------------------------------------------
+    def _realtime_tick(self):
+        if self.finished:
+            return
+        now = self.stats.tick()
+        if self.awaiting_since is not None and self.started:
+            self.stats.missed_deadlines += 1
+        if self.started:
+            self.sim.step(self.u)
+            self.k += 1
+        self.started = True
+        self.stats.computed(now)
+        self._publish_state(self.get_clock().now().nanoseconds)
+        self._check_stop()
+
+
+def main(args=None):
+    """Run plant_node (``ros2 run ehservo_ros plant_node --ros-args --params-file ...``)."""
+    ensure_loopback()
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = PlantNode()
+        spin_until_done(node, node.node_params.value.executor)
+        code = getattr(node, 'exit_code', 0)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParameterError as exc:
+        print(f'plant_node: parameter error: {exc}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
