@@ -30,7 +30,7 @@ def command_of(k):
 
 @pytest.fixture
 def ros():
-    """An rclpy context with one test node and an executor; shut down afterwards."""
+    """Yield a test node and its executor in a private rclpy context."""
     context = rclpy.Context()
     rclpy.init(context=context)
     node = Node('test_driver', context=context)
