@@ -1,0 +1,150 @@
+"""
+Rules for bad input on every topic, as pure functions of the values a message carries.
+
+The nodes unpack a message and ask here whether to use it. The rules:
+
+* A valve command that is NaN or infinite is **rejected** (the command counts as missing,
+  so the plant's watchdog is not fed). A finite command beyond the command limit is
+  **clamped** to the limit, except beyond ``absurd_factor`` times the limit, which is
+  **rejected** as absurd (a unit or encoding error, not a saturating controller).
+* A joint sample must carry the configured joint name, arrays of consistent lengths,
+  finite values within absurd bounds, and a stamp not older than the last one accepted
+  (out-of-order or duplicate stamps are rejected). A sample is used whole or not at all.
+* A reference sample (r and its derivatives) must be finite and within absurd bounds.
+
+Every verdict has a ``reason`` word the node counts in its diagnostics.
+"""
+
+from dataclasses import dataclass
+import math
+
+__all__ = [
+    'REASONS',
+    'Verdict',
+    'check_command',
+    'check_joint_sample',
+    'check_reference',
+    'InputCounters',
+]
+
+REASONS = ('ok', 'clamped', 'non_finite', 'absurd', 'bad_length', 'wrong_joint',
+           'out_of_order')
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """
+    Whether an input is used, and how.
+
+    Attributes
+    ----------
+    accepted : bool
+        Use the value (possibly clamped).
+    value : object
+        The value to use (a float, or a tuple for samples); None when rejected.
+    reason : str
+        One of :data:`REASONS`.
+
+    """
+
+    accepted: bool
+    value: object
+    reason: str
+
+
+def check_command(u, *, limit, absurd_factor=100.0):
+    """
+    Judge a valve command ``u`` [V] against the command ``limit`` [V].
+
+    Returns
+    -------
+    Verdict
+        Accepted (``'ok'`` or ``'clamped'``) with the value to apply, or rejected
+        (``'non_finite'``, ``'absurd'``) with value None.
+
+    """
+    try:
+        u = float(u)
+    except (TypeError, ValueError):
+        return Verdict(False, None, 'non_finite')
+    if not math.isfinite(u):
+        return Verdict(False, None, 'non_finite')
+    if abs(u) > absurd_factor * limit:
+        return Verdict(False, None, 'absurd')
+    if abs(u) > limit:
+        return Verdict(True, math.copysign(limit, u), 'clamped')
+    return Verdict(True, u, 'ok')
+
+
+def check_joint_sample(names, position, velocity, effort, *, joint, stamp_ns,
+                       last_stamp_ns=None, max_abs_position=1e9, max_abs_velocity=1e4,
+                       max_abs_effort=1e7):
+    """
+    Judge one ``sensor_msgs/JointState``-like sample for the joint named ``joint``.
+
+    Parameters
+    ----------
+    names, position, velocity, effort : sequence
+        The message's arrays; ``position`` must match ``names`` in length, ``velocity``
+        and ``effort`` too (the plant publishes all three).
+    joint : str
+        The joint this node controls.
+    stamp_ns : int
+        The sample's stamp [ns].
+    last_stamp_ns : int, optional
+        Stamp of the last accepted sample; an older or equal stamp is out of order.
+    max_abs_position, max_abs_velocity, max_abs_effort : float
+        Absurd bounds [rad], [rad/s], [N*m].
+
+    Returns
+    -------
+    Verdict
+        ``value`` is ``(angle, speed, torque)`` when accepted.
+
+    """
+    names = list(names)
+    n = len(names)
+    if len(position) != n or len(velocity) != n or len(effort) != n:
+        return Verdict(False, None, 'bad_length')
+    if joint not in names:
+        return Verdict(False, None, 'wrong_joint')
+    i = names.index(joint)
+    values = (float(position[i]), float(velocity[i]), float(effort[i]))
+    if not all(math.isfinite(v) for v in values):
+        return Verdict(False, None, 'non_finite')
+    if abs(values[0]) > max_abs_position or abs(values[1]) > max_abs_velocity \
+            or abs(values[2]) > max_abs_effort:
+        return Verdict(False, None, 'absurd')
+    if last_stamp_ns is not None and stamp_ns <= last_stamp_ns:
+        return Verdict(False, None, 'out_of_order')
+    return Verdict(True, values, 'ok')
+
+
+def check_reference(values, *, max_abs=1e9):
+    """Judge a reference sample ``(r, rd, rdd, rddd)``; finite and within ``max_abs``."""
+    try:
+        values = tuple(float(v) for v in values)
+    except (TypeError, ValueError):
+        return Verdict(False, None, 'non_finite')
+    if not all(math.isfinite(v) for v in values):
+        return Verdict(False, None, 'non_finite')
+    if any(abs(v) > max_abs for v in values):
+        return Verdict(False, None, 'absurd')
+    return Verdict(True, values, 'ok')
+
+
+class InputCounters:
+    """Count verdicts per reason, for diagnostics."""
+
+    def __init__(self):
+        self.counts = dict.fromkeys(REASONS, 0)
+
+    def add(self, verdict):
+        """Count ``verdict``; return it (so a call can wrap a check)."""
+        self.counts[verdict.reason] += 1
+        return verdict
+
+    @property
+    def rejected(self):
+        """Count the rejected inputs."""
+        return sum(v for k, v in self.counts.items() if k not in ('ok', 'clamped'))
