@@ -1,0 +1,294 @@
+"""
+command_node: publishes the reference the controller tracks.
+
+The reference is one of the core's signals (``profile`` = a name of
+:data:`ehservo_ros.core.signals.SIGNALS`, its parameters under ``<profile>.``), or, with
+``profile: setpoint``, target angles received on ``/setpoint`` (``std_msgs/Float64`` [rad])
+shaped by :class:`~ehservo_ros.core.signals.SetpointShaper` within the limits under
+``setpoint.``. Profile and parameters can be changed at run time (``set_parameters``); a change
+restarts the signal's own clock at the next step not yet published, so every signal starts at
+its t = 0.
+
+The message is a ``trajectory_msgs/JointTrajectory`` (:mod:`ehservo_ros.nodes.refmsg`).
+
+* ``lockstep``: on every ``/clock`` tick t_k the node makes sure the references up to
+  step k + ``node.lookahead`` are published (signals are known ahead; the controller then never
+  waits for the reference). Stamps are k * step exactly. A setpoint therefore acts
+  ``lookahead`` steps after it arrives (1 step = ``node.step``).
+* ``realtime``: a wall-clock timer at ``1 / node.step`` publishes the reference at the current
+  time, stamped with the wall clock.
+"""
+
+from dataclasses import dataclass, is_dataclass
+import math
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from ehservo_ros.core import signals as core_signals
+from ehservo_ros.core.paramspec import param, ParameterError
+from ehservo_ros.nodes.common import (data_qos, EXECUTORS, MODES, ns_from_stamp,
+                                      spin_until_done, step_ns)
+from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
+from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
+from ehservo_ros.nodes.refmsg import encode_reference, PREVIEWS
+from ehservo_ros.rosenv import ensure_loopback
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Float64
+from trajectory_msgs.msg import JointTrajectory
+
+__all__ = ['CommandNodeParams', 'ProfileParams', 'SetpointParams', 'CommandNode',
+           'signal_classes', 'main']
+
+SETPOINT = 'setpoint'
+
+
+def signal_classes():
+    """Return ``{profile: dataclass}`` for every signal of the core."""
+    out = {}
+    for name in core_signals.__all__:
+        obj = getattr(core_signals, name)
+        if isinstance(obj, type) and is_dataclass(obj) and \
+                getattr(obj, 'name', None) in core_signals.SIGNALS:
+            out[obj.name] = obj
+    return out
+
+
+PROFILES = tuple(core_signals.SIGNALS) + (SETPOINT,)
+
+
+@dataclass(frozen=True)
+class ProfileParams:
+    """Which reference is published."""
+
+    profile: str = param('sine', 'reference profile (a core signal, or setpoint for '
+                         '/setpoint targets)', choices=PROFILES)
+
+
+@dataclass(frozen=True)
+class SetpointParams:
+    """Limits of the setpoint shaper (profile ``setpoint``)."""
+
+    max_speed: float = param(1.0, 'speed limit of the shaped reference', 'rad/s',
+                             low=0.0, high=1e3, low_open=True)
+    max_accel: float = param(20.0, 'acceleration limit of the shaped reference', 'rad/s^2',
+                             low=0.0, high=1e6, low_open=True)
+    max_jerk: float = param(1000.0, 'jerk limit of the shaped reference', 'rad/s^3',
+                            low=0.0, high=1e9, low_open=True)
+    initial: float = param(0.0, 'angle the shaper starts from', 'rad', low=-1e6, high=1e6)
+    max_abs_target: float = param(1e3, 'targets beyond this magnitude are rejected as absurd',
+                                  'rad', low=0.0, high=1e9, low_open=True)
+
+
+@dataclass(frozen=True)
+class CommandNodeParams:
+    """Node-level parameters of command_node (``node.*``)."""
+
+    mode: str = param('lockstep', 'time mode', '-', choices=MODES)
+    step: float = param(1.0e-3, 'reference period = the plant step', 's', low=1e-6, high=1.0)
+    lookahead: int = param(50, 'lockstep: steps published ahead of /clock', 'steps',
+                           low=0, high=100000)
+    preview: str = param('taylor', 'second trajectory point: third-order expansion (exact '
+                         'jerk) or the sampled signal', choices=PREVIEWS)
+    position_only: bool = param(False, 'publish positions only (a position-only host)')
+    joint_name: str = param('axis', 'joint name in the reference')
+    reference_topic: str = param('/reference', 'reference topic (trajectory_msgs/'
+                                 'JointTrajectory)')
+    setpoint_topic: str = param('/setpoint', 'target angle topic (std_msgs/Float64, rad)')
+    wait_subscribers: int = param(1, 'subscriptions on the reference topic required before '
+                                  'the first reference is published', '-', low=0, high=100)
+    qos_depth: int = param(1000, 'keep-last depth of every topic', '-', low=1, high=100000)
+    diagnostics_period: float = param(1.0, 'wall-clock period of /diagnostics', 's',
+                                      low=0.01, high=3600.0)
+    executor: str = param('single', 'rclpy executor', '-', choices=EXECUTORS)
+
+
+class CommandNode(Node):
+    """The reference generator as a ROS node; see the module docstring."""
+
+    def __init__(self, **kwargs):
+        super().__init__('command_node', **kwargs)
+        self.node_params = ParamBinding(
+            self, CommandNodeParams, prefix='node.',
+            read_only=('mode', 'step', 'joint_name', 'reference_topic', 'setpoint_topic',
+                       'qos_depth', 'executor', 'position_only'))
+        self.profile = ParamBinding(self, ProfileParams, on_change=self._changed)
+        self.setpoint_params = ParamBinding(self, SetpointParams, prefix='setpoint.',
+                                            on_change=self._changed)
+        self.signal_params = {
+            name: ParamBinding(self, cls, prefix=f'{name}.', on_change=self._changed)
+            for name, cls in signal_classes().items()}
+        check_unknown_overrides(self, [self.node_params, self.profile, self.setpoint_params,
+                                       *self.signal_params.values()])
+        cfg = self.node_params.value
+        self.dt = cfg.step
+        self.dt_ns = step_ns(cfg.step)
+        self.next_k = 0
+        self.clock_k = None
+        self.last_ref = None
+        self.origin_k = 0
+        self.restart = True
+        self.target = None
+        self.stats = LoopStats('ehservo/command_node', 0.0 if cfg.mode == 'lockstep'
+                               else cfg.step)
+        self.ref_pub = self.create_publisher(JointTrajectory, cfg.reference_topic,
+                                             data_qos(cfg.qos_depth, transient_local=True))
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                              data_qos(cfg.qos_depth))
+        self.create_subscription(Float64, cfg.setpoint_topic, self._on_setpoint,
+                                 data_qos(cfg.qos_depth))
+        self.msg = JointTrajectory()
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(cfg.diagnostics_period, self._publish_diagnostics, clock=self.steady)
+        self._build()
+        if cfg.mode == 'lockstep':
+            self.create_subscription(ClockMsg, '/clock', self._on_clock,
+                                     data_qos(cfg.qos_depth))
+            self.gate_timer = self.create_timer(0.02, self._flush, clock=self.steady)
+        else:
+            self.t0_ns = None
+            self.create_timer(cfg.step, self._realtime_tick, clock=self.steady)
+        self.get_logger().info(f'command_node: {cfg.mode}, profile '
+                               f'{self.profile.value.profile!r} on {cfg.reference_topic}')
+
+    # -- reference source --------------------------------------------------------------------
+    def _build(self, profile=None, setpoint=None):
+        """Build the active source from the current (or given) parameters."""
+        profile = self.profile.value.profile if profile is None else profile
+        sp = self.setpoint_params.value if setpoint is None else setpoint
+        if profile == SETPOINT:
+            shaper = core_signals.SetpointShaper(sp.max_speed, sp.max_accel, sp.max_jerk,
+                                                 self.dt)
+            r0 = sp.initial if self.last_ref is None else float(self.last_ref.r)
+            shaper.reset(r0)
+            if self.target is not None:
+                shaper.set_target(self.target)
+            return profile, shaper
+        return profile, self.signal_params[profile].value
+
+    def _changed(self, new, old):
+        """Validate a runtime change by building the new source; apply it at the next step."""
+        active = self.profile.value.profile
+        try:
+            if isinstance(new, ProfileParams):
+                self._build(new.profile)
+                self.restart = new.profile != active or self.restart
+            elif isinstance(new, SetpointParams):
+                self._build(active, new)
+                self.restart = self.restart or active == SETPOINT
+            elif getattr(new, 'name', None) == active:
+                self.restart = True
+        except (ValueError, TypeError) as exc:
+            raise ParameterError(str(exc)) from None
+
+    def _source(self):
+        if self.restart:
+            self.restart = False
+            self._active = self._build()
+            self.origin_k = self.next_k
+        return self._active
+
+    def _reference(self, k):
+        """Return the reference of step k (sources are stepped once per published step)."""
+        profile, source = self._source()
+        if profile == SETPOINT:
+            return source.step(), None
+        t = (k - self.origin_k) * self.dt
+        ref = source.evaluate(t)
+        preview = None
+        if self.node_params.value.preview == 'sampled':
+            nxt = source.evaluate(t + self.dt)
+            preview = (nxt.r, nxt.rd, nxt.rdd)
+        return ref, preview
+
+    def _publish(self, k, stamp_ns):
+        cfg = self.node_params.value
+        start = time.perf_counter()
+        self.stats.tick(start)
+        ref, preview = self._reference(k)
+        self.last_ref = ref
+        encode_reference(stamp_ns, ref, joint=cfg.joint_name, horizon_ns=self.dt_ns,
+                         preview=preview, position_only=cfg.position_only, msg=self.msg)
+        self.ref_pub.publish(self.msg)
+        self.stats.computed(start)
+
+    # -- inputs ------------------------------------------------------------------------------
+    def _on_setpoint(self, msg):
+        target = msg.data
+        limit = self.setpoint_params.value.max_abs_target
+        if not math.isfinite(target) or abs(target) > limit:
+            self.stats.rejected += 1
+            self.get_logger().warning(f'setpoint {target!r} rejected: allowed finite, '
+                                      f'|value| <= {limit:g} rad',
+                                      throttle_duration_sec=1.0)
+            return
+        self.target = float(target)
+        profile, source = getattr(self, '_active', (None, None))
+        if profile == SETPOINT:
+            source.set_target(self.target)
+        self.get_logger().info(f'setpoint {self.target:g} rad')
+
+    def _on_clock(self, msg):
+        self.clock_k = ns_from_stamp(msg.clock) // self.dt_ns
+        self._flush()
+
+    def _flush(self):
+        """Lockstep: publish every reference up to clock step + lookahead."""
+        if self.clock_k is None:
+            return
+        cfg = self.node_params.value
+        if self.ref_pub.get_subscription_count() < cfg.wait_subscribers:
+            return
+        last = self.clock_k + cfg.lookahead
+        while self.next_k <= last:
+            self._publish(self.next_k, self.next_k * self.dt_ns)
+            self.next_k += 1
+
+    def _realtime_tick(self):
+        now = self.get_clock().now().nanoseconds
+        cfg = self.node_params.value
+        if self.ref_pub.get_subscription_count() < cfg.wait_subscribers:
+            return
+        if self.t0_ns is None:
+            self.t0_ns = now
+        # the step index follows the wall clock, so a late tick does not slow the signal
+        k = max(self.next_k, (now - self.t0_ns) // self.dt_ns)
+        self._publish(k, now)
+        self.next_k = k + 1
+
+    def _publish_diagnostics(self):
+        s = self.stats
+        s.extra['published'] = self.next_k
+        s.extra['profile'] = self.profile.value.profile
+        s.message = f'profile {self.profile.value.profile}'
+        self.diag_pub.publish(diagnostics_array(self.get_clock().now().to_msg(),
+                                                [s.status()]))
+
+
+def main(args=None):
+    """Run command_node (``ros2 run ehservo_ros command_node --ros-args --params-file ...``)."""
+    ensure_loopback()
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = CommandNode()
+        spin_until_done(node, node.node_params.value.executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParameterError as exc:
+        print(f'command_node: parameter error: {exc}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,197 @@
+"""
+The reference message: r, r', r'', r''' in a ``trajectory_msgs/JointTrajectory``.
+
+Convention (docs/interface.md, "Reference"):
+
+* ``header.stamp`` is the time t_k the reference is for (plant time in lockstep);
+  ``joint_names = [joint]`` (default ``'axis'``).
+* **Full reference**: two points. ``points[0]`` has ``time_from_start = 0`` and carries
+  ``positions = [r]``, ``velocities = [r']``, ``accelerations = [r'']`` at t_k, exactly as
+  their names say. ``points[1]`` at ``time_from_start = h`` (the preview horizon, one control
+  period by default) carries the same three quantities at t_k + h. The segment between the
+  two points is the quintic Hermite polynomial any trajectory consumer builds from them
+  (ros2_controllers' joint trajectory controller does the same); r''' at t_k is its third
+  derivative at 0, :func:`hermite_jerk`.
+  The command node fills ``points[1]`` in one of two ways (``node.preview``): ``'taylor'``
+  (default), the third-order expansion of the reference about t_k, so that the Hermite
+  segment *is* that cubic and r''' is recovered exactly up to rounding; or ``'sampled'``, the
+  reference's own values at t_k + h, whose Hermite r''' has an error O(h^3 r^(6))
+  (measured in test/test_lockstep.py).
+* **Position-only reference** (what a flight-simulator host sends): one point with only
+  ``positions = [r]``; the controller estimates the derivatives
+  (:class:`PositionOnlyEstimator`).
+
+No other field is used; ``effort`` stays empty.
+"""
+
+from builtin_interfaces.msg import Duration
+from ehservo_ros.core.reference import Reference
+from ehservo_ros.nodes.common import ns_from_stamp, stamp_from_ns
+import numpy as np
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+__all__ = [
+    'PREVIEWS',
+    'encode_reference',
+    'decode_reference',
+    'hermite_jerk',
+    'taylor_preview',
+    'PositionOnlyEstimator',
+]
+
+PREVIEWS = ('taylor', 'sampled')
+
+
+def _duration(ns):
+    ns = int(ns)
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def taylor_preview(ref, h):
+    """Return the third-order expansion of ``ref`` at ``t + h`` as ``(r, r', r'')``."""
+    r, rd, rdd, rddd = float(ref.r), float(ref.rd), float(ref.rdd), float(ref.rddd)
+    return (r + h * (rd + h * (rdd / 2.0 + h * rddd / 6.0)),
+            rd + h * (rdd + h * rddd / 2.0),
+            rdd + h * rddd)
+
+
+def hermite_jerk(p0, v0, a0, p1, v1, a1, h):
+    """
+    Return the third derivative at 0 of the quintic Hermite segment on ``[0, h]``.
+
+    The quintic matching position, speed and acceleration at both ends has the cubic
+    coefficient ``c3 = (20 (p1 - p0) - (8 v1 + 12 v0) h - (3 a0 - a1) h^2) / (2 h^3)``;
+    r'''(0) = 6 c3. Exact for polynomials up to degree 5.
+    """
+    c3 = (20.0 * (p1 - p0) - (8.0 * v1 + 12.0 * v0) * h - (3.0 * a0 - a1) * h * h) \
+        / (2.0 * h ** 3)
+    return 6.0 * c3
+
+
+def encode_reference(stamp_ns, ref, *, joint='axis', horizon_ns=1_000_000, preview=None,
+                     position_only=False, msg=None):
+    """
+    Return a ``JointTrajectory`` carrying ``ref`` for time ``stamp_ns``.
+
+    Parameters
+    ----------
+    stamp_ns : int
+        Time t_k the reference is for [ns].
+    ref : Reference
+        r, r', r'', r''' at t_k.
+    joint : str
+        Joint name.
+    horizon_ns : int
+        Preview horizon h [ns] (time_from_start of the second point).
+    preview : tuple, optional
+        ``(r, r', r'')`` at t_k + h (the ``'sampled'`` preview); default the Taylor preview.
+    position_only : bool
+        Send only ``positions = [r]`` (one point).
+    msg : JointTrajectory, optional
+        A message to fill in place (saves allocations in the loop).
+
+    """
+    msg = JointTrajectory() if msg is None else msg
+    msg.header.stamp = stamp_from_ns(stamp_ns)
+    msg.joint_names = [joint]
+    p0 = JointTrajectoryPoint(positions=[float(ref.r)])
+    if position_only:
+        msg.points = [p0]
+        return msg
+    p0.velocities = [float(ref.rd)]
+    p0.accelerations = [float(ref.rdd)]
+    h = horizon_ns / 1e9
+    r1, v1, a1 = taylor_preview(ref, h) if preview is None else preview
+    p1 = JointTrajectoryPoint(positions=[float(r1)], velocities=[float(v1)],
+                              accelerations=[float(a1)], time_from_start=_duration(horizon_ns))
+    msg.points = [p0, p1]
+    return msg
+
+
+def decode_reference(msg, joint='axis'):
+    """
+    Read a reference message.
+
+    Returns
+    -------
+    tuple
+        ``(stamp_ns, Reference or None, kind)`` with kind ``'full'`` (r''' from the Hermite
+        segment), ``'no_preview'`` (one point with r, r', r''; r''' = 0),
+        ``'position'`` (positions only; the Reference holds r and zero derivatives, for an
+        estimator to complete) or ``'invalid'`` (wrong joint or array lengths; Reference None).
+
+    """
+    stamp = ns_from_stamp(msg.header.stamp)
+    names = list(msg.joint_names)
+    if names != [joint] or not msg.points:
+        return stamp, None, 'invalid'
+    p0 = msg.points[0]
+    if len(p0.positions) != 1:
+        return stamp, None, 'invalid'
+    r = p0.positions[0]
+    if not len(p0.velocities) and not len(p0.accelerations):
+        return stamp, Reference(float(r), 0.0, 0.0, 0.0), 'position'
+    if len(p0.velocities) != 1 or len(p0.accelerations) != 1:
+        return stamp, None, 'invalid'
+    rd, rdd = float(p0.velocities[0]), float(p0.accelerations[0])
+    if len(msg.points) < 2:
+        return stamp, Reference(float(r), rd, rdd, 0.0), 'no_preview'
+    p1 = msg.points[1]
+    h_ns = ns_from_stamp(p1.time_from_start) - ns_from_stamp(p0.time_from_start)
+    if (len(p1.positions) != 1 or len(p1.velocities) != 1 or len(p1.accelerations) != 1
+            or h_ns <= 0):
+        return stamp, None, 'invalid'
+    rddd = hermite_jerk(float(r), rd, rdd, float(p1.positions[0]), float(p1.velocities[0]),
+                        float(p1.accelerations[0]), h_ns / 1e9)
+    return stamp, Reference(float(r), rd, rdd, float(rddd)), 'full'
+
+
+class PositionOnlyEstimator:
+    """
+    Estimate r', r'', r''' from a stream of reference angles sampled every ``dt``.
+
+    A least-squares cubic through the last ``window`` samples, evaluated at the newest one
+    (a Savitzky-Golay differentiator): exact for cubic references, a lag and a gain error for
+    fast sines, which is the bandwidth cost of a position-only host (docs/interface.md). A
+    longer window rejects more noise and costs more phase.
+
+    Parameters
+    ----------
+    dt : float
+        Sample period [s].
+    window : int
+        Number of samples fitted (>= 4).
+
+    """
+
+    def __init__(self, dt, window=8):
+        if window < 4:
+            raise ValueError('PositionOnlyEstimator needs a window of at least 4 samples')
+        self.dt = float(dt)
+        self.window = int(window)
+        tau = (np.arange(self.window) - (self.window - 1)) * self.dt
+        vander = np.vander(tau, 4, increasing=True)
+        # rows of the pseudo-inverse give the polynomial coefficients c0..c3 at tau = 0
+        self._coef = np.linalg.pinv(vander)
+        self._fact = np.array([1.0, 1.0, 2.0, 6.0])
+        self.reset()
+
+    def reset(self):
+        """Forget the history."""
+        self._buf = []
+
+    def update(self, r):
+        """Add the newest angle ``r`` [rad]; return the estimated :class:`Reference`."""
+        self._buf.append(float(r))
+        if len(self._buf) > self.window:
+            del self._buf[0]
+        n = len(self._buf)
+        if n < self.window:
+            # not enough history yet: hold the angle, derivatives from what is there
+            if n == 1:
+                return Reference(float(r), 0.0, 0.0, 0.0)
+            rd = (self._buf[-1] - self._buf[-2]) / self.dt
+            return Reference(float(r), rd, 0.0, 0.0)
+        c = self._coef @ np.asarray(self._buf)
+        d = c * self._fact
+        return Reference(float(r), float(d[1]), float(d[2]), float(d[3]))
