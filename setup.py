@@ -9,6 +9,9 @@ PACKAGE = 'ehservo_ros'
 
 # One executable per node, found by `ros2 run ehservo_ros <node>` under lib/ehservo_ros.
 NODES = [
+    'plant_node',
+    'controller_node',
+    'command_node',
 ]
 
 setup(

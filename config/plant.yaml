@@ -38,3 +38,9 @@ plant_node:
     integrator:
       step: 0.001                      # plant step = control period [s]
       substeps: 10
+    node:                              # plant_node only (not the physics): see docs/nodes.md
+      mode: lockstep                   # lockstep (plant owns /clock) | realtime
+      joint_name: axis
+      command_topic: /valve_command    # std_msgs/Float64 [V]
+      state_topic: /joint_states       # sensor_msgs/JointState
+      stop_time: 0.0                   # plant time to stop at [s]; 0 runs forever

@@ -14,6 +14,8 @@ from ..rosenv import ensure_loopback
 __all__ = ['SUBCOMMANDS', 'build_parser', 'main']
 
 SUBCOMMANDS = [
+    'run',
+    'setpoint',
 ]
 
 

@@ -103,11 +103,12 @@ class PlantParams:
     integrator: IntegratorParams = nested(IntegratorParams, 'fixed-step integration')
 
 
-def load_plant_params(path=None, node_name='plant_node', *, extra_keys=()):
+def load_plant_params(path=None, node_name='plant_node', *, extra_keys=('node',)):
     """
     Load :class:`PlantParams` from a ROS parameter file (defaults if ``path`` is None).
 
-    Keys in ``extra_keys`` (node-only parameters such as topic names) are ignored here.
+    Keys in ``extra_keys`` (node-only parameters such as topic names; plant_node keeps them
+    in its ``node`` group) are ignored here.
     """
     if path is None:
         return PlantParams()

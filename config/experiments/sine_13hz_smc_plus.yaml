@@ -1,0 +1,12 @@
+# Seed sec. 5.2 / Table 4: 1 deg sine at 13 Hz, smc_plus. Run: ehservo run config/experiments/sine_13hz_smc_plus.yaml
+experiment:
+  name: sine_13hz_smc_plus
+  mode: lockstep
+  duration: 1.0                        # plant time [s]
+  step: 0.001                          # 1 kHz control
+  controller: smc_plus
+  profile: sine
+  signal:
+    amplitude: 0.017453292519943295    # 1 deg [rad]
+    frequency: 13.0                  # [Hz]
+  record: true

@@ -1,0 +1,12 @@
+# Seed sec. 5.2 / Table 4: 1 deg sine at 14 Hz, smc_paper. Run: ehservo run config/experiments/sine_14hz_smc_paper.yaml
+experiment:
+  name: sine_14hz_smc_paper
+  mode: lockstep
+  duration: 1.0                        # plant time [s]
+  step: 0.001                          # 1 kHz control
+  controller: smc_paper
+  profile: sine
+  signal:
+    amplitude: 0.017453292519943295    # 1 deg [rad]
+    frequency: 14.0                  # [Hz]
+  record: true

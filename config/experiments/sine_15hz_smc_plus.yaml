@@ -1,0 +1,12 @@
+# Seed sec. 5.2 / Table 4: 1 deg sine at 15 Hz, smc_plus. Run: ehservo run config/experiments/sine_15hz_smc_plus.yaml
+experiment:
+  name: sine_15hz_smc_plus
+  mode: lockstep
+  duration: 1.0                        # plant time [s]
+  step: 0.001                          # 1 kHz control
+  controller: smc_plus
+  profile: sine
+  signal:
+    amplitude: 0.017453292519943295    # 1 deg [rad]
+    frequency: 15.0                  # [Hz]
+  record: true

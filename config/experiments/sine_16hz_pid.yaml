@@ -1,0 +1,12 @@
+# Seed sec. 5.2 / Table 4: 1 deg sine at 16 Hz, pid. Run: ehservo run config/experiments/sine_16hz_pid.yaml
+experiment:
+  name: sine_16hz_pid
+  mode: lockstep
+  duration: 1.0                        # plant time [s]
+  step: 0.001                          # 1 kHz control
+  controller: pid
+  profile: sine
+  signal:
+    amplitude: 0.017453292519943295    # 1 deg [rad]
+    frequency: 16.0                  # [Hz]
+  record: true

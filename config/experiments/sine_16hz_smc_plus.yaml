@@ -1,0 +1,12 @@
+# Seed sec. 5.2 / Table 4: 1 deg sine at 16 Hz, smc_plus. Run: ehservo run config/experiments/sine_16hz_smc_plus.yaml
+experiment:
+  name: sine_16hz_smc_plus
+  mode: lockstep
+  duration: 1.0                        # plant time [s]
+  step: 0.001                          # 1 kHz control
+  controller: smc_plus
+  profile: sine
+  signal:
+    amplitude: 0.017453292519943295    # 1 deg [rad]
+    frequency: 16.0                  # [Hz]
+  record: true

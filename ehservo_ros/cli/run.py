@@ -1,0 +1,319 @@
+"""
+``ehservo run CONFIG``: bring up the stack as separate processes and run one experiment.
+
+See :data:`CONFIG_HELP` (printed by ``ehservo run --help``) for the experiment format.
+"""
+
+import argparse
+import importlib.util
+import json
+import os
+from pathlib import Path
+import signal
+import sys
+import time
+
+from ehservo_ros.core.paramspec import ParameterError
+from ehservo_ros.nodes.procs import NodeProcess, stop_all
+import yaml
+
+__all__ = ['CONFIG_HELP', 'Experiment', 'load_experiment', 'run_experiment', 'add_parser']
+
+ROOT = Path(__file__).resolve().parents[2]
+
+CONFIG_HELP = """\
+experiment file (config/experiments/*.yaml), one experiment per file:
+
+  experiment:
+    name: sine_13hz_smc_plus     # used in the output folder and the summary
+    mode: lockstep               # lockstep (default) | realtime
+    duration: 1.0                # plant time to run [s]
+    step: 0.001                  # control period = plant step [s] (1 kHz)
+    controller: smc_plus         # pid | pid_ff | smc_paper | smc_plus
+    profile: sine                # a core signal, or setpoint (targets on /setpoint)
+    signal:                      # the profile's parameters (SI: rad, rad/s, Hz, s)
+      amplitude: 0.017453292519943295
+      frequency: 13.0
+    record: true                 # start recorder_node (bag in OUT/bag)
+    timeout: 0                   # wall-clock limit [s]; 0: 60 + 20 * duration
+    params:                      # parameter files; relative paths: this file, then repo
+      plant: config/plant.yaml
+      controller: config/controller.yaml
+      command: config/command.yaml
+    overrides:                   # further ROS parameters per node (dotted names)
+      plant_node: {}
+      controller_node: {}
+      command_node: {}
+      recorder_node: {}
+
+Output in OUT (default runs/<timestamp>-<name>): params/<node>.yaml (the overrides the
+runner generated), logs/<node>.log, bag/ (when recorded) and summary.json. The exit code is
+0 only when the plant finished and every node stopped cleanly.
+"""
+
+NODE_PLANT = 'plant_node'
+NODE_CONTROLLER = 'controller_node'
+NODE_COMMAND = 'command_node'
+NODE_RECORDER = 'recorder_node'
+MODES = ('lockstep', 'realtime')
+
+
+class Experiment:
+    """A validated experiment configuration (see :data:`CONFIG_HELP`)."""
+
+    KEYS = ('name', 'mode', 'duration', 'step', 'controller', 'profile', 'signal', 'record',
+            'timeout', 'params', 'overrides')
+
+    def __init__(self, data, path=None):
+        self.path = Path(path) if path is not None else None
+        if not isinstance(data, dict):
+            raise ParameterError('experiment file needs an "experiment:" mapping')
+        unknown = sorted(set(data) - set(self.KEYS))
+        if unknown:
+            raise ParameterError(f'unknown experiment key {unknown[0]!r}; known: '
+                                 + ', '.join(self.KEYS))
+        self.name = str(data.get('name') or (self.path.stem if self.path else 'experiment'))
+        self.mode = data.get('mode', 'lockstep')
+        if self.mode not in MODES:
+            raise ParameterError(f"parameter 'experiment.mode' = {self.mode!r} is not "
+                                 f"allowed: one of 'lockstep', 'realtime'")
+        self.duration = self._number(data, 'duration', 1.0, 0.0, 1e6)
+        self.step = self._number(data, 'step', 0.001, 1e-6, 1.0)
+        self.controller = data.get('controller')
+        self.profile = data.get('profile')
+        self.signal = dict(data.get('signal') or {})
+        self.record = bool(data.get('record', True))
+        self.timeout = self._number(data, 'timeout', 0.0, 0.0, 1e7, low_open=False)
+        self.params = dict(data.get('params') or {})
+        for key in self.params:
+            if key not in ('plant', 'controller', 'command', 'recorder'):
+                raise ParameterError(f'unknown parameter file role {key!r}; known: plant, '
+                                     'controller, command, recorder')
+        self.overrides = {k: dict(v or {}) for k, v in (data.get('overrides') or {}).items()}
+
+    @staticmethod
+    def _number(data, key, default, low, high, low_open=True):
+        value = data.get(key, default)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                not (low < value <= high if low_open else low <= value <= high):
+            raise ParameterError(f'parameter {"experiment." + key!r} = {value!r} is out of '
+                                 f'range: allowed {low:g} {"<" if low_open else "<="} value '
+                                 f'<= {high:g}')
+        return float(value)
+
+    def resolve(self, role):
+        """Return the absolute path of a parameter file role, or None."""
+        name = self.params.get(role)
+        if not name:
+            default = {'plant': 'config/plant.yaml', 'controller': 'config/controller.yaml',
+                       'command': 'config/command.yaml'}.get(role)
+            path = ROOT / default if default else None
+            return path if path is not None and path.exists() else None
+        for base in ([self.path.parent] if self.path else []) + [ROOT, Path.cwd()]:
+            path = (base / name).resolve()
+            if path.exists():
+                return path
+        raise ParameterError(f'parameter file {name!r} ({role}) not found')
+
+
+def load_experiment(path):
+    """Read and validate an experiment file; raise ``ParameterError`` with the reason."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ParameterError(f'cannot read experiment file {str(path)!r}: {exc}') from None
+    except yaml.YAMLError as exc:
+        raise ParameterError(f'experiment file {str(path)!r} is not valid YAML: {exc}') \
+            from None
+    if not isinstance(data, dict) or 'experiment' not in data:
+        raise ParameterError(f'experiment file {str(path)!r} has no "experiment:" section')
+    return Experiment(data['experiment'], path)
+
+
+def _write_params(path, node, values):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump({node: {'ros__parameters': values}}, sort_keys=True))
+    return path
+
+
+def recorder_available():
+    """Whether the recorder node of the bag layer is installed."""
+    return importlib.util.find_spec('ehservo_ros.nodes.recorder_node') is not None
+
+
+def node_plan(exp, out, mode=None):
+    """
+    Return ``[(node, params_files)]`` in start order, writing the generated overrides.
+
+    The recorder (when recorded and available) starts first, the plant last; in lockstep
+    the plant waits until every subscriber of its state topic is matched.
+    """
+    mode = mode or exp.mode
+    lockstep = mode == 'lockstep'
+    params_dir = out / 'params'
+    record = exp.record and recorder_available()
+    plant_file = exp.resolve('plant')
+    plan = []
+    if record:
+        values = {'use_sim_time': lockstep, 'output_dir': str(out / 'bag')}
+        values.update(exp.overrides.get(NODE_RECORDER, {}))
+        files = [f for f in [exp.resolve('recorder')] if f]
+        plan.append((NODE_RECORDER, files + [_write_params(
+            params_dir / f'{NODE_RECORDER}.yaml', NODE_RECORDER, values)]))
+    values = {'use_sim_time': lockstep, 'node.mode': mode,
+              'node.plant_file': str(plant_file) if plant_file else ''}
+    if exp.controller:
+        values['kind'] = exp.controller
+    values.update(exp.overrides.get(NODE_CONTROLLER, {}))
+    files = [f for f in [exp.resolve('controller')] if f]
+    plan.append((NODE_CONTROLLER, files + [_write_params(
+        params_dir / f'{NODE_CONTROLLER}.yaml', NODE_CONTROLLER, values)]))
+    values = {'use_sim_time': lockstep, 'node.mode': mode, 'node.step': exp.step}
+    if exp.profile:
+        values['profile'] = exp.profile
+        values.update({f'{exp.profile}.{k}': v for k, v in exp.signal.items()})
+    values.update(exp.overrides.get(NODE_COMMAND, {}))
+    files = [f for f in [exp.resolve('command')] if f]
+    plan.append((NODE_COMMAND, files + [_write_params(
+        params_dir / f'{NODE_COMMAND}.yaml', NODE_COMMAND, values)]))
+    values = {'node.mode': mode, 'node.stop_time': exp.duration, 'node.exit_when_done': True,
+              'integrator.step': exp.step,
+              'node.lockstep.wait_subscribers': 2 if record else 1,
+              'node.lockstep.wait_clock_subscribers': 1,
+              'node.lockstep.start_timeout': 60.0}
+    values.update(exp.overrides.get(NODE_PLANT, {}))
+    files = [plant_file] if plant_file else []
+    plan.append((NODE_PLANT, files + [_write_params(
+        params_dir / f'{NODE_PLANT}.yaml', NODE_PLANT, values)]))
+    return plan
+
+
+def run_experiment(exp, out, *, mode=None, log=print):
+    """
+    Run one experiment; return ``(exit_code, summary)``.
+
+    Starts every node, waits for the plant to finish (or a node to fail, or the timeout),
+    then stops every process with SIGINT, SIGTERM and SIGKILL in turn.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    mode = mode or exp.mode
+    plan = node_plan(exp, out, mode)
+    timeout = exp.timeout or 60.0 + 20.0 * exp.duration
+    procs = []
+    failure = None
+    t_start = time.monotonic()
+    t_plant_done = None
+    interrupted = False
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        for node, files in plan:
+            procs.append(NodeProcess(node, files, log_dir=out / 'logs'))
+        log(f'ehservo run: {exp.name} ({mode}, {exp.duration:g} s) -> {out}')
+        plant = procs[-1]
+        while True:
+            code = plant.wait(0.1)
+            if code is not None:
+                t_plant_done = time.monotonic()
+                if code != 0:
+                    failure = f'plant_node exited with code {code}'
+                break
+            dead = [p for p in procs[:-1] if p.poll() is not None]
+            if dead:
+                failure = f'{dead[0].node} exited early with code {dead[0].poll()}'
+                break
+            if time.monotonic() - t_start > timeout:
+                failure = f'timeout after {timeout:g} s'
+                break
+        if failure is None:
+            # let the other nodes take the last messages, then stop them
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        interrupted = True
+        failure = 'interrupted'
+    finally:
+        codes = stop_all(procs)
+        signal.signal(signal.SIGTERM, previous)
+    wall = (t_plant_done or time.monotonic()) - t_start
+    bad = {n: c for n, c in codes.items() if c not in (0, None)}
+    if failure is None and bad:
+        failure = 'node(s) did not stop cleanly: ' + ', '.join(
+            f'{n}={c}' for n, c in bad.items())
+    steps = int(round(exp.duration / exp.step))
+    summary = {
+        'experiment': exp.name,
+        'config': str(exp.path) if exp.path else None,
+        'mode': mode,
+        'controller': exp.controller,
+        'profile': exp.profile,
+        'signal': exp.signal,
+        'duration_s': exp.duration,
+        'step_s': exp.step,
+        'steps': steps,
+        'wall_time_s': wall,
+        'steps_per_s_incl_startup': steps / wall if wall > 0 else None,
+        'exit_codes': codes,
+        'recorded': bool(exp.record and recorder_available()),
+        'bag': str(out / 'bag') if exp.record and recorder_available() else None,
+        'ok': failure is None,
+        'failure': failure,
+        'command_line': sys.argv,
+    }
+    (out / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
+    if failure:
+        log(f'ehservo run: FAILED: {failure} (logs in {out / "logs"})')
+        for p in procs:
+            if p.poll() not in (0, None):
+                tail = p.output().strip().splitlines()[-5:]
+                for line in tail:
+                    log(f'  {p.node}: {line}')
+    else:
+        log(f'ehservo run: done in {wall:.2f} s wall, summary {out / "summary.json"}')
+    if interrupted:
+        return 130, summary
+    return (0 if failure is None else 1), summary
+
+
+def _default_out(exp):
+    stamp = time.strftime('%Y%m%d-%H%M%S')
+    runs = Path.cwd() / 'runs'
+    out = runs / f'{stamp}-{exp.name}'
+    return out
+
+
+def _link_latest(out):
+    latest = out.parent / 'latest'
+    try:
+        if latest.is_symlink() or latest.exists():
+            latest.unlink()
+        os.symlink(out.name, latest)
+    except OSError:
+        pass
+
+
+def _main(args):
+    try:
+        exp = load_experiment(args.config)
+        out = Path(args.out) if args.out else _default_out(exp)
+        code, _ = run_experiment(exp, out, mode=args.mode)
+    except ParameterError as exc:
+        print(f'ehservo run: {exc}', file=sys.stderr)
+        return 2
+    if not args.out:
+        _link_latest(out)
+    return code
+
+
+def add_parser(subparsers):
+    """Register ``ehservo run``."""
+    parser = subparsers.add_parser(
+        'run', help='run one experiment through the ROS stack (nodes as processes)',
+        description='Start plant, controller, command (and recorder) nodes as separate '
+                    'processes, run the experiment CONFIG describes, stop every process.',
+        epilog=CONFIG_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('config', help='experiment file (config/experiments/*.yaml)')
+    parser.add_argument('--out', help='output folder (default runs/<timestamp>-<name>)')
+    parser.add_argument('--mode', choices=MODES, help='override the mode of the experiment')
+    parser.set_defaults(func=_main)
+    return parser

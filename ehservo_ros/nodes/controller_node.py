@@ -1,0 +1,250 @@
+"""
+controller_node: runs one controller of the core between joint states and valve commands.
+
+Subscribes ``/joint_states`` (``sensor_msgs/JointState``) and ``/reference``
+(``trajectory_msgs/JointTrajectory``, :mod:`ehservo_ros.nodes.refmsg`), publishes
+``/valve_command`` (``std_msgs/Float64`` [V]). The control law is
+``make_controller(ControllerConfig, plant model, dt=...)`` of ``ehservo_ros.core.controllers``,
+chosen and tuned by the parameters of config/controller.yaml (``kind``, one group per kind); a
+runtime change rebuilds the controller (its internal state restarts) or is refused.
+
+* ``lockstep``: one command per joint state, computed as soon as the joint state of step k
+  and the reference stamped with the same t_k are both here (the stamps pair them), and
+  published at once; nothing else is published, so the plant receives exactly one command per
+  step.
+* ``realtime``: with ``node.trigger: state`` (default) a command is computed on every joint
+  state from the newest reference; with ``node.trigger: timer`` at a fixed wall-clock rate
+  from the newest joint state and reference. An input older than ``node.stale_timeout``
+  gives a null command and counts as a stale input.
+
+A position-only reference (positions only) is completed by
+:class:`~ehservo_ros.nodes.refmsg.PositionOnlyEstimator`.
+"""
+
+from dataclasses import dataclass
+import math
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from ehservo_ros.core.controllers import ControllerConfig, make_controller
+from ehservo_ros.core.paramspec import param, ParameterError
+from ehservo_ros.core.plant import Measurement
+from ehservo_ros.core.plant_params import load_plant_params
+from ehservo_ros.core.validation import check_joint_sample, check_reference, InputCounters
+from ehservo_ros.nodes.common import data_qos, EXECUTORS, MODES, ns_from_stamp, spin_until_done
+from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
+from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
+from ehservo_ros.nodes.refmsg import decode_reference, PositionOnlyEstimator
+from ehservo_ros.rosenv import ensure_loopback
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from trajectory_msgs.msg import JointTrajectory
+
+__all__ = ['ControllerNodeParams', 'ControllerNode', 'TRIGGERS', 'main']
+
+TRIGGERS = ('state', 'timer')
+
+
+@dataclass(frozen=True)
+class ControllerNodeParams:
+    """Node-level parameters of controller_node (``node.*``)."""
+
+    mode: str = param('lockstep', 'time mode', '-', choices=MODES)
+    trigger: str = param('state', 'realtime: compute on each joint state, or on a timer',
+                         choices=TRIGGERS)
+    plant_file: str = param('', 'plant parameter file of the model the controller is built '
+                            'for (plant_node section); empty: the reference plant')
+    joint_name: str = param('axis', 'joint to control')
+    state_topic: str = param('/joint_states', 'joint state topic')
+    reference_topic: str = param('/reference', 'reference topic')
+    command_topic: str = param('/valve_command', 'valve command topic')
+    stale_timeout: float = param(0.02, 'realtime: inputs older than this give a null '
+                                 'command', 's', low=0.0, high=60.0, low_open=True)
+    estimator_window: int = param(8, 'samples of the position-only derivative estimator',
+                                  '-', low=4, high=1000)
+    qos_depth: int = param(1000, 'keep-last depth of every topic', '-', low=1, high=100000)
+    diagnostics_period: float = param(1.0, 'wall-clock period of /diagnostics', 's',
+                                      low=0.01, high=3600.0)
+    executor: str = param('single', 'rclpy executor', '-', choices=EXECUTORS)
+
+
+class ControllerNode(Node):
+    """The controller as a ROS node; see the module docstring."""
+
+    def __init__(self, **kwargs):
+        super().__init__('controller_node', **kwargs)
+        self.node_params = ParamBinding(
+            self, ControllerNodeParams, prefix='node.',
+            read_only=('mode', 'trigger', 'plant_file', 'joint_name', 'state_topic',
+                       'reference_topic', 'command_topic', 'qos_depth', 'executor'))
+        cfg = self.node_params.value
+        self.model = load_plant_params(cfg.plant_file or None, 'plant_node',
+                                       extra_keys=('node',))
+        self.dt = self.model.integrator.step
+        self.config = ParamBinding(self, ControllerConfig, on_change=self._config_changed)
+        check_unknown_overrides(self, [self.node_params, self.config])
+        self.controller = make_controller(self.config.value, self.model, dt=self.dt)
+        self.controller.reset()
+        self.estimator = PositionOnlyEstimator(self.dt, cfg.estimator_window)
+        self.refs = {}
+        self.latest_ref = None
+        self.latest_ref_wall = None
+        self.pending = None
+        self.latest_state = None
+        self.last_state_ns = None
+        self.inputs = InputCounters()
+        self.ref_kinds = {}
+        self.stats = LoopStats('ehservo/controller_node', 0.0 if cfg.mode == 'lockstep'
+                               else self.dt)
+        qos = data_qos(cfg.qos_depth)
+        self.cmd_pub = self.create_publisher(Float64, cfg.command_topic, qos)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)
+        self.create_subscription(JointState, cfg.state_topic, self._on_state, qos)
+        self.create_subscription(JointTrajectory, cfg.reference_topic, self._on_reference,
+                                 data_qos(cfg.qos_depth, transient_local=True))
+        self.cmd = Float64()
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(cfg.diagnostics_period, self._publish_diagnostics, clock=self.steady)
+        if cfg.mode == 'realtime' and cfg.trigger == 'timer':
+            self.create_timer(self.dt, self._on_timer, clock=self.steady)
+        self.get_logger().info(f'controller_node: {self.config.value.kind}, {cfg.mode}, '
+                               f'period {self.dt * 1e3:g} ms')
+
+    def _config_changed(self, new, old):
+        """Rebuild the controller with the new configuration (refused if it cannot be)."""
+        try:
+            controller = make_controller(new, self.model, dt=self.dt)
+        except (ValueError, TypeError) as exc:
+            raise ParameterError(str(exc)) from None
+        controller.reset()
+        self.controller = controller
+        self.get_logger().info(f'controller rebuilt: {new.kind}')
+
+    # -- inputs ------------------------------------------------------------------------------
+    def _on_reference(self, msg):
+        cfg = self.node_params.value
+        stamp, ref, kind = decode_reference(msg, cfg.joint_name)
+        self.ref_kinds[kind] = self.ref_kinds.get(kind, 0) + 1
+        if ref is None:
+            self.stats.rejected += 1
+            return
+        if kind == 'position':
+            ref = self.estimator.update(ref.r)
+        verdict = self.inputs.add(check_reference((ref.r, ref.rd, ref.rdd, ref.rddd)))
+        if not verdict.accepted:
+            self.stats.rejected += 1
+            return
+        self.latest_ref = ref
+        self.latest_ref_wall = time.monotonic()
+        if cfg.mode == 'lockstep':
+            self.refs[stamp] = ref
+            self._try_lockstep()
+
+    def _on_state(self, msg):
+        cfg = self.node_params.value
+        stamp = ns_from_stamp(msg.header.stamp)
+        verdict = self.inputs.add(check_joint_sample(
+            msg.name, msg.position, msg.velocity, msg.effort, joint=cfg.joint_name,
+            stamp_ns=stamp, last_stamp_ns=self.last_state_ns))
+        if not verdict.accepted:
+            self.stats.rejected += 1
+            return
+        self.last_state_ns = stamp
+        meas = Measurement(*verdict.value)
+        if cfg.mode == 'lockstep':
+            if self.pending is not None:
+                # a newer state before the reference of the older one: the older is lost
+                self.stats.missed_deadlines += 1
+            self.pending = (stamp, meas)
+            self._try_lockstep()
+            return
+        self.latest_state = (stamp, meas, time.monotonic())
+        if cfg.trigger == 'state':
+            self._realtime_command()
+
+    # -- lockstep ----------------------------------------------------------------------------
+    def _try_lockstep(self):
+        if self.pending is None:
+            return
+        stamp, meas = self.pending
+        ref = self.refs.pop(stamp, None)
+        if ref is None:
+            return
+        self.pending = None
+        # references of earlier steps will never be used
+        for old in [s for s in self.refs if s < stamp]:
+            del self.refs[old]
+        self._command(stamp * 1e-9, meas, ref)
+
+    def _command(self, t, meas, ref):
+        start = self.stats.tick()
+        u = float(self.controller.update(t, meas, ref))
+        if not math.isfinite(u):
+            self.stats.rejected += 1
+            u = 0.0
+        self.cmd.data = u
+        self.cmd_pub.publish(self.cmd)
+        self.stats.computed(start)
+
+    # -- real time ---------------------------------------------------------------------------
+    def _realtime_command(self):
+        if self.latest_state is None:
+            return
+        timeout = self.node_params.value.stale_timeout
+        stamp, meas, arrived = self.latest_state
+        now = time.monotonic()
+        if self.latest_ref is None or now - self.latest_ref_wall > timeout or \
+                now - arrived > timeout:
+            self.stats.stale_inputs += 1
+            self.stats.message = 'stale input: null command'
+            self.cmd.data = 0.0
+            self.cmd_pub.publish(self.cmd)
+            return
+        self._command(stamp * 1e-9, meas, self.latest_ref)
+
+    def _on_timer(self):
+        self._realtime_command()
+
+    def _publish_diagnostics(self):
+        s = self.stats
+        s.extra['controller'] = self.config.value.kind
+        for key, value in self.inputs.counts.items():
+            s.extra[f'input_{key}'] = value
+        for key, value in self.ref_kinds.items():
+            s.extra[f'reference_{key}'] = value
+        s.extra['pending_references'] = len(self.refs)
+        if not s.message:
+            s.message = f'{self.config.value.kind} running'
+        self.diag_pub.publish(diagnostics_array(self.get_clock().now().to_msg(),
+                                                [s.status()]))
+        s.message = ''
+
+
+def main(args=None):
+    """Run controller_node (``ros2 run ehservo_ros controller_node --ros-args ...``)."""
+    ensure_loopback()
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = ControllerNode()
+        spin_until_done(node, node.node_params.value.executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParameterError as exc:
+        print(f'controller_node: parameter error: {exc}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
