@@ -9,6 +9,7 @@ import importlib.util
 import json
 import os
 from pathlib import Path
+import re
 import signal
 import sys
 import time
@@ -180,6 +181,7 @@ def node_plan(exp, out, mode=None):
     values = {'node.mode': mode, 'node.stop_time': exp.duration, 'node.exit_when_done': True,
               'integrator.step': exp.step,
               'node.lockstep.wait_subscribers': 2 if record else 1,
+              'node.lockstep.wait_command_subscribers': 2 if record else 1,
               'node.lockstep.wait_clock_subscribers': 1,
               'node.lockstep.start_timeout': 60.0}
     values.update(exp.overrides.get(NODE_PLANT, {}))
@@ -241,6 +243,8 @@ def run_experiment(exp, out, *, mode=None, log=print):
         failure = 'node(s) did not stop cleanly: ' + ', '.join(
             f'{n}={c}' for n, c in bad.items())
     steps = int(round(exp.duration / exp.step))
+    plant_log = procs[-1].output() if procs else ''
+    found = re.findall(r'steps_per_s=([0-9.]+)', plant_log)
     summary = {
         'experiment': exp.name,
         'config': str(exp.path) if exp.path else None,
@@ -253,6 +257,7 @@ def run_experiment(exp, out, *, mode=None, log=print):
         'steps': steps,
         'wall_time_s': wall,
         'steps_per_s_incl_startup': steps / wall if wall > 0 else None,
+        'steps_per_s': float(found[-1]) if found else None,
         'exit_codes': codes,
         'recorded': bool(exp.record and recorder_available()),
         'bag': str(out / 'bag') if exp.record and recorder_available() else None,

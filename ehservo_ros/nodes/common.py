@@ -7,7 +7,8 @@ that joins late still receives the references already published (docs/interface.
 """
 
 from builtin_interfaces.msg import Time
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 __all__ = [
@@ -20,6 +21,8 @@ __all__ = [
     'make_executor',
     'spin_until_done',
 ]
+
+RCLError = _rclpy.RCLError
 
 MODES = ('lockstep', 'realtime')
 EXECUTORS = ('single', 'events')
@@ -73,6 +76,11 @@ def spin_until_done(node, kind='single'):
             executor.spin()
         else:
             executor.spin_until_future_complete(done)
+    except RCLError:
+        # SIGINT/SIGTERM shut the context down while a callback was publishing: a clean stop
+        if node.context.ok():
+            raise
+        raise ExternalShutdownException() from None
     finally:
         executor.remove_node(node)
         executor.shutdown()

@@ -102,7 +102,8 @@ class ControllerNode(Node):
         self.stats = LoopStats('ehservo/controller_node', 0.0 if cfg.mode == 'lockstep'
                                else self.dt)
         qos = data_qos(cfg.qos_depth)
-        self.cmd_pub = self.create_publisher(Float64, cfg.command_topic, qos)
+        self.cmd_pub = self.create_publisher(Float64, cfg.command_topic,
+                                             data_qos(cfg.qos_depth, transient_local=True))
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)
         self.create_subscription(JointState, cfg.state_topic, self._on_state, qos)
         self.create_subscription(JointTrajectory, cfg.reference_topic, self._on_reference,
@@ -183,7 +184,14 @@ class ControllerNode(Node):
 
     def _command(self, t, meas, ref):
         start = self.stats.tick()
-        u = float(self.controller.update(t, meas, ref))
+        try:
+            u = float(self.controller.update(t, meas, ref))
+        except (ArithmeticError, ValueError, TypeError) as exc:
+            # a failing control law must not kill the loop: null command, reported
+            self.get_logger().error(f'controller update failed: {exc!r}; null command',
+                                    throttle_duration_sec=1.0)
+            self.stats.message = f'controller error: {exc!r}'
+            u = float('nan')
         if not math.isfinite(u):
             self.stats.rejected += 1
             u = 0.0

@@ -54,6 +54,9 @@ class LockstepParams:
                                   '-', low=0, high=100)
     wait_clock_subscribers: int = param(0, 'subscriptions on /clock required before step 0',
                                         '-', low=0, high=100)
+    wait_command_subscribers: int = param(1, 'subscriptions on the command topic (this node '
+                                          'included) required before step 0', '-', low=0,
+                                          high=100)
     wait_command_publishers: int = param(1, 'publishers on the command topic required before '
                                          'step 0', '-', low=0, high=100)
     start_delay: float = param(0.3, 'wall time to wait after the graph is complete, so that '
@@ -106,7 +109,9 @@ class PlantNode(Node):
         self.stats = LoopStats('ehservo/plant_node',
                                0.0 if cfg.mode == 'lockstep' else self.dt)
         qos = data_qos(cfg.qos_depth)
-        self.state_pub = self.create_publisher(JointState, cfg.state_topic, qos)
+        # transient-local publishers: a reader matched a little late still gets every sample
+        self.state_pub = self.create_publisher(JointState, cfg.state_topic,
+                                               data_qos(cfg.qos_depth, transient_local=True))
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)
         self.cmd_sub = self.create_subscription(Float64, cfg.command_topic, self._on_command,
@@ -174,7 +179,8 @@ class PlantNode(Node):
         gate = cfg.lockstep
         return (self.state_pub.get_subscription_count() >= gate.wait_subscribers
                 and self.clock_pub.get_subscription_count() >= gate.wait_clock_subscribers
-                and self.count_publishers(cfg.command_topic) >= gate.wait_command_publishers)
+                and self.count_publishers(cfg.command_topic) >= gate.wait_command_publishers
+                and self.count_subscribers(cfg.command_topic) >= gate.wait_command_subscribers)
 
     def _gate(self):
         """Start step 0 once the graph is complete and has settled."""
@@ -193,7 +199,7 @@ class PlantNode(Node):
             return
         self.gate_timer.cancel()
         self.started = True
-        self.stats.tick()
+        self.t_first_step = self.stats.tick()
         self._publish_step()
         self._check_stop()
 
@@ -229,8 +235,13 @@ class PlantNode(Node):
         stop = self.node_params.value.stop_time
         if stop > 0.0 and self.k >= int(round(stop / self.dt)) and not self.finished:
             self.finished = True
+            wall = time.perf_counter() - self.t_first_step
+            rate = self.k / wall if wall > 0 else float('nan')
+            self.stats.extra['stepping_wall_s'] = wall
+            self.stats.extra['steps_per_s'] = rate
             self.get_logger().info(f'reached stop_time: {self.k} steps, t = '
-                                   f'{self.k * self.dt:g} s')
+                                   f'{self.k * self.dt:g} s, {wall:.3f} s wall, '
+                                   f'steps_per_s={rate:.1f}')
             if self.node_params.value.exit_when_done:
                 self.exit_code = 0
                 self._finish()
@@ -254,6 +265,8 @@ class PlantNode(Node):
         if self.started:
             self.sim.step(self.u)
             self.k += 1
+        else:
+            self.t_first_step = now
         self.started = True
         self.stats.computed(now)
         self._publish_state(self.get_clock().now().nanoseconds)

@@ -1,0 +1,182 @@
+"""The whole stack in lockstep: deterministic, equal to the offline closed loop, nothing lost."""
+
+import importlib.util
+import math
+from pathlib import Path
+import threading
+import time
+
+from ehservo_ros.core.plant_params import load_plant_params
+from ehservo_ros.core.reference import Reference
+from ehservo_ros.nodes.common import data_qos, ns_from_stamp
+from ehservo_ros.nodes.refmsg import (decode_reference, encode_reference, hermite_jerk,
+                                      PositionOnlyEstimator)
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+ROOT = Path(__file__).resolve().parents[1]
+PLANT_YAML = ROOT / 'config' / 'plant.yaml'
+
+
+def _have(module, name):
+    try:
+        spec = importlib.util.find_spec(module)
+    except ModuleNotFoundError:
+        return False
+    if spec is None:
+        return False
+    return hasattr(importlib.import_module(module), name)
+
+
+STACK = _have('ehservo_ros.core.controllers', 'make_controller') and \
+    _have('ehservo_ros.core.signals', 'make_signal') and \
+    _have('ehservo_ros.core.closed_loop', 'simulate')
+needs_stack = pytest.mark.skipif(not STACK, reason='core controllers/signals/closed_loop '
+                                 'not merged yet')
+
+
+# -- the reference message (no ROS graph needed) ----------------------------------------------
+def test_hermite_jerk_is_exact_for_quintics():
+    c = [0.3, -1.2, 4.0, -7.5, 11.0, -3.0]
+    h = 1e-3
+
+    def d(n, t):
+        total = 0.0
+        for i in range(n, 6):
+            total += c[i] * math.factorial(i) / math.factorial(i - n) * t ** (i - n)
+        return total
+
+    got = hermite_jerk(d(0, 0), d(1, 0), d(2, 0), d(0, h), d(1, h), d(2, h), h)
+    assert got == pytest.approx(d(3, 0), rel=1e-6)
+
+
+def test_taylor_preview_carries_the_jerk_and_sampled_preview_error_is_small():
+    a, w = math.radians(1.0), 2 * math.pi * 16.0
+    t = 0.0123
+
+    def sine(t):
+        return Reference(a * math.sin(w * t), a * w * math.cos(w * t),
+                         -a * w * w * math.sin(w * t), -a * w ** 3 * math.cos(w * t))
+
+    ref = sine(t)
+    msg = encode_reference(12_300_000, ref, horizon_ns=1_000_000)
+    stamp, back, kind = decode_reference(msg)
+    assert (stamp, kind) == (12_300_000, 'full')
+    assert (back.r, back.rd, back.rdd) == (ref.r, ref.rd, ref.rdd)
+    assert back.rddd == pytest.approx(ref.rddd, rel=1e-9)
+    nxt = sine(t + 1e-3)
+    msg = encode_reference(12_300_000, ref, preview=(nxt.r, nxt.rd, nxt.rdd))
+    _, sampled, _ = decode_reference(msg)
+    rel = abs(sampled.rddd - ref.rddd) / (a * w ** 3)
+    # O(h^3 w^3) relative error of the sampled preview: measured, and small but not zero
+    assert 1e-9 < rel < 1e-2
+    bad = encode_reference(0, ref, joint='other')
+    assert decode_reference(bad)[2] == 'invalid'
+    pos = encode_reference(0, ref, position_only=True)
+    assert decode_reference(pos)[2] == 'position'
+
+
+def test_position_only_estimator_exact_on_cubics():
+    dt = 1e-3
+    est = PositionOnlyEstimator(dt, window=8)
+    c0, c1, c2, c3 = 0.1, 0.5, -2.0, 30.0
+    for k in range(20):
+        t = k * dt
+        out = est.update(c0 + c1 * t + c2 * t * t + c3 * t ** 3)
+    assert out.rd == pytest.approx(c1 + 2 * c2 * t + 3 * c3 * t * t, rel=1e-6)
+    assert out.rdd == pytest.approx(2 * c2 + 6 * c3 * t, rel=1e-5)
+    assert out.rddd == pytest.approx(6 * c3, rel=1e-4)
+
+
+# -- the stack ----------------------------------------------------------------------------------
+class Watcher:
+    """Record every joint state and valve command the stack publishes."""
+
+    def __init__(self):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = Node('test_watcher', context=self.context)
+        self.states = []
+        self.commands = []
+        self.node.create_subscription(JointState, '/joint_states', self.states.append,
+                                      data_qos(100000, transient_local=True))
+        self.node.create_subscription(Float64, '/valve_command', self.commands.append,
+                                      data_qos(100000, transient_local=True))
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        while not self.stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self):
+        self.stop.set()
+        self.thread.join(5)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def run_stack(tmp_path, name, controller, duration, signal, overrides=None):
+    """Run the stack through ``ehservo run``'s machinery with the test as a second reader."""
+    from ehservo_ros.cli.run import Experiment, run_experiment
+    exp = Experiment({
+        'name': name, 'mode': 'lockstep', 'duration': duration, 'step': 0.001,
+        'controller': controller, 'profile': 'sine', 'signal': signal, 'record': False,
+        'timeout': 120,
+        'overrides': {'plant_node': {'node.lockstep.wait_subscribers': 2,
+                                     'node.lockstep.wait_command_subscribers': 2},
+                      **(overrides or {})}})
+    watcher = Watcher()
+    try:
+        code, summary = run_experiment(exp, tmp_path / name, log=lambda *a: None)
+        time.sleep(0.3)
+    finally:
+        watcher.close()
+    assert code == 0, summary
+    return watcher, summary
+
+
+SIGNAL = {'amplitude': math.radians(1.0), 'frequency': 13.0}
+
+
+@needs_stack
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize('controller', ['pid', 'smc_plus'])
+def test_lockstep_deterministic_and_equal_to_offline(tmp_path, controller):
+    from ehservo_ros.core.closed_loop import simulate
+    from ehservo_ros.core.signals import make_signal
+    duration = 0.3
+    steps = int(round(duration / 1e-3))
+    a, _ = run_stack(tmp_path, 'a', controller, duration, SIGNAL)
+    b, _ = run_stack(tmp_path, 'b', controller, duration, SIGNAL)
+    # nothing lost: one state per step (0..steps) and one command per state
+    assert len(a.states) == steps + 1
+    assert len(a.commands) == steps + 1
+    assert [ns_from_stamp(m.header.stamp) for m in a.states] == \
+        [k * 1_000_000 for k in range(steps + 1)]
+
+    def rows(w):
+        return [(m.position[0], m.velocity[0], m.effort[0]) for m in w.states]
+
+    # bit-identical joint states and commands across two runs
+    assert rows(a) == rows(b)
+    assert [c.data for c in a.commands] == [c.data for c in b.commands]
+    offline = simulate(load_plant_params(PLANT_YAML), controller,
+                       make_signal('sine', SIGNAL), duration)
+    angle = [m.position[0] for m in a.states[:steps]]
+    err = max(abs(x - y) for x, y in zip(angle, offline.angle[0]))
+    speed_err = max(abs(m.velocity[0] - y)
+                    for m, y in zip(a.states[:steps], offline.speed[0]))
+    u_err = max(abs(c.data - y) for c, y in zip(a.commands[:steps], offline.u[0]))
+    assert err <= 1e-9, (err, speed_err, u_err)
+    assert speed_err <= 1e-6
+    # the run did track something: the reference is 1 deg
+    assert max(abs(x) for x in angle) > 0.5 * SIGNAL['amplitude']
