@@ -245,6 +245,7 @@ def run_experiment(exp, out, *, mode=None, log=print):
     steps = int(round(exp.duration / exp.step))
     plant_log = procs[-1].output() if procs else ''
     found = re.findall(r'steps_per_s=([0-9.]+)', plant_log)
+    stats = re.findall(r'final_stats=(\{.*\})', plant_log)
     summary = {
         'experiment': exp.name,
         'config': str(exp.path) if exp.path else None,
@@ -258,6 +259,7 @@ def run_experiment(exp, out, *, mode=None, log=print):
         'wall_time_s': wall,
         'steps_per_s_incl_startup': steps / wall if wall > 0 else None,
         'steps_per_s': float(found[-1]) if found else None,
+        'plant_stats': json.loads(stats[-1]) if stats else None,
         'exit_codes': codes,
         'recorded': bool(exp.record and recorder_available()),
         'bag': str(out / 'bag') if exp.record and recorder_available() else None,

@@ -53,7 +53,7 @@ def step_ns(dt):
     return int(round(dt * 1e9))
 
 
-def make_executor(kind='single'):
+def make_executor(kind='single', context=None):
     """
     Return an executor by name.
 
@@ -62,8 +62,8 @@ def make_executor(kind='single'):
     """
     if kind == 'events':
         from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
-    return SingleThreadedExecutor()
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
 
 
 def spin_until_done(node, kind='single'):
@@ -72,7 +72,12 @@ def spin_until_done(node, kind='single'):
     executor.add_node(node)
     try:
         done = getattr(node, 'done', None)
-        if done is None:
+        if kind == 'events':
+            # rclpy 7.1.6 (PyPI): EventsExecutor.spin() and spin_until_future_complete()
+            # dispatch nothing here; spin_once() does (measured in benchmarks/realtime.py)
+            while node.context.ok() and (done is None or not done.done()):
+                executor.spin_once(timeout_sec=0.1)
+        elif done is None:
             executor.spin()
         else:
             executor.spin_until_future_complete(done)

@@ -20,6 +20,7 @@ under ``node.``.
 """
 
 from dataclasses import dataclass
+import json
 import math
 import sys
 import time
@@ -242,6 +243,8 @@ class PlantNode(Node):
             self.get_logger().info(f'reached stop_time: {self.k} steps, t = '
                                    f'{self.k * self.dt:g} s, {wall:.3f} s wall, '
                                    f'steps_per_s={rate:.1f}')
+            # one machine-readable line for ehservo run's summary
+            self.get_logger().info('final_stats=' + json.dumps(self.stats.summary()))
             if self.node_params.value.exit_when_done:
                 self.exit_code = 0
                 self._finish()

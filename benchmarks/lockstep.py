@@ -1,0 +1,110 @@
+"""
+Lockstep throughput of the full stack against a bare rclpy ping-pong, measured in one run.
+
+``python benchmarks/lockstep.py [--json] [--duration S] [--controller KIND]``
+
+1. Ping-pong baseline: two processes echo a ``std_msgs/Float64`` with the stack's QoS
+   (reliable, keep-last 1000); round trips per second over ``--pingpong`` round trips.
+2. The stack: ``ehservo run`` machinery in lockstep (plant, controller, command node, and the
+   recorder when it is installed) for ``--duration`` s of plant time; steps per second of the
+   plant's stepping phase (start-up excluded), from the plant's own log.
+3. Context: the cost of one core plant step (``PlantSimulator.step``) in this process.
+
+JSON keys: ``steps_per_s``, ``pingpong_rt_per_s``, ``ratio`` (= steps_per_s /
+pingpong_rt_per_s; target >= 0.5), and ``plant_step_us``, ``recorder``, ``controller``.
+"""
+
+import argparse
+import json
+import math
+import os
+from pathlib import Path
+import sys
+import tempfile
+import time
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from ehservo_ros.rosenv import ensure_loopback  # noqa: E402
+
+ensure_loopback()
+os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 101))
+
+from ehservo_ros.cli.run import Experiment, recorder_available, run_experiment  # noqa: E402,I100
+from ehservo_ros.core.plant import PlantSimulator  # noqa: E402
+from ehservo_ros.core.plant_params import load_plant_params  # noqa: E402
+from ehservo_ros.nodes.pingpong import ping  # noqa: E402
+from ehservo_ros.nodes.procs import NodeProcess  # noqa: E402
+
+
+def pingpong(count, executor='single'):
+    """Return the round trips of ``count`` pings against a pong process [s]."""
+    pong = NodeProcess('pingpong', ros_args=[], env=None)
+    if executor == 'events':
+        pong.stop()
+        pong = NodeProcess('pingpong', ros_args=[], env={'EHSERVO_PONG_EVENTS': '1'})
+    try:
+        return ping(count, executor=executor)
+    finally:
+        pong.stop()
+
+
+def plant_step_us(n=300):
+    """Return the mean cost of one core plant step [us]."""
+    sim = PlantSimulator(load_plant_params(ROOT / 'config' / 'plant.yaml'))
+    start = time.perf_counter()
+    for k in range(n):
+        sim.step(math.sin(0.01 * k))
+    return (time.perf_counter() - start) / n * 1e6
+
+
+def stack(duration, controller, out):
+    """Run the stack in lockstep; return the run summary."""
+    exp = Experiment({'name': 'bench_lockstep', 'mode': 'lockstep', 'duration': duration,
+                      'step': 0.001, 'controller': controller, 'profile': 'sine',
+                      'signal': {'amplitude': math.radians(1.0), 'frequency': 13.0},
+                      'record': True, 'timeout': 60 + 200 * duration})
+    code, summary = run_experiment(exp, out, log=lambda *a: None)
+    if code != 0:
+        raise SystemExit(f'stack run failed: {summary["failure"]} (logs in {out})')
+    return summary
+
+
+def main(argv=None):
+    """Run the benchmark; print a table or JSON."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--json', action='store_true', help='print JSON only')
+    parser.add_argument('--duration', type=float, default=2.0, help='plant time [s]')
+    parser.add_argument('--pingpong', type=int, default=3000, help='round trips')
+    parser.add_argument('--controller', default='pid', help='controller kind')
+    parser.add_argument('--out', help='folder for the stack run (default: a temp folder)')
+    args = parser.parse_args(argv)
+    rtts = pingpong(args.pingpong)
+    rt_per_s = len(rtts) / sum(rtts)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(args.out) if args.out else Path(tmp) / 'run'
+        summary = stack(args.duration, args.controller, out)
+    steps = summary['steps_per_s']
+    result = {
+        'steps_per_s': steps,
+        'pingpong_rt_per_s': rt_per_s,
+        'ratio': steps / rt_per_s if steps else None,
+        'plant_step_us': plant_step_us(),
+        'recorder': recorder_available(),
+        'controller': args.controller,
+        'steps': summary['steps'],
+        'plant_compute_mean_us': (summary.get('plant_stats') or {}).get('compute_mean_us'),
+        'plant_latency_p50_us': (summary.get('plant_stats') or {}).get('latency_p50_us'),
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for key, value in result.items():
+            print(f'{key:24s} {value:.4g}' if isinstance(value, float) else
+                  f'{key:24s} {value}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
