@@ -40,10 +40,8 @@ from ehservo_ros.nodes.procs import NodeProcess  # noqa: E402
 
 def pingpong(count, executor='single'):
     """Return the round trips of ``count`` pings against a pong process [s]."""
-    pong = NodeProcess('pingpong', ros_args=[], env=None)
-    if executor == 'events':
-        pong.stop()
-        pong = NodeProcess('pingpong', ros_args=[], env={'EHSERVO_PONG_EVENTS': '1'})
+    env = {'EHSERVO_PONG_EVENTS': '1'} if executor == 'events' else None
+    pong = NodeProcess('pingpong', env=env)
     try:
         return ping(count, executor=executor)
     finally:

@@ -261,6 +261,7 @@ def run_experiment(exp, out, *, mode=None, log=print):
         'steps_per_s': float(found[-1]) if found else None,
         'plant_stats': json.loads(stats[-1]) if stats else None,
         'exit_codes': codes,
+        'pids': {p.node: p.pid for p in procs},
         'recorded': bool(exp.record and recorder_available()),
         'bag': str(out / 'bag') if exp.record and recorder_available() else None,
         'ok': failure is None,

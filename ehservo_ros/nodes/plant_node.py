@@ -19,6 +19,7 @@ Parameters: every field of ``PlantParams`` (config/plant.yaml) and of :class:`Pl
 under ``node.``.
 """
 
+import collections
 from dataclasses import dataclass
 import json
 import math
@@ -106,7 +107,10 @@ class PlantNode(Node):
         self.started = False
         self.finished = False
         self.done = Future()
-        self.awaiting_since = None
+        # publish times of states whose command has not arrived yet, oldest first: the
+        # controller answers every state once and in order (reliable QoS), so the n-th
+        # command belongs to the n-th state
+        self.unanswered = collections.deque(maxlen=1000)
         self.stats = LoopStats('ehservo/plant_node',
                                0.0 if cfg.mode == 'lockstep' else self.dt)
         qos = data_qos(cfg.qos_depth)
@@ -150,7 +154,7 @@ class PlantNode(Node):
         msg.velocity = [float(meas.speed)]
         msg.effort = [float(meas.torque)]
         self.state_pub.publish(msg)
-        self.awaiting_since = time.perf_counter()
+        self.unanswered.append(time.perf_counter())
         return msg.header.stamp
 
     def _publish_step(self):
@@ -212,9 +216,8 @@ class PlantNode(Node):
             # a spring-centred spool returns to null when the command is unusable
             self.stats.rejected += 1
             u = 0.0
-        if self.awaiting_since is not None:
-            self.stats.latency(now - self.awaiting_since)
-            self.awaiting_since = None
+        if self.unanswered:
+            self.stats.latency(now - self.unanswered.popleft())
         elif self.started and not self.finished and cfg.mode == 'lockstep':
             # a second command for the same step: keep the first (documented rule)
             self.stats.rejected += 1
@@ -238,6 +241,8 @@ class PlantNode(Node):
             self.finished = True
             wall = time.perf_counter() - self.t_first_step
             rate = self.k / wall if wall > 0 else float('nan')
+            self.stats.extra['step'] = self.k
+            self.stats.extra['plant_time_s'] = self.k * self.dt
             self.stats.extra['stepping_wall_s'] = wall
             self.stats.extra['steps_per_s'] = rate
             self.get_logger().info(f'reached stop_time: {self.k} steps, t = '
@@ -263,7 +268,8 @@ class PlantNode(Node):
         if self.finished:
             return
         now = self.stats.tick()
-        if self.awaiting_since is not None and self.started:
+        if self.unanswered and self.started:
+            # the command for the previous state is late: hold the last one (a miss)
             self.stats.missed_deadlines += 1
         if self.started:
             self.sim.step(self.u)

@@ -32,6 +32,17 @@ def _die_with_parent():
         pass
 
 
+def _dump_stacks(procs):
+    """Ask hanging nodes for their stacks (SIGUSR1 -> faulthandler, into their logs)."""
+    for p in procs:
+        try:
+            os.kill(p.pid, signal.SIGUSR1)
+        except ProcessLookupError:
+            pass
+    if procs:
+        time.sleep(0.3)
+
+
 def node_command(node, params_files=(), ros_args=()):
     """Return the argv that runs ``ehservo_ros.nodes.<node>`` with parameter files."""
     argv = [sys.executable, '-m', f'ehservo_ros.nodes.{node}', '--ros-args']
@@ -98,7 +109,7 @@ class NodeProcess:
         except subprocess.TimeoutExpired:
             return None
 
-    def stop(self, timeouts=(5.0, 3.0, 3.0)):
+    def stop(self, timeouts=(10.0, 5.0, 3.0)):
         """
         Stop the node: SIGINT, then SIGTERM, then SIGKILL; return its exit code.
 
@@ -108,6 +119,8 @@ class NodeProcess:
         for sig, timeout in zip((signal.SIGINT, signal.SIGTERM, signal.SIGKILL), timeouts):
             if self.proc.poll() is not None:
                 break
+            if sig == signal.SIGKILL:
+                _dump_stacks([self])
             try:
                 os.killpg(self.proc.pid, sig)
             except ProcessLookupError:
@@ -124,7 +137,7 @@ class NodeProcess:
         return self.log_path.read_text(errors='replace')
 
 
-def stop_all(procs, timeouts=(5.0, 3.0, 3.0)):
+def stop_all(procs, timeouts=(10.0, 5.0, 3.0)):
     """
     Stop several nodes, all of them at each escalation step; return ``{node: code}``.
 
@@ -134,6 +147,8 @@ def stop_all(procs, timeouts=(5.0, 3.0, 3.0)):
     codes = {}
     for sig, timeout in zip((signal.SIGINT, signal.SIGTERM, signal.SIGKILL), timeouts):
         alive = [p for p in procs if p.poll() is None]
+        if sig == signal.SIGKILL:
+            _dump_stacks(alive)
         for p in alive:
             try:
                 os.killpg(p.pid, sig)

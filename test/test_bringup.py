@@ -1,0 +1,119 @@
+"""``ehservo run``: the bring-up runs an experiment, stops every node and leaves no process."""
+
+import importlib.util
+import json
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from ehservo_ros.rosenv import child_env
+import psutil
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.timeout(180)
+
+
+def _stack_available():
+    for module, name in (('ehservo_ros.core.controllers', 'make_controller'),
+                         ('ehservo_ros.core.signals', 'make_signal')):
+        spec = importlib.util.find_spec(module)
+        if spec is None or not hasattr(importlib.import_module(module), name):
+            return False
+    return True
+
+
+needs_stack = pytest.mark.skipif(not _stack_available(),
+                                 reason='core controllers/signals not merged yet')
+
+
+def ehservo(*args, timeout=150):
+    """Run ``ehservo ARGS`` as a child process; return the CompletedProcess."""
+    return subprocess.run([sys.executable, '-m', 'ehservo_ros.cli', *map(str, args)],
+                          env=child_env({'PYTHONPATH': str(ROOT)}), capture_output=True,
+                          text=True, timeout=timeout, cwd=ROOT)
+
+
+def assert_no_process_left(pids):
+    """Every node pid is gone (not running, not a zombie)."""
+    for name, pid in pids.items():
+        if psutil.pid_exists(pid):
+            try:
+                proc = psutil.Process(pid)
+                status = proc.status()
+                cmdline = ' '.join(proc.cmdline())
+            except psutil.NoSuchProcess:
+                continue
+            assert 'ehservo_ros.nodes' not in cmdline or status == psutil.STATUS_ZOMBIE, \
+                f'{name} (pid {pid}) is still running: {cmdline}'
+
+
+@needs_stack
+def test_run_smoke_experiment_leaves_summary_and_no_process(tmp_path):
+    out = tmp_path / 'run'
+    proc = ehservo('run', ROOT / 'config' / 'experiments' / 'smoke.yaml', '--out', out)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['ok'] and summary['failure'] is None
+    assert set(summary['exit_codes']) >= {'plant_node', 'controller_node', 'command_node'}
+    assert all(code == 0 for code in summary['exit_codes'].values())
+    assert summary['plant_stats']['step'] == summary['steps'] == 200
+    assert (out / 'params' / 'plant_node.yaml').is_file()
+    assert (out / 'logs' / 'plant_node.log').is_file()
+    assert_no_process_left(summary['pids'])
+
+
+def test_failing_node_gives_nonzero_exit_and_no_process(tmp_path):
+    cfg = tmp_path / 'bad.yaml'
+    cfg.write_text('experiment:\n  name: bad\n  duration: 0.1\n  controller: pid\n'
+                   '  profile: sine\n  signal: {amplitude: 0.01, frequency: 5.0}\n'
+                   '  record: false\n'
+                   '  overrides:\n    plant_node: {hydraulics.inertia: -1.0}\n')
+    out = tmp_path / 'run'
+    proc = ehservo('run', cfg, '--out', out)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    summary = json.loads((out / 'summary.json').read_text())
+    assert not summary['ok']
+    assert 'exited' in summary['failure']
+    assert 'hydraulics.inertia' in (out / 'logs' / 'plant_node.log').read_text()
+    assert_no_process_left(summary['pids'])
+
+
+def test_bad_experiment_file_is_a_clear_error(tmp_path):
+    cfg = tmp_path / 'bad.yaml'
+    cfg.write_text('experiment:\n  duration: -1\n')
+    proc = ehservo('run', cfg, '--out', tmp_path / 'run')
+    assert proc.returncode == 2
+    assert "'experiment.duration' = -1" in proc.stderr
+    assert 'Traceback' not in proc.stderr
+    cfg.write_text('experiment:\n  durration: 1\n')
+    proc = ehservo('run', cfg, '--out', tmp_path / 'run')
+    assert proc.returncode == 2 and "unknown experiment key 'durration'" in proc.stderr
+
+
+@needs_stack
+def test_interrupted_run_stops_every_node(tmp_path):
+    cfg = tmp_path / 'long.yaml'
+    # real time, long: the runner is interrupted long before the end
+    cfg.write_text('experiment:\n  name: long\n  mode: realtime\n  duration: 600\n'
+                   '  controller: pid\n  profile: sine\n'
+                   '  signal: {amplitude: 0.01, frequency: 5.0}\n  record: false\n')
+    out = tmp_path / 'run'
+    runner = subprocess.Popen([sys.executable, '-m', 'ehservo_ros.cli', 'run', str(cfg),
+                               '--out', str(out)], env=child_env({'PYTHONPATH': str(ROOT)}),
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=ROOT)
+    deadline = time.monotonic() + 60
+    children = []
+    while time.monotonic() < deadline and len(children) < 3:
+        time.sleep(0.5)
+        children = psutil.Process(runner.pid).children()
+    assert len(children) >= 3, runner.stdout.read().decode() if runner.poll() else children
+    time.sleep(2.0)
+    runner.send_signal(signal.SIGINT)
+    code = runner.wait(60)
+    assert code == 130, code
+    summary = json.loads((out / 'summary.json').read_text())
+    assert_no_process_left(summary['pids'])
+    assert_no_process_left({str(c.pid): c.pid for c in children})

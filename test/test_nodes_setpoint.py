@@ -1,0 +1,148 @@
+"""command_node: a setpoint sent by topic is reached within the shaping limits; runtime switch."""
+
+import importlib
+from pathlib import Path
+import subprocess
+import sys
+import time
+
+from ehservo_ros.nodes.common import data_qos, ns_from_stamp, stamp_from_ns
+from ehservo_ros.nodes.procs import NodeProcess
+from ehservo_ros.nodes.refmsg import decode_reference
+from ehservo_ros.rosenv import child_env
+import pytest
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from trajectory_msgs.msg import JointTrajectory
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _has_shaper():
+    try:
+        return hasattr(importlib.import_module('ehservo_ros.core.signals'), 'SetpointShaper')
+    except ImportError:
+        return False
+
+
+pytestmark = [pytest.mark.timeout(120),
+              pytest.mark.skipif(not _has_shaper(), reason='core SetpointShaper not merged')]
+
+LIMITS = {'max_speed': 1.0, 'max_accel': 20.0, 'max_jerk': 1000.0}
+
+
+@pytest.fixture
+def ros():
+    """Yield a test node and its executor in a private rclpy context."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = Node('test_clock', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    yield node, executor
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+def spin_until(executor, cond, timeout):
+    """Spin until ``cond()`` holds or ``timeout`` [s] passes; return ``cond()``."""
+    deadline = time.monotonic() + timeout
+    while not cond() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.02)
+    return cond()
+
+
+def _set(executor, node, name, value):
+    client = node.create_client(SetParameters, '/command_node/set_parameters')
+    assert client.wait_for_service(timeout_sec=10)
+    if isinstance(value, str):
+        pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+    else:
+        pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value))
+    future = client.call_async(SetParameters.Request(parameters=[Parameter(name=name,
+                                                                           value=pv)]))
+    assert spin_until(executor, future.done, 10)
+    return future.result().results[0]
+
+
+def test_setpoint_topic_reached_within_limits_and_profile_switch(ros, tmp_path):
+    node, executor = ros
+    refs = []
+    node.create_subscription(JointTrajectory, '/reference',
+                             lambda m: refs.append(decode_reference(m)),
+                             data_qos(transient_local=True))
+    clock = node.create_publisher(Clock, '/clock', data_qos())
+    cmd = NodeProcess('command_node', [ROOT / 'config' / 'command.yaml'],
+                      ['-p', 'profile:=setpoint', '-p', 'node.lookahead:=0',
+                       '-p', f'setpoint.max_speed:={LIMITS["max_speed"]}'],
+                      log_dir=tmp_path)
+    try:
+        assert spin_until(executor, lambda: clock.get_subscription_count() >= 1, 30), \
+            cmd.output()
+        # the user's helper, as a separate process
+        proc = subprocess.run([sys.executable, '-m', 'ehservo_ros.cli', 'setpoint', '0.5'],
+                              env=child_env({'PYTHONPATH': str(ROOT)}), capture_output=True,
+                              text=True, timeout=60)
+        assert proc.returncode == 0, proc.stderr
+        steps = 1500
+        for k in range(steps):
+            clock.publish(Clock(clock=stamp_from_ns(k * 1_000_000)))
+            assert spin_until(executor, lambda: len(refs) > k, 10), cmd.output()
+        # an absurd setpoint is rejected, the node keeps running
+        bad = subprocess.run([sys.executable, '-m', 'ehservo_ros.cli', 'setpoint', '1e9'],
+                             env=child_env({'PYTHONPATH': str(ROOT)}), capture_output=True,
+                             text=True, timeout=60)
+        assert bad.returncode == 0
+        # a runtime switch to a sine: refused when invalid, applied when valid
+        res = _set(executor, node, 'sine.frequency', -3.0)
+        assert not res.successful and 'sine.frequency' in res.reason
+        res = _set(executor, node, 'profile', 'warp')
+        assert not res.successful and 'profile' in res.reason
+        assert _set(executor, node, 'profile', 'sine').successful
+        for k in range(steps, steps + 100):
+            clock.publish(Clock(clock=stamp_from_ns(k * 1_000_000)))
+            assert spin_until(executor, lambda: len(refs) > k, 10)
+        assert cmd.poll() is None
+    finally:
+        code = cmd.stop()
+    assert code == 0, cmd.output()
+    assert [s for s, _, _ in refs] == [k * 1_000_000 for k in range(len(refs))]
+    shaped = [r for _, r, _ in refs[:steps]]
+    assert shaped[-1].r == pytest.approx(0.5, abs=1e-9)
+    assert max(abs(r.rd) for r in shaped) <= LIMITS['max_speed'] * (1 + 1e-9)
+    assert max(abs(r.rdd) for r in shaped) <= LIMITS['max_accel'] * (1 + 1e-9)
+    # the jerk is carried by the Hermite preview: exact up to rounding
+    assert max(abs(r.rddd) for r in shaped) <= LIMITS['max_jerk'] * (1 + 1e-6)
+    assert max(abs(r.rd) for r in shaped) > 0.9 * LIMITS['max_speed']
+    assert max(r.r for r in shaped) <= 0.5 + 1e-9
+    # after the switch: the sine starts at its own t = 0 (r = offset 0) and moves
+    sine = [r for _, r, _ in refs[steps:]]
+    assert sine[0].r == pytest.approx(0.0, abs=1e-12)
+    assert max(abs(r.r) for r in sine) > 0.5 * 0.017453292519943295
+    assert 'rejected' in cmd.output()
+
+
+def test_stamps_follow_clock_with_lookahead(ros, tmp_path):
+    node, executor = ros
+    refs = []
+    node.create_subscription(JointTrajectory, '/reference',
+                             lambda m: refs.append(ns_from_stamp(m.header.stamp)),
+                             data_qos(transient_local=True))
+    clock = node.create_publisher(Clock, '/clock', data_qos())
+    cmd = NodeProcess('command_node', [ROOT / 'config' / 'command.yaml'],
+                      ['-p', 'node.lookahead:=20'], log_dir=tmp_path)
+    try:
+        assert spin_until(executor, lambda: clock.get_subscription_count() >= 1, 30)
+        clock.publish(Clock(clock=stamp_from_ns(0)))
+        assert spin_until(executor, lambda: len(refs) >= 21, 10)
+        clock.publish(Clock(clock=stamp_from_ns(5_000_000)))
+        assert spin_until(executor, lambda: len(refs) >= 26, 10)
+        spin_until(executor, lambda: False, 0.3)
+    finally:
+        cmd.stop()
+    assert refs == [k * 1_000_000 for k in range(26)]
