@@ -1,0 +1,199 @@
+"""
+``ehservo identify``: fit the seed's friction model (eq. 8) to constant-speed friction points.
+
+Input is a CSV of ``(speed [deg/s], torque [N*m])`` pairs; ``--bags DIR`` (points extracted
+from friction-experiment bags) is a later addition: :func:`load_points` is where a new source
+plugs in. Outputs: a summary (text or ``--json``), optionally a ROS parameter file with the
+identified ``k1..k6`` (``--out-yaml``) and a plot of data vs model (``--plot``).
+"""
+
+import argparse
+import json
+from pathlib import Path
+import sys
+
+import numpy as np
+
+from ..core.friction import friction_torque_deg
+from ..core.identification import (GASettings, identify, load_friction_csv, METHODS,
+                                   PARAM_NAMES)
+from ..core.paramspec import ParameterError, validate
+
+__all__ = ['add_parser', 'load_points', 'render_yaml', 'write_plot', 'run']
+
+DEFAULT_NODE = 'controller_node'
+DEFAULT_KEY = 'friction'
+
+
+def add_parser(subparsers):
+    """Register ``identify`` and set its ``func``."""
+    p = subparsers.add_parser(
+        'identify',
+        help='identify the friction model k1..k6 (seed eq. 8) from (speed, torque) points',
+        description=(
+            'Fit the continuous friction model of the seed (eq. 8) to constant-speed friction '
+            'points with the seed\'s genetic algorithm (sec. 3.2), a least-squares refinement, '
+            'or both. SPEED IS IN deg/s, as in the seed (k2, k3, k5 multiply deg/s; k6 is '
+            'N*m per deg/s); torque in N*m. Zero-speed rows (break-away values; the '
+            'odd-symmetric model is 0 there) are left out unless --include-zero.'),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument('--csv', metavar='FILE',
+                     help='CSV with header velocity_deg_s,torque_nm (speed in deg/s, torque '
+                          'in N*m); lines starting with # are comments')
+    p.add_argument('--method', choices=METHODS, default='ga+lsq',
+                   help='ga: the seed\'s GA, parameters averaged over the runs; lsq: least '
+                        'squares from a data-scale guess; ga+lsq: least squares started from '
+                        'the GA\'s averaged and best-run parameters')
+    p.add_argument('--runs', type=int, default=10, help='GA runs (averaged, as the seed does)')
+    p.add_argument('--seed', type=int, default=0, help='seed of the GA runs')
+    p.add_argument('--population', type=int, default=GASettings.population,
+                   help='GA population (seed: 60)')
+    p.add_argument('--generations', type=int, default=GASettings.generations,
+                   help='GA generations (seed: 100)')
+    p.add_argument('--elite', type=int, default=GASettings.elite,
+                   help='individuals kept unchanged per generation (0: no elitism)')
+    p.add_argument('--ga-pick', choices=('mean', 'best'), default='mean',
+                   help='result of --method ga: the averaged parameters or the best run')
+    p.add_argument('--include-zero', action='store_true',
+                   help='also fit zero-speed rows (the model is 0 there)')
+    p.add_argument('--out-yaml', metavar='FILE',
+                   help='write k1..k6 as a ROS 2 parameter file (nothing written without it)')
+    p.add_argument('--node', default=DEFAULT_NODE,
+                   help='node name of the parameter file section')
+    p.add_argument('--key', default=DEFAULT_KEY,
+                   help='(dotted) parameter group holding k1..k6, e.g. feedforward.friction')
+    p.add_argument('--plot', metavar='FILE', help='write a PNG of data vs model')
+    p.add_argument('--json', action='store_true', help='print the result as JSON')
+    p.set_defaults(func=run)
+
+
+def load_points(args):
+    """Return ``(speed [deg/s], torque [N*m], source text)`` from the chosen input."""
+    if args.csv is not None:
+        speed, torque = load_friction_csv(args.csv)
+        return speed, torque, str(args.csv)
+    raise ParameterError('no input: give --csv FILE')
+
+
+def _fmt_params(params):
+    return ', '.join(f'{n}={getattr(params, n):.6g}' for n in PARAM_NAMES)
+
+
+def render_yaml(result, node=DEFAULT_NODE, key=DEFAULT_KEY, source=''):
+    """
+    Return the ROS 2 parameter file text holding the identified ``k1..k6``.
+
+    The layout is ``<node>: ros__parameters: <key...>: {k1..k6}``, ``key`` dotted for nested
+    groups; a header comment records the fit and the seed's Table 1 model on the same points.
+    """
+    parts = [k for k in key.split('.') if k]
+    if not node or not parts or any(not k.replace('_', '').isalnum() for k in parts + [node]):
+        raise ParameterError(f'parameters \'node\' = {node!r}, \'key\' = {key!r}: allowed '
+                             'names of letters, digits and _ (key dotted for groups)')
+    paper = result.paper_table1
+    lines = [
+        '# Friction model of seed eq. 8 (speed argument in deg/s, torque N*m), identified by',
+        f'# `ehservo identify` from {source or "(arrays)"}: method {result.method}, '
+        f'runs {result.runs}, seed {result.seed}, {result.n_points} points.',
+        f'# fit: RMSE {result.rmse_nm:.4f} N*m, max |error| {result.max_abs_error_nm:.4f} N*m; '
+        f'seed Table 1 on the same points: RMSE {paper.rmse_nm:.4f}, max '
+        f'{paper.max_abs_error_nm:.4f} N*m.',
+        f'{node}:',
+        '  ros__parameters:',
+    ]
+    indent = '    '
+    for part in parts:
+        lines.append(f'{indent}{part}:')
+        indent += '  '
+    for n in PARAM_NAMES:
+        lines.append(f'{indent}{n}: {float(getattr(result.params, n))!r}')
+    return '\n'.join(lines) + '\n'
+
+
+def write_plot(result, speed, torque, path, source=''):
+    """Write a PNG of the points, the identified model and the seed's Table 1 model."""
+    import matplotlib
+    matplotlib.use('Agg')
+    from matplotlib import pyplot as plt
+
+    q_hi = float(np.max(np.abs(speed))) * 1.05
+    grid = np.linspace(0.0, q_hi, 2001)[1:]
+    fig, (ax, ax_err) = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True,
+                                     gridspec_kw={'height_ratios': [3, 1.4]})
+    ax.plot(speed, torque, 'ko', label='data')
+    curves = [(f'identified ({result.method}): RMSE {result.rmse_nm:.4f} N*m', result, 'C0',
+               '-')]
+    curves.append((f'seed Table 1: RMSE {result.paper_table1.rmse_nm:.4f} N*m',
+                   result.paper_table1, 'C3', '--'))
+    if result.ga_best is not None and result.method != 'ga':
+        curves.append((f'GA best run: RMSE {result.ga_best.rmse_nm:.4f} N*m', result.ga_best,
+                       'C2', ':'))
+    q_fit = np.asarray(speed, dtype=float)
+    for label, fit, colour, style in curves:
+        k = fit.params.as_array()
+        ax.plot(grid, friction_torque_deg(grid, *k), color=colour, ls=style, label=label)
+        moving = q_fit != 0.0
+        ax_err.plot(q_fit[moving], friction_torque_deg(q_fit[moving], *k)
+                    - np.asarray(torque)[moving], 'o', ls=style, color=colour)
+    ax.set_ylabel('friction torque [N*m]')
+    ax.set_title(f'Friction model, seed eq. 8: {Path(source).name or "data"}')
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    ax_err.axhline(0.0, color='k', lw=0.8)
+    ax_err.set_xlabel('speed [deg/s]')
+    ax_err.set_ylabel('model - data [N*m]')
+    ax_err.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _summary(result, source):
+    p = result.paper_table1
+    out = [f'points: {result.n_points} from {source} (speed in deg/s)',
+           f'method: {result.method}' + (f', {result.runs} GA runs, seed {result.seed}'
+                                         if result.runs else '')]
+    rows = []
+    if result.ga_mean is not None:
+        rows.append(('GA, runs averaged (seed)', result.ga_mean))
+        rows.append(('GA, best run', result.ga_best))
+    if result.lsq is not None:
+        rows.append(('least squares' + (' from GA' if result.runs else ''), result.lsq))
+    rows.append(('seed Table 1', p))
+    out.append(f'{"model":28s} {"RMSE [N*m]":>11s} {"max |err| [N*m]":>16s}')
+    for name, fit in rows:
+        out.append(f'{name:28s} {fit.rmse_nm:11.4f} {fit.max_abs_error_nm:16.4f}')
+    out.append(f'identified: {_fmt_params(result.params)}')
+    out.append(f'RMSE {result.rmse_nm:.4f} N*m, max |error| {result.max_abs_error_nm:.4f} N*m '
+               f'(seed Table 1: {p.rmse_nm:.4f}, {p.max_abs_error_nm:.4f})')
+    return '\n'.join(out)
+
+
+def run(args):
+    """Run the subcommand; return the exit code (2 on bad input, nothing written)."""
+    try:
+        settings = validate(GASettings(population=args.population,
+                                       generations=args.generations, elite=args.elite))
+        speed, torque, source = load_points(args)
+        result = identify(speed, torque, method=args.method, runs=args.runs, seed=args.seed,
+                          settings=settings, include_zero=args.include_zero,
+                          ga_pick=args.ga_pick)
+        yaml_text = render_yaml(result, args.node, args.key, source) if args.out_yaml else None
+    except ParameterError as exc:
+        print(f'ehservo identify: error: {exc}', file=sys.stderr)
+        return 2
+    if yaml_text is not None:
+        Path(args.out_yaml).write_text(yaml_text)
+    if args.plot:
+        write_plot(result, speed, torque, args.plot, source)
+    if args.json:
+        data = result.to_dict()
+        data['source'] = source
+        print(json.dumps(data, indent=2))
+    else:
+        print(_summary(result, source))
+        for label, path in (('parameters', args.out_yaml), ('plot', args.plot)):
+            if path:
+                print(f'{label}: {path}')
+    return 0
