@@ -32,7 +32,7 @@ def add_parser(subparsers):
         help='identify the friction model k1..k6 (seed eq. 8) from (speed, torque) points',
         description=(
             'Fit the continuous friction model of the seed (eq. 8) to constant-speed friction '
-            'points with the seed\'s genetic algorithm (sec. 3.2), a least-squares refinement, '
+            "points with the seed's genetic algorithm (sec. 3.2), a least-squares refinement, "
             'or both. SPEED IS IN deg/s, as in the seed (k2, k3, k5 multiply deg/s; k6 is '
             'N*m per deg/s); torque in N*m. Zero-speed rows (break-away values; the '
             'odd-symmetric model is 0 there) are left out unless --include-zero.'),
@@ -42,9 +42,9 @@ def add_parser(subparsers):
                      help='CSV with header velocity_deg_s,torque_nm (speed in deg/s, torque '
                           'in N*m); lines starting with # are comments')
     p.add_argument('--method', choices=METHODS, default='ga+lsq',
-                   help='ga: the seed\'s GA, parameters averaged over the runs; lsq: least '
+                   help="ga: the seed's GA, parameters averaged over the runs; lsq: least "
                         'squares from a data-scale guess; ga+lsq: least squares started from '
-                        'the GA\'s averaged and best-run parameters')
+                        "the GA's averaged parameters and each run's best")
     p.add_argument('--runs', type=int, default=10, help='GA runs (averaged, as the seed does)')
     p.add_argument('--seed', type=int, default=0, help='seed of the GA runs')
     p.add_argument('--population', type=int, default=GASettings.population,
@@ -89,7 +89,7 @@ def render_yaml(result, node=DEFAULT_NODE, key=DEFAULT_KEY, source=''):
     """
     parts = [k for k in key.split('.') if k]
     if not node or not parts or any(not k.replace('_', '').isalnum() for k in parts + [node]):
-        raise ParameterError(f'parameters \'node\' = {node!r}, \'key\' = {key!r}: allowed '
+        raise ParameterError(f"parameters 'node' = {node!r}, 'key' = {key!r}: allowed "
                              'names of letters, digits and _ (key dotted for groups)')
     paper = result.paper_table1
     lines = [
@@ -136,6 +136,10 @@ def write_plot(result, speed, torque, path, source=''):
         moving = q_fit != 0.0
         ax_err.plot(q_fit[moving], friction_torque_deg(q_fit[moving], *k)
                     - np.asarray(torque)[moving], 'o', ls=style, color=colour)
+    # the model drops to 0 at 0 speed; frame the data, where the fit is judged
+    t_moving = np.asarray(torque)[q_fit != 0.0]
+    pad = max(0.5 * float(np.ptp(t_moving)), 0.05 * float(np.max(np.abs(t_moving))), 1e-3)
+    ax.set_ylim(float(np.min(t_moving)) - pad, float(np.max(t_moving)) + pad)
     ax.set_ylabel('friction torque [N*m]')
     ax.set_title(f'Friction model, seed eq. 8: {Path(source).name or "data"}')
     ax.legend(fontsize=8)

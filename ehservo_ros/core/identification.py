@@ -35,8 +35,8 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from .friction import FrictionParams, friction_torque_deg
-from .paramspec import ParameterError, param, validate
+from .friction import friction_torque_deg, FrictionParams
+from .paramspec import param, ParameterError, validate
 
 __all__ = [
     'PARAM_NAMES',
@@ -189,8 +189,8 @@ class IdentificationResult:
     method : str
         ``'ga'`` (the parameters averaged over the runs, as the seed does, unless
         ``ga_pick='best'``), ``'lsq'`` (least squares from :func:`lsq_initial_guess`) or
-        ``'ga+lsq'`` (least squares started from the GA's averaged and best-run parameters,
-        the lower-error end point kept).
+        ``'ga+lsq'`` (least squares started from the GA's averaged parameters and from each
+        run's best, the lowest-error end point kept).
     runs : int
         Number of GA runs (0 for ``'lsq'``).
     n_points : int
@@ -283,13 +283,13 @@ def load_friction_csv(path):
     try:
         text = path.read_text()
     except OSError as exc:
-        raise ParameterError(f'parameter \'csv\' = {str(path)!r}: cannot read: {exc}') from None
+        raise ParameterError(f"parameter 'csv' = {str(path)!r}: cannot read: {exc}") from None
     rows = [(i + 1, ln.strip()) for i, ln in enumerate(text.splitlines())
             if ln.strip() and not ln.lstrip().startswith('#')]
     expected = 'velocity_deg_s,torque_nm'
     if not rows or rows[0][1].replace(' ', '') != expected:
         got = rows[0][1] if rows else '(empty)'
-        raise ParameterError(f'parameter \'csv\' = {str(path)!r}: header must be '
+        raise ParameterError(f"parameter 'csv' = {str(path)!r}: header must be "
                              f'{expected!r}, got {got!r}')
     speed, torque = [], []
     for lineno, line in rows[1:]:
@@ -299,15 +299,15 @@ def load_friction_csv(path):
                 raise ValueError
             q, t = float(cells[0]), float(cells[1])
         except ValueError:
-            raise ParameterError(f'parameter \'csv\' = {str(path)!r}: line {lineno} '
+            raise ParameterError(f"parameter 'csv' = {str(path)!r}: line {lineno} "
                                  f'{line!r} is not two numbers "speed,torque"') from None
         if not (math.isfinite(q) and math.isfinite(t)):
-            raise ParameterError(f'parameter \'csv\' = {str(path)!r}: line {lineno} '
+            raise ParameterError(f"parameter 'csv' = {str(path)!r}: line {lineno} "
                                  f'{line!r} is not finite')
         speed.append(q)
         torque.append(t)
     if not speed:
-        raise ParameterError(f'parameter \'csv\' = {str(path)!r}: no data rows')
+        raise ParameterError(f"parameter 'csv' = {str(path)!r}: no data rows")
     return np.array(speed), np.array(torque)
 
 
@@ -327,16 +327,16 @@ def prepare_points(speed, torque, include_zero=False):
     q = np.asarray(speed, dtype=float).ravel()
     t = np.asarray(torque, dtype=float).ravel()
     if q.shape != t.shape:
-        raise ParameterError(f'parameter \'torque\' has {t.size} values but \'speed\' has '
+        raise ParameterError(f"parameter 'torque' has {t.size} values but 'speed' has "
                              f'{q.size}: allowed the same number')
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(t))):
-        raise ParameterError('parameters \'speed\' and \'torque\' must be finite numbers')
+        raise ParameterError("parameters 'speed' and 'torque' must be finite numbers")
     if not include_zero:
         keep = q != 0.0
         q, t = q[keep], t[keep]
     if q.size < MIN_POINTS or not np.any(q != 0.0):
         raise ParameterError(
-            f'parameter \'points\' = {q.size} (after dropping zero speeds: '
+            f"parameter 'points' = {q.size} (after dropping zero speeds: "
             f'{not include_zero}) is out of range: allowed >= {MIN_POINTS} points with at '
             'least one non-zero speed (six parameters)')
     return q, t
@@ -386,7 +386,7 @@ def _gene_space(bounds, settings):
         return lo, hi
     mag = np.sort(np.abs(np.vstack([lo, hi])), axis=0)
     if np.any(mag[0, _RATES] <= 0.0):
-        raise ParameterError('parameter \'rate_coding\' = \'log\' needs rate bounds that '
+        raise ParameterError("parameter 'rate_coding' = 'log' needs rate bounds that "
                              'exclude 0: allowed rate_floor > 0')
     lo[_RATES], hi[_RATES] = np.log10(mag[0, _RATES]), np.log10(mag[1, _RATES])
     return lo, hi
@@ -599,10 +599,10 @@ def ga_identify(speed, torque, runs=10, seed=0, settings=GASettings(), bounds=No
 
     """
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
-        raise ParameterError(f'parameter \'runs\' = {runs!r} is out of range: allowed an '
+        raise ParameterError(f"parameter 'runs' = {runs!r} is out of range: allowed an "
                              'integer >= 1')
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
-        raise ParameterError(f'parameter \'seed\' = {seed!r} is out of range: allowed an '
+        raise ParameterError(f"parameter 'seed' = {seed!r} is out of range: allowed an "
                              'integer >= 0')
     q = np.asarray(speed, dtype=float)
     tq = np.asarray(torque, dtype=float)
@@ -681,11 +681,11 @@ def identify(speed, torque, method='ga+lsq', runs=10, seed=0, settings=GASetting
 
     """
     if method not in METHODS:
-        raise ParameterError(f'parameter \'method\' = {method!r} is not allowed: one of '
+        raise ParameterError(f"parameter 'method' = {method!r} is not allowed: one of "
                              + ', '.join(repr(m) for m in METHODS))
     if ga_pick not in ('mean', 'best'):
-        raise ParameterError(f'parameter \'ga_pick\' = {ga_pick!r} is not allowed: one of '
-                             '\'mean\', \'best\'')
+        raise ParameterError(f"parameter 'ga_pick' = {ga_pick!r} is not allowed: one of "
+                             "'mean', 'best'")
     validate(settings)
     q, tq = prepare_points(speed, torque, include_zero)
     bounds = gene_bounds(q, tq, settings)
@@ -696,7 +696,7 @@ def identify(speed, torque, method='ga+lsq', runs=10, seed=0, settings=GASetting
     if method == 'lsq':
         lsq = lsq_refine(q, tq, lsq_initial_guess(q, tq), bounds)
     elif method == 'ga+lsq':
-        starts = [ga_mean.params.as_array(), ga_best.params.as_array()]
+        starts = [ga_mean.params.as_array()] + [r.fit.params.as_array() for r in ga_runs]
         lsq = min((lsq_refine(q, tq, x0, bounds) for x0 in starts), key=lambda f: f.sse)
     if method == 'ga':
         chosen = ga_mean if ga_pick == 'mean' else ga_best
