@@ -75,6 +75,7 @@ def test_plot_written(tmp_path, capsys):
     (['--csv', TABLE2, '--runs', '0'], 'runs'),
     (['--csv', TABLE2, '--population', '59'], 'population'),
     (['--csv', TABLE2, '--key', 'a b'], 'key'),
+    (['--csv', TABLE2, '--plot', '/nonexistent/dir/fit.png'], 'plot'),
 ])
 def test_bad_input_exit_2_and_nothing_written(tmp_path, capsys, argv, match):
     out = tmp_path / 'f.yaml'

@@ -177,6 +177,10 @@ def _summary(result, source):
 def run(args):
     """Run the subcommand; return the exit code (2 on bad input, nothing written)."""
     try:
+        for name, path in (('out_yaml', args.out_yaml), ('plot', args.plot)):
+            if path is not None and not Path(path).resolve().parent.is_dir():
+                raise ParameterError(f'parameter {name!r} = {path!r}: its directory does not '
+                                     'exist: allowed a file in an existing directory')
         settings = validate(GASettings(population=args.population,
                                        generations=args.generations, elite=args.elite))
         speed, torque, source = load_points(args)
@@ -187,10 +191,14 @@ def run(args):
     except ParameterError as exc:
         print(f'ehservo identify: error: {exc}', file=sys.stderr)
         return 2
-    if yaml_text is not None:
-        Path(args.out_yaml).write_text(yaml_text)
-    if args.plot:
-        write_plot(result, speed, torque, args.plot, source)
+    try:
+        if args.plot:
+            write_plot(result, speed, torque, args.plot, source)
+        if yaml_text is not None:
+            Path(args.out_yaml).write_text(yaml_text)
+    except OSError as exc:
+        print(f'ehservo identify: error: cannot write output: {exc}', file=sys.stderr)
+        return 2
     if args.json:
         data = result.to_dict()
         data['source'] = source
