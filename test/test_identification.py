@@ -72,9 +72,10 @@ def test_schedules_eqs_12_13():
     assert all(a <= b for a, b in zip(pms, pms[1:]))
 
 
-def test_ga_vectorised_equals_loop_and_is_seeded():
+@pytest.mark.parametrize('coding', ['linear', 'log'])
+def test_ga_vectorised_equals_loop_and_is_seeded(coding):
     q, t = prepare_points(*_table2())
-    s = dataclasses.replace(GASettings(), generations=25)
+    s = dataclasses.replace(GASettings(), generations=25, rate_coding=coding)
     a = run_ga(q, t, np.random.default_rng(7), s)
     b = run_ga_loop(q, t, np.random.default_rng(7), s)
     c = run_ga(q, t, np.random.default_rng(7), s)
@@ -97,9 +98,10 @@ def test_ga_improves_and_keeps_best():
     assert np.all(k >= lo) and np.all(k <= hi)
 
 
-def test_paper_settings_ga_plus_lsq_beats_table1_on_table2():
+@pytest.mark.parametrize('seed', [0, 3])
+def test_paper_settings_ga_plus_lsq_beats_table1_on_table2(seed):
     # seed settings: population 60, 100 generations, 10 runs
-    r = identify(*_table2(), method='ga+lsq', runs=10, seed=0)
+    r = identify(*_table2(), method='ga+lsq', runs=10, seed=seed)
     assert r.n_points == 9 and r.runs == 10 and len(r.ga_runs) == 10
     assert r.settings.population == 60 and r.settings.generations == 100
     assert r.rmse_nm <= r.paper_table1.rmse_nm

@@ -53,6 +53,8 @@ def add_parser(subparsers):
                    help='GA generations (seed: 100)')
     p.add_argument('--elite', type=int, default=GASettings.elite,
                    help='individuals kept unchanged per generation (0: no elitism)')
+    p.add_argument('--rate-coding', choices=('linear', 'log'), default=GASettings.rate_coding,
+                   help='GA gene of the rates k2, k3, k5: the rate itself or log10 |rate|')
     p.add_argument('--ga-pick', choices=('mean', 'best'), default='mean',
                    help='result of --method ga: the averaged parameters or the best run')
     p.add_argument('--include-zero', action='store_true',
@@ -80,6 +82,15 @@ def _fmt_params(params):
     return ', '.join(f'{n}={getattr(params, n):.6g}' for n in PARAM_NAMES)
 
 
+def _key_parts(node, key):
+    """Return the groups of the dotted ``key``; refuse names ROS would not take."""
+    parts = key.split('.')
+    if not node or any(not k or not k.replace('_', '').isalnum() for k in parts + [node]):
+        raise ParameterError(f"parameters 'node' = {node!r}, 'key' = {key!r}: allowed "
+                             'names of letters, digits and _ (key dotted for groups)')
+    return parts
+
+
 def render_yaml(result, node=DEFAULT_NODE, key=DEFAULT_KEY, source=''):
     """
     Return the ROS 2 parameter file text holding the identified ``k1..k6``.
@@ -87,10 +98,7 @@ def render_yaml(result, node=DEFAULT_NODE, key=DEFAULT_KEY, source=''):
     The layout is ``<node>: ros__parameters: <key...>: {k1..k6}``, ``key`` dotted for nested
     groups; a header comment records the fit and the seed's Table 1 model on the same points.
     """
-    parts = [k for k in key.split('.') if k]
-    if not node or not parts or any(not k.replace('_', '').isalnum() for k in parts + [node]):
-        raise ParameterError(f"parameters 'node' = {node!r}, 'key' = {key!r}: allowed "
-                             'names of letters, digits and _ (key dotted for groups)')
+    parts = _key_parts(node, key)
     paper = result.paper_table1
     lines = [
         '# Friction model of seed eq. 8 (speed argument in deg/s, torque N*m), identified by',
@@ -181,8 +189,10 @@ def run(args):
             if path is not None and not Path(path).resolve().parent.is_dir():
                 raise ParameterError(f'parameter {name!r} = {path!r}: its directory does not '
                                      'exist: allowed a file in an existing directory')
+        _key_parts(args.node, args.key)
         settings = validate(GASettings(population=args.population,
-                                       generations=args.generations, elite=args.elite))
+                                       generations=args.generations, elite=args.elite,
+                                       rate_coding=args.rate_coding))
         speed, torque, source = load_points(args)
         result = identify(speed, torque, method=args.method, runs=args.runs, seed=args.seed,
                           settings=settings, include_zero=args.include_zero,

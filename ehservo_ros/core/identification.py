@@ -8,7 +8,9 @@ pairs measured at constant speeds (seed eq. 9: ``T_f = dP * D_m``).
 The genetic algorithm follows the seed's steps (sec. 3.2, Fig. 3) where the seed is explicit
 and documents each choice where it is not:
 
-* genes ``k1..k6``, real-coded, bounds from the data scale (:func:`gene_bounds`);
+* genes ``k1..k6``, real-coded, bounds from the data scale (:func:`gene_bounds`); the rates
+  are coded as themselves by default (``rate_coding='log'`` codes ``log10 |k|``: measured, it
+  lands the least squares in the best basin far less often, see ``docs/identification.md``);
 * objective: the sum of squared torque errors over the points (seed eq. 10);
 * fitness ``F = 1 / (J + eps)`` (positive, as the roulette of seed eq. 11 needs; the ratio of
   two fitnesses is the inverse ratio of their errors, so selection does not depend on the
@@ -104,7 +106,7 @@ class GASettings:
                              '-', low=0.0, high=1e6, low_open=True)
     rate_floor: float = param(0.01, 'lower bound of |k2|, |k3|, k5, as a multiple of '
                               '1 / max |qd|', '-', low=0.0, high=1e6, low_open=True)
-    rate_coding: str = param('log', 'gene of a rate k2, k3, k5: log10 |k| or k itself', '-',
+    rate_coding: str = param('linear', 'gene of a rate k2, k3, k5: k itself or log10 |k|', '-',
                              choices=('log', 'linear'))
 
     def check(self, prefix=''):
@@ -648,8 +650,15 @@ def lsq_refine(speed, torque, x0, bounds):
     def residual(x):
         return friction_torque_deg(q, *x) - tq
 
-    sol = least_squares(residual, x0, bounds=(lo, hi), method='trf', x_scale='jac',
-                        ftol=1e-15, xtol=1e-15, gtol=1e-15, max_nfev=5000)
+    def jacobian(x):
+        # derivatives of seed eq. 8 with respect to k1..k6 (sech^2 = 1 - tanh^2)
+        k1, k2, k3, k4, k5, _ = x
+        t2, t3, t5 = np.tanh(k2 * q), np.tanh(k3 * q), np.tanh(k5 * q)
+        return np.column_stack([t2 - t3, k1 * q * (1.0 - t2 * t2), -k1 * q * (1.0 - t3 * t3),
+                                t5, k4 * q * (1.0 - t5 * t5), q])
+
+    sol = least_squares(residual, x0, jac=jacobian, bounds=(lo, hi), method='trf',
+                        x_scale='jac', ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=2000)
     return evaluate(sol.x, q, tq)
 
 
