@@ -44,6 +44,16 @@ def test_options_reach_the_core(capsys):
     assert again['params'] == data['params']
 
 
+def test_at_prints_model_values(capsys):
+    data = _json(capsys, '--runs', '2', '--at', '0.001,1')
+    assert [row['speed_deg_s'] for row in data['at']] == [0.001, 1.0]
+    # Table 1 at 1 deg/s, seed eq. 14 with tanh
+    assert data['at'][1]['table1_nm'] == pytest.approx(24.26 * (1 - 1) + 24.55 + 0.3057,
+                                                       abs=1e-3)
+    assert main(['identify', '--csv', TABLE2, '--runs', '2', '--at', '0.5']) == 0
+    assert 'T_f at 0.5 deg/s' in capsys.readouterr().out
+
+
 def test_yaml_loads_as_friction_params(tmp_path, capsys):
     out = tmp_path / 'friction.yaml'
     data = _json(capsys, '--out-yaml', str(out), '--runs', '4')

@@ -19,7 +19,7 @@ from ..core.identification import (GASettings, identify, load_friction_csv, METH
                                    PARAM_NAMES)
 from ..core.paramspec import ParameterError, validate
 
-__all__ = ['add_parser', 'load_points', 'render_yaml', 'write_plot', 'run']
+__all__ = ['add_parser', 'load_points', 'render_yaml', 'torque_at', 'write_plot', 'run']
 
 DEFAULT_NODE = 'controller_node'
 DEFAULT_KEY = 'friction'
@@ -66,8 +66,30 @@ def add_parser(subparsers):
     p.add_argument('--key', default=DEFAULT_KEY,
                    help='(dotted) parameter group holding k1..k6, e.g. feedforward.friction')
     p.add_argument('--plot', metavar='FILE', help='write a PNG of data vs model')
+    p.add_argument('--at', metavar='SPEEDS', type=_speeds, default=(),
+                   help='comma-separated speeds [deg/s] at which to print the identified and '
+                        'the seed Table 1 friction torque (JSON: key "at")')
     p.add_argument('--json', action='store_true', help='print the result as JSON')
     p.set_defaults(func=run)
+
+
+def _speeds(text):
+    try:
+        values = tuple(float(v) for v in text.split(',') if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not comma-separated numbers') from None
+    if not values or not all(np.isfinite(values)):
+        raise argparse.ArgumentTypeError(f'{text!r}: allowed finite numbers [deg/s]')
+    return values
+
+
+def torque_at(result, speeds):
+    """Return ``[{speed_deg_s, identified_nm, table1_nm}]`` at ``speeds`` [deg/s]."""
+    q = np.asarray(speeds, dtype=float)
+    mine = friction_torque_deg(q, *result.params.as_array())
+    paper = friction_torque_deg(q, *result.paper_table1.params.as_array())
+    return [{'speed_deg_s': float(a), 'identified_nm': float(b), 'table1_nm': float(c)}
+            for a, b, c in zip(q, mine, paper)]
 
 
 def load_points(args):
@@ -212,9 +234,14 @@ def run(args):
     if args.json:
         data = result.to_dict()
         data['source'] = source
+        if args.at:
+            data['at'] = torque_at(result, args.at)
         print(json.dumps(data, indent=2))
     else:
         print(_summary(result, source))
+        for row in torque_at(result, args.at):
+            print(f'T_f at {row["speed_deg_s"]:g} deg/s: identified {row["identified_nm"]:.4f} '
+                  f'N*m, seed Table 1 {row["table1_nm"]:.4f} N*m')
         for label, path in (('parameters', args.out_yaml), ('plot', args.plot)):
             if path:
                 print(f'{label}: {path}')
