@@ -39,6 +39,9 @@ def test_options_reach_the_core(capsys):
     assert data['method'] == 'ga' and data['runs'] == 3 and data['seed'] == 5
     assert data['n_points'] == 10 and data['settings']['generations'] == 20
     assert data['lsq'] is None and data['params'] == data['ga_mean']['params']
+    capped = _json(capsys, '--runs', '2', '--rate-span', '5')
+    assert capped['settings']['rate_span'] == 5.0
+    assert capped['params']['k5'] <= 5 / 0.027 + 1e-9
     again = _json(capsys, '--method', 'ga', '--runs', '3', '--seed', '5', '--generations', '20',
                   '--include-zero')
     assert again['params'] == data['params']
@@ -85,6 +88,7 @@ def test_plot_written(tmp_path, capsys):
     (['--csv', TABLE2, '--runs', '0'], 'runs'),
     (['--csv', TABLE2, '--population', '59'], 'population'),
     (['--csv', TABLE2, '--key', 'a b'], 'key'),
+    (['--csv', TABLE2, '--rate-span', '0'], 'rate_span'),
     (['--csv', TABLE2, '--plot', '/nonexistent/dir/fit.png'], 'plot'),
 ])
 def test_bad_input_exit_2_and_nothing_written(tmp_path, capsys, argv, match):

@@ -55,6 +55,10 @@ def add_parser(subparsers):
                    help='individuals kept unchanged per generation (0: no elitism)')
     p.add_argument('--rate-coding', choices=('linear', 'log'), default=GASettings.rate_coding,
                    help='GA gene of the rates k2, k3, k5: the rate itself or log10 |rate|')
+    p.add_argument('--rate-span', type=float, default=GASettings.rate_span,
+                   help='bound of |k2|, |k3|, k5 as a multiple of 1 / (slowest non-zero speed); '
+                        'a rate above ~3 / that speed is saturated at every point, so a smaller '
+                        'span caps how stiff the identified model is near 0 speed')
     p.add_argument('--ga-pick', choices=('mean', 'best'), default='mean',
                    help='result of --method ga: the averaged parameters or the best run')
     p.add_argument('--include-zero', action='store_true',
@@ -214,7 +218,8 @@ def run(args):
         _key_parts(args.node, args.key)
         settings = validate(GASettings(population=args.population,
                                        generations=args.generations, elite=args.elite,
-                                       rate_coding=args.rate_coding))
+                                       rate_coding=args.rate_coding,
+                                       rate_span=args.rate_span))
         speed, torque, source = load_points(args)
         result = identify(speed, torque, method=args.method, runs=args.runs, seed=args.seed,
                           settings=settings, include_zero=args.include_zero,
