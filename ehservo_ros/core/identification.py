@@ -438,9 +438,8 @@ def mutation_probability(t, settings=GASettings()):
     return min(settings.pm0 + settings.pm_step * t, settings.pm_max)
 
 
-def _draws(rng, n, t):
+def _draws(rng, n):
     """Draw every random number of one generation, in a fixed order (shared by both codes)."""
-    del t
     return {
         'select': rng.random(n),
         'cross': rng.random(n // 2),
@@ -495,7 +494,7 @@ def run_ga(speed, torque, rng, settings=GASettings(), bounds=None):
         history[t] = best_j
         if t == g:
             break
-        d = _draws(rng, n, t)
+        d = _draws(rng, n)
         elites = pop[np.argsort(j, kind='stable')[:ne]]
         # roulette wheel, seed eq. 11: P_i = F_i / sum F
         cum = np.cumsum(1.0 / (j + eps))
@@ -544,7 +543,7 @@ def run_ga_loop(speed, torque, rng, settings=GASettings(), bounds=None):
         history[t] = best_j
         if t == g:
             break
-        d = _draws(rng, n, t)
+        d = _draws(rng, n)
         order = sorted(range(n), key=lambda i: j[i])
         elites = [pop[i].copy() for i in order[:ne]]
         cum, acc = [], 0.0
