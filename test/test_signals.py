@@ -5,7 +5,8 @@ import math
 from ehservo_ros.core.paramspec import ParameterError
 from ehservo_ros.core.reference import Reference
 from ehservo_ros.core.signals import (
-    Chirp, Constant, DEG, make_signal, Multisine, Ramp, SIGNALS, Sine, SpeedStairs, Step)
+    Chirp, Constant, DEG, make_signal, Multisine, Ramp, SetpointShaper, SIGNALS, Sine,
+    SpeedStairs, Step)
 import numpy as np
 import pytest
 
@@ -126,3 +127,92 @@ def test_bad_parameters_raise(build):
 def test_nan_time_raises():
     with pytest.raises(ValueError, match='finite'):
         Sine().evaluate(np.array([0.0, float('nan')]))
+
+
+def _run_shaper(shaper, targets, max_steps=200_000):
+    """Run ``shaper`` through ``targets`` [(step index, angle)]; return rows r, rd, rdd, rddd."""
+    rows = [(shaper.p, shaper.v, shaper.a, 0.0)]
+    changes = dict(targets)
+    k = 0
+    while k < max_steps:
+        if k in changes:
+            shaper.set_target(changes[k])
+        elif k > max(changes) and shaper.settled:
+            break
+        ref = shaper.step()
+        rows.append((ref.r, ref.rd, ref.rdd, ref.rddd))
+        k += 1
+    return np.array(rows)
+
+
+def _assert_within_limits(rows, v, a, j, dt):
+    eps = 1e-12
+    assert np.max(np.abs(rows[:, 1])) <= v * (1 + eps)
+    assert np.max(np.abs(rows[:, 2])) <= a * (1 + eps)
+    assert np.max(np.abs(rows[:, 3])) <= j * (1 + eps)
+    # the samples themselves, differenced, respect the limits too
+    assert np.max(np.abs(np.diff(rows[:, 0]))) <= v * dt * (1 + 1e-9)
+    assert np.max(np.abs(np.diff(rows[:, 1]))) <= a * dt * (1 + 1e-9)
+    assert np.max(np.abs(np.diff(rows[:, 2]))) <= j * dt * (1 + 1e-9)
+
+
+def test_shaper_rest_to_rest_limits_exact_final_no_overshoot():
+    v, a, j, dt = 1.0, 20.0, 1000.0, 1e-3
+    sh = SetpointShaper(max_speed=v, max_accel=a, max_jerk=j, dt=dt)
+    sh.reset(0.25)
+    rows = _run_shaper(sh, [(0, 1.25)])
+    _assert_within_limits(rows, v, a, j, dt)
+    assert rows[-1, 0] == 1.25 and tuple(rows[-1, 1:3]) == (0.0, 0.0) and sh.settled
+    assert np.max(rows[:, 0]) <= 1.25
+    assert np.max(rows[:, 1]) == pytest.approx(v)
+    # close to the time-optimal S-curve: D/V + V/A + A/J = 1 + 0.05 + 0.02 s
+    assert (len(rows) - 1) * dt <= 1.07 * 1.03 + 0.01
+    # it stays there
+    assert sh.step() == Reference(1.25, 0.0, 0.0, 0.0)
+
+
+def test_shaper_new_target_mid_motion():
+    v, a, j, dt = 2.0, 30.0, 2000.0, 1e-3
+    sh = SetpointShaper(v, a, j, dt)
+    # reverse while accelerating, then extend while braking
+    rows = _run_shaper(sh, [(0, 1.0), (120, -0.5), (700, -0.8)])
+    _assert_within_limits(rows, v, a, j, dt)
+    assert rows[-1, 0] == -0.8 and sh.settled
+    # the last target lies beyond the stopping distance: no undershoot below it
+    assert np.min(rows[700:, 0]) >= -0.8
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_shaper_random_limits_and_targets(seed):
+    rng = np.random.default_rng(seed)
+    v, a, j = 10 ** rng.uniform(-1, 1), 10 ** rng.uniform(0, 2.5), 10 ** rng.uniform(2, 5)
+    dt = 1e-3
+    sh = SetpointShaper(v, a, j, dt)
+    start, goal = rng.uniform(-1, 1, 2)
+    sh.reset(start)
+    rows = _run_shaper(sh, [(0, goal)])
+    _assert_within_limits(rows, v, a, j, dt)
+    assert rows[-1, 0] == goal
+    if goal > start:
+        assert np.max(rows[:, 0]) <= goal
+    else:
+        assert np.min(rows[:, 0]) >= goal
+
+
+def test_shaper_huge_target_and_bad_input():
+    sh = SetpointShaper(max_speed=5.0, max_accel=100.0, max_jerk=1e4, dt=1e-3)
+    sh.set_target(1e12)
+    rows = np.array([[r.r, r.rd, r.rdd, r.rddd] for r in (sh.step() for _ in range(500))])
+    assert np.all(np.isfinite(rows))
+    assert rows[-1, 1] == pytest.approx(5.0)
+    _assert_within_limits(rows, 5.0, 100.0, 1e4, 1e-3)
+    for bad in (float('nan'), float('inf'), '1.0x', None):
+        with pytest.raises(ParameterError, match='target'):
+            sh.set_target(bad)
+    assert sh.target == 1e12
+    with pytest.raises(ParameterError, match="'max_jerk' = 0.0"):
+        SetpointShaper(max_speed=1.0, max_accel=1.0, max_jerk=0.0)
+    with pytest.raises(ParameterError, match='dt'):
+        SetpointShaper(dt=-1e-3)
+    with pytest.raises(ParameterError, match='r0'):
+        sh.reset(float('nan'))

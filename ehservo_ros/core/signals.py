@@ -33,6 +33,8 @@ __all__ = [
     'Constant',
     'SIGNALS',
     'make_signal',
+    'ShaperParams',
+    'SetpointShaper',
 ]
 
 DEG = math.pi / 180.0
@@ -399,3 +401,225 @@ def make_signal(profile, params=None):
             f'profile {profile!r} needs parameter {missing[0]!r}; its parameters: '
             + ', '.join(f.name for f in fields(cls)))
     return from_mapping(cls, params, prefix=f'{profile}.')
+
+
+@dataclass(frozen=True)
+class ShaperParams:
+    """Limits and period of :class:`SetpointShaper`."""
+
+    max_speed: float = param(1.0, 'speed limit of the shaped reference', 'rad/s',
+                             low=0.0, high=1e6, low_open=True)
+    max_accel: float = param(20.0, 'acceleration limit of the shaped reference', 'rad/s^2',
+                             low=0.0, high=1e9, low_open=True)
+    max_jerk: float = param(1000.0, 'jerk limit of the shaped reference', 'rad/s^3',
+                            low=0.0, high=1e12, low_open=True)
+    dt: float = param(1e-3, 'period of step()', 's', low=0.0, high=10.0, low_open=True)
+
+
+def _advance(p, v, a, j, t):
+    """Integrate a constant jerk ``j`` over ``t`` seconds."""
+    return (p + t * (v + t * (0.5 * a + t * j / 6.0)), v + t * (a + 0.5 * j * t), a + j * t)
+
+
+def _release_gain(a, jmax, dt):
+    """Return the speed gained while a >= 0 is brought to 0 in steps of jerk -J (last partial)."""
+    n = math.floor(a / (jmax * dt))
+    return n * a * dt - 0.5 * jmax * dt * dt * n * n + 0.5 * (a - n * jmax * dt) * dt
+
+
+def _peak_up(p, v, a, amax, jmax, dt):
+    """
+    Return the highest position reached when upward motion is stopped as fast as possible.
+
+    The stop brings speed and acceleration to 0 together (jerk -J, hold -A if needed,
+    jerk +J); a state that is already braking too hard for that (a < 0, v <= a^2 / 2J)
+    releases the acceleration at +J and reaches v = 0 first. When the stop holds -A, its
+    first phase is taken as the controller can run it: whole steps of jerk -J from a step
+    boundary, then one step that ends exactly at -A (a continuous profile would reach -A
+    mid-step, which a piecewise-constant jerk cannot follow).
+    """
+    if v < 0.0:
+        if a <= 0.0 or v + a * a / (2.0 * jmax) <= 0.0:
+            return p
+        t0 = (a - math.sqrt(max(a * a + 2.0 * jmax * v, 0.0))) / jmax
+        p, v, a = _advance(p, v, a, -jmax, t0)
+        v = 0.0
+    if a < 0.0 and v <= a * a / (2.0 * jmax):
+        t = (-a - math.sqrt(max(a * a - 2.0 * jmax * v, 0.0))) / jmax
+        return _advance(p, v, a, jmax, t)[0]
+    ap = math.sqrt(jmax * v + 0.5 * a * a)
+    if ap <= amax:
+        p, v, a = _advance(p, v, a, -jmax, max(0.0, (a + ap) / jmax))
+        return _advance(p, v, -ap, jmax, ap / jmax)[0]
+    n = math.floor(max(0.0, (a + amax) / (jmax * dt)))
+    # n whole steps at -J: closed form of _advance with t = n dt
+    p, v, a = _advance(p, v, a, -jmax, n * dt)
+    p, v, a = _advance(p, v, a, (-amax - a) / dt, dt)
+    if v <= amax * amax / (2.0 * jmax):
+        # braking reached -A late enough that the release alone stops the motion
+        return _peak_up(p, v, -amax, amax, jmax, dt) if v > 0.0 else p
+    t2 = (v - amax * amax / (2.0 * jmax)) / amax
+    p, v, a = _advance(p, v, -amax, 0.0, t2)
+    return _advance(p, v, -amax, jmax, amax / jmax)[0]
+
+
+def _largest(pred, lo, hi, iters=48):
+    """Return the largest j in [lo, hi] with pred(j) (pred true below, false above), or lo."""
+    if pred(hi):
+        return hi
+    if not pred(lo):
+        return lo
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        if pred(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def _smallest(pred, lo, hi, iters=48):
+    """Return the smallest j in [lo, hi] with pred(j) (false below, true above), or hi."""
+    if pred(lo):
+        return lo
+    if not pred(hi):
+        return hi
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        if pred(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+class SetpointShaper:
+    """
+    Jerk-limited discrete-time setpoint shaper: raw target angles to a smooth reference.
+
+    Each :meth:`step` applies one constant jerk for ``dt`` (so r, r', r'' are exact for
+    the piecewise-constant jerk ``rddd`` reported), chosen as the largest jerk toward the
+    target such that, from the next state,
+
+    * |r'| <= max_speed can still be kept (r' + r''^2 / 2J within the limit),
+    * |r''| <= max_accel and |r'''| <= max_jerk hold,
+    * the fastest jerk-limited stop (r' and r'' to 0 together) ends at or before the
+      target: the reference does not overshoot unless a new target lies inside the
+      stopping distance of the motion in progress (then it stops as fast as the limits
+      allow and comes back).
+
+    Landing: when |r''| <= J dt, |r'| <= A dt, |target - r| <= V dt and the step that
+    nulls r'' ends within J dt^3 of the target with |r'| <= J dt^2, the state is set
+    exactly to (target, 0, 0), so the final value is reached exactly and the differences
+    of r, r', r'' over that step stay within the limits. A new target may be set at any
+    time.
+
+    Parameters
+    ----------
+    max_speed, max_accel, max_jerk : float
+        Limits [rad/s, rad/s^2, rad/s^3].
+    dt : float
+        Period of :meth:`step` [s].
+
+    """
+
+    def __init__(self, max_speed=1.0, max_accel=20.0, max_jerk=1000.0, dt=1e-3):
+        self.params = validate(ShaperParams(max_speed=max_speed, max_accel=max_accel,
+                                            max_jerk=max_jerk, dt=dt))
+        self.reset(0.0)
+
+    def reset(self, r0=0.0):
+        """Put the reference at rest at ``r0`` [rad], with the target there too."""
+        r0 = self._finite('r0', r0)
+        self.p, self.v, self.a = r0, 0.0, 0.0
+        self.target = r0
+
+    @staticmethod
+    def _finite(name, value):
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            raise ParameterError(f'parameter {name!r} = {value!r} is not a number') from None
+        if not math.isfinite(x):
+            raise ParameterError(f'parameter {name!r} = {value!r} is out of range: allowed '
+                                 'a finite number')
+        return x
+
+    def set_target(self, angle):
+        """Set a new target angle [rad] (any finite value); motion continues from here."""
+        self.target = self._finite('target', angle)
+
+    @property
+    def settled(self):
+        """Whether the reference rests at the target."""
+        return self.p == self.target and self.v == 0.0 and self.a == 0.0
+
+    def state(self):
+        """Return the current reference (the last :meth:`step` result, jerk 0)."""
+        return Reference(self.p, self.v, self.a, 0.0)
+
+    def step(self):
+        """Advance ``dt`` and return the new :class:`Reference` (rddd: the jerk applied)."""
+        par = self.params
+        vmax, amax, jmax, dt = par.max_speed, par.max_accel, par.max_jerk, par.dt
+        p, v, a, target = self.p, self.v, self.a, self.target
+        if self.settled:
+            return Reference(p, 0.0, 0.0, 0.0)
+        if abs(a) <= jmax * dt:
+            # landing: null the acceleration in one step; if that ends within one step's
+            # worth of jerk of the target at rest, finish there exactly
+            j = -a / dt
+            p1, v1, _ = _advance(p, v, a, j, dt)
+            # the jump must stay within one step of the limits, from the current state
+            # (differences of r, r', r'') and from the constant-jerk step (smoothness)
+            if (abs(target - p1) <= max(jmax * dt ** 3, 4e-16 * abs(target))
+                    and abs(v1) <= jmax * dt * dt
+                    and abs(target - p) <= vmax * dt and abs(v) <= amax * dt):
+                self.p, self.v, self.a = target, 0.0, 0.0
+                return Reference(target, 0.0, 0.0, j)
+        lo = max(-jmax, (-amax - a) / dt)
+        hi = min(jmax, (amax - a) / dt)
+        if lo > hi:
+            lo = hi = min(max(-a / dt, -jmax), jmax)
+
+        def nxt(j):
+            return _advance(p, v, a, j, dt)
+
+        def v_up(j):
+            _, v1, a1 = nxt(j)
+            top = v1 + _release_gain(a1, jmax, dt) if a1 > 0.0 else v1
+            if a > 0.0 > a1:
+                top = max(top, v - a * a / (2.0 * j))
+            return top <= vmax
+
+        def v_dn(j):
+            _, v1, a1 = nxt(j)
+            bot = v1 - _release_gain(-a1, jmax, dt) if a1 < 0.0 else v1
+            if a < 0.0 < a1:
+                bot = min(bot, v - a * a / (2.0 * j))
+            return bot >= -vmax
+
+        hi_s = _largest(v_up, lo, hi)
+        lo_s = _smallest(v_dn, lo, hi)
+        if lo_s <= hi_s:
+            lo, hi = lo_s, hi_s
+        # the last step of a stop ends at a step boundary, not when the continuous profile
+        # does: it may carry the motion up to 0.5 min(A, J dt) dt^2 further (less when slow)
+        slack = min(0.5 * min(amax, jmax * dt) * dt * dt, abs(v) * dt)
+
+        def up_ok(j):
+            p1, v1, a1 = nxt(j)
+            return _peak_up(p1, v1, a1, amax, jmax, dt) + min(slack, abs(v1) * dt) <= target
+
+        def dn_ok(j):
+            p1, v1, a1 = nxt(j)
+            return -_peak_up(-p1, -v1, -a1, amax, jmax, dt) - min(slack, abs(v1) * dt) \
+                >= target
+
+        if target >= p:
+            j = _largest(up_ok, lo, hi)
+        else:
+            j = _smallest(dn_ok, lo, hi)
+        p1, v1, a1 = nxt(j)
+        self.p, self.v, self.a = p1, v1, a1
+        return Reference(p1, v1, a1, j)
