@@ -216,3 +216,12 @@ def test_shaper_huge_target_and_bad_input():
         SetpointShaper(dt=-1e-3)
     with pytest.raises(ParameterError, match='r0'):
         sh.reset(float('nan'))
+
+
+def test_shaper_from_yaml_mapping():
+    from ehservo_ros.core.paramspec import from_mapping
+    from ehservo_ros.core.signals import ShaperParams
+    sh = SetpointShaper.from_params(from_mapping(ShaperParams, {'max_speed': 0.5, 'dt': 0.002}))
+    assert (sh.params.max_speed, sh.params.dt, sh.params.max_jerk) == (0.5, 0.002, 1000.0)
+    with pytest.raises(ParameterError, match='unknown parameter'):
+        from_mapping(ShaperParams, {'max_sped': 0.5})

@@ -134,7 +134,7 @@ class Sine(_Signal):
     A sine r = offset + A w(t) sin(2 pi f t + phase), with an optional fade-in envelope w.
 
     ``fade_in`` is a number of periods over which the amplitude rises smoothly from 0 to A
-    (the C3 smooth step, so r, r', r'', r''' are continuous at t = 0 when phase is 0).
+    (the C3 smooth step, so r, r', r'', r''' are continuous at t = 0 for any phase).
     The default 0 means no fade-in: metrics on the settled part see a clean sine. For
     t < 0 the envelope is 0 when ``fade_in`` > 0. Default amplitude 1 deg at 13 Hz (seed).
     """
@@ -501,12 +501,19 @@ class SetpointShaper:
     the piecewise-constant jerk ``rddd`` reported), chosen as the largest jerk toward the
     target such that, from the next state,
 
-    * |r'| <= max_speed can still be kept (r' + r''^2 / 2J within the limit),
+    * |r'| <= max_speed holds within the step and can still be kept (the speed gained
+      while r'' is brought back to 0 in steps of jerk J is counted),
     * |r''| <= max_accel and |r'''| <= max_jerk hold,
-    * the fastest jerk-limited stop (r' and r'' to 0 together) ends at or before the
-      target: the reference does not overshoot unless a new target lies inside the
+    * the fastest jerk-limited stop (r' and r'' to 0 together; its first phase as whole
+      steps, plus a slack for its last step ending on a step boundary) ends at or before
+      the target: the reference does not overshoot unless a new target lies inside the
       stopping distance of the motion in progress (then it stops as fast as the limits
       allow and comes back).
+
+    The jerk is found by bisection (48 halvings of closed-form stop computations, only
+    while a constraint is active), cheap enough for a 1 kHz node. Near the
+    end the reference may move back by up to about J dt^3 before landing (it never passes
+    the target); the stop is then within a few steps of the time-optimal S-curve.
 
     Landing: when |r''| <= J dt, |r'| <= A dt, |target - r| <= V dt and the step that
     nulls r'' ends within J dt^3 of the target with |r'| <= J dt^2, the state is set
@@ -527,6 +534,11 @@ class SetpointShaper:
         self.params = validate(ShaperParams(max_speed=max_speed, max_accel=max_accel,
                                             max_jerk=max_jerk, dt=dt))
         self.reset(0.0)
+
+    @classmethod
+    def from_params(cls, params):
+        """Build a shaper from a :class:`ShaperParams` (e.g. ``from_mapping`` of YAML)."""
+        return cls(params.max_speed, params.max_accel, params.max_jerk, params.dt)
 
     def reset(self, r0=0.0):
         """Put the reference at rest at ``r0`` [rad], with the target there too."""
