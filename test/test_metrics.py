@@ -185,3 +185,22 @@ def test_creep_detects_stick_slip_and_passes_clean_ramp():
 def test_invalid_inputs_raise_clearly(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_bandwidth_accepts_sine_tracking_from_a_batch_of_signals():
+    # a pure delay of 1.5 ms: phase -10 deg at 10/(360*0.0015) = 18.52 Hz
+    delay = 1.5e-3
+    t = np.arange(0.0, 2.0, 1e-4)
+
+    def evaluate(freqs):
+        out = []
+        for f in freqs:
+            ref = np.stack([np.sin(2 * math.pi * f * t)] * 2)
+            y = np.stack([np.sin(2 * math.pi * f * (t - delay)),
+                          0.5 * np.sin(2 * math.pi * f * t)])
+            res = tracking_error_at(t, ref, y, f, settle_periods=2)
+            np.testing.assert_allclose(res.amplitude_error_pct, [0.0, -50.0], atol=1e-6)
+            out.append(tracking_error_at(t, ref[0], y[0], f, settle_periods=2))
+        return out
+    bw = double_ten_bandwidth(evaluate, f_min=10.0, f_max=25.0, f_step=2.0)
+    assert bw.bandwidth_hz == pytest.approx(18.5)

@@ -307,8 +307,8 @@ def double_ten_bandwidth(evaluate, *, f_min, f_max, f_step=1.0, resolution=0.1,
     Parameters
     ----------
     evaluate : callable
-        ``evaluate(freqs) -> sequence of (amplitude_error_pct, phase_error_deg)``, one pair
-        per frequency in ``freqs`` (a list of floats, Hz).
+        ``evaluate(freqs) -> sequence of (amplitude_error_pct, phase_error_deg)`` (or of
+        :class:`SineTracking`), one per frequency in ``freqs`` (a list of floats, Hz).
     f_min, f_max : float
         Sweep range [Hz].
     f_step : float
@@ -337,6 +337,8 @@ def double_ten_bandwidth(evaluate, *, f_min, f_max, f_step=1.0, resolution=0.1,
                              'frequencies')
         out = []
         for f, pair in zip(freqs, res):
+            if isinstance(pair, SineTracking):
+                pair = (pair.amplitude_error_pct, pair.phase_error_deg)
             amp, ph = (float(pair[0]), float(pair[1]))
             ok = double_ten(amp, ph, amplitude_threshold_pct=amplitude_threshold_pct,
                             phase_threshold_deg=phase_threshold_deg)
