@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from .friction import friction_torque
+from .friction import friction_slope, friction_torque
 
 __all__ = [
     'STATE_NAMES',
@@ -35,6 +35,7 @@ __all__ = [
     'load_torque',
     'valve_flow',
     'plant_rhs',
+    'plant_jacobian',
     'PlantConstants',
 ]
 
@@ -115,3 +116,38 @@ def plant_rhs(t, x, u, params):
               - friction_torque(omega, params.friction) - load_torque(t, params.load)
               ) / hyd.inertia
     return np.stack([theta_dot, domega, dp, dxv, ddxv])
+
+
+def plant_jacobian(t, x, u, params):
+    """
+    Return the Jacobian d(dx/dt)/dx of :func:`plant_rhs` for one state (shape (5, 5)).
+
+    For stiff reference solvers (``solve_ivp(..., jac=...)``); the derivative of the spool
+    clip and of ``sign(xv)`` is taken as 0 where they jump.
+    """
+    hyd = params.hydraulics
+    omega, p_load, xv = float(x[OMEGA]), float(x[P_L]), float(x[XV])
+    c_p = 4.0 * hyd.bulk_modulus / hyd.oil_volume
+    jac = np.zeros((N_STATES, N_STATES))
+    jac[THETA, OMEGA] = 1.0
+    jac[OMEGA, OMEGA] = -(hyd.viscous_damping
+                          + friction_slope(omega, params.friction)) / hyd.inertia
+    jac[OMEGA, P_L] = hyd.displacement / hyd.inertia
+    xc = min(max(xv, -1.0), 1.0)
+    sgn = math.copysign(1.0, xc) if xc != 0.0 else 0.0
+    arg = hyd.supply_pressure - sgn * p_load
+    g = hyd.rated_flow / math.sqrt(hyd.rated_pressure_drop)
+    dq_dp = dq_dxv = 0.0
+    if arg > 0.0:
+        root = math.sqrt(arg)
+        dq_dp = -sgn * g * xc / (2.0 * root)
+        if abs(xv) < 1.0:
+            dq_dxv = g * root
+    jac[P_L, OMEGA] = -c_p * hyd.displacement
+    jac[P_L, P_L] = c_p * (dq_dp - hyd.leakage)
+    jac[P_L, XV] = c_p * dq_dxv
+    jac[XV, DXV] = 1.0
+    w = hyd.valve_natural_frequency
+    jac[DXV, XV] = -w * w
+    jac[DXV, DXV] = -2.0 * hyd.valve_damping * w
+    return jac

@@ -88,8 +88,14 @@ class IntegratorParams:
 
     step: float = param(1.0e-3, 'plant step = control period (one command per step)', 's',
                         low=1e-6, high=1.0)
-    substeps: int = param(10, 'inner integration steps per plant step', '-',
-                          low=1, high=100000)
+    substeps: int = param(5, 'inner integration steps per plant step away from the '
+                          'friction zone', '-', low=1, high=100000)
+    method: str = param('hybrid', 'integration scheme: hybrid (exact valve, RK4, implicit '
+                        'friction zone) or rk4 (classic RK4 on the full model)', '-',
+                        choices=('hybrid', 'rk4'))
+    friction_resolution: float = param(0.2, 'largest relative speed change per inner step '
+                                       'inside the friction zone (hybrid)', '-',
+                                       low=0.0, high=1.0, low_open=True)
 
 
 @dataclass(frozen=True)
