@@ -400,7 +400,7 @@ class PlantSimulator:
         for i, p in enumerate(plist):
             if p.integrator != it0:
                 raise ParameterError(
-                    f'plant {i}: parameter group \'integrator\' = {p.integrator!r} differs '
+                    f'plant {i}: parameter group integrator = {p.integrator!r} differs '
                     f'from plant 0 ({it0!r}); a batch shares one integrator')
         self.params_list = plist
         self.dt = it0.step
@@ -459,11 +459,11 @@ class PlantSimulator:
         x, t = self.x, self.t
         plist = self.params_list
         if len(set(map(id, plist))) > 1:
-            raise ParameterError('integrator.method = \'rk4\' needs one shared PlantParams')
+            raise ParameterError('integrator.method = rk4 needs one shared PlantParams')
         p = plist[0]
         extra = self.extra_load
         if np.any(extra != 0.0):
-            raise ParameterError('integrator.method = \'rk4\' does not support extra_load')
+            raise ParameterError('integrator.method = rk4 does not support extra_load')
         for _ in range(self.substeps):
             k1 = plant_rhs(t, x, u, p)
             k2 = plant_rhs(t + h / 2, x + h / 2 * k1, u, p)

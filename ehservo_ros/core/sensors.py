@@ -50,7 +50,7 @@ class SensorModel:
         for i, s in enumerate(sensors):
             if s.delay_steps != first.delay_steps:
                 raise ParameterError(
-                    f'plant {i}: parameter \'sensors.delay_steps\' = {s.delay_steps} differs '
+                    f'plant {i}: parameter sensors.delay_steps = {s.delay_steps} differs '
                     f'from plant 0 ({first.delay_steps}); a batch shares one delay')
         self.batch = batch
         self.delay = first.delay_steps
