@@ -171,17 +171,55 @@ class _Core:
         return dw, dp
 
     def rk4(self, th, w, p, t, h, xv0, xvm, xv1, extra):
-        """Take one classic RK4 step of size ``h`` on (theta, omega, p_L)."""
-        tl0 = self.load(t, extra)
-        tlm = self.load(t + 0.5 * h, extra)
-        tl1 = self.load(t + h, extra)
-        a1, b1 = self.f(w, p, xv0, tl0)
+        """
+        Take one classic RK4 step of size ``h`` on (theta, omega, p_L).
+
+        :meth:`f` inlined with local constants: this is the scalar hot path.
+        """
+        k1, k2, k3, k4, k5, k6 = self.k1, self.k2, self.k3, self.k4, self.k5, self.k6
+        dm, bm, inv_j, cp, ctm = self.dm, self.bm, self.inv_j, self.cp, self.ctm
+        tanh, sqrt = math.tanh, math.sqrt
+        if self.la != 0.0:
+            tl0 = self.lc + extra + self.la * math.sin(self.lw * t)
+            tlm = self.lc + extra + self.la * math.sin(self.lw * (t + 0.5 * h))
+            tl1 = self.lc + extra + self.la * math.sin(self.lw * (t + h))
+        else:
+            tl0 = tlm = tl1 = self.lc + extra
+        # the orifice term g xc sqrt(P_s - sign(xv) p) (reference sec. 1), per stage
+        ps, g = self.ps, self.g
+        gx0 = g * (xv0 if -1.0 <= xv0 <= 1.0 else (1.0 if xv0 > 0.0 else -1.0))
+        gxm = g * (xvm if -1.0 <= xvm <= 1.0 else (1.0 if xvm > 0.0 else -1.0))
+        gx1 = g * (xv1 if -1.0 <= xv1 <= 1.0 else (1.0 if xv1 > 0.0 else -1.0))
+        s0 = 1.0 if xv0 > 0.0 else (-1.0 if xv0 < 0.0 else 0.0)
+        sm = 1.0 if xvm > 0.0 else (-1.0 if xvm < 0.0 else 0.0)
+        s1 = 1.0 if xv1 > 0.0 else (-1.0 if xv1 < 0.0 else 0.0)
+        # seed eq. 8, eq. 3 and eq. 2 at the four RK4 stages
+        tf = k1 * (tanh(k2 * w) - tanh(k3 * w)) + k4 * tanh(k5 * w) + k6 * w
+        a1 = (dm * p - bm * w - tf - tl0) * inv_j
+        arg = ps - s0 * p
+        b1 = cp * ((gx0 * sqrt(arg) if arg > 0.0 and s0 != 0.0 else 0.0)
+                   - dm * w - ctm * p)
         w2 = w + 0.5 * h * a1
-        a2, b2 = self.f(w2, p + 0.5 * h * b1, xvm, tlm)
+        p2 = p + 0.5 * h * b1
+        tf = k1 * (tanh(k2 * w2) - tanh(k3 * w2)) + k4 * tanh(k5 * w2) + k6 * w2
+        a2 = (dm * p2 - bm * w2 - tf - tlm) * inv_j
+        arg = ps - sm * p2
+        b2 = cp * ((gxm * sqrt(arg) if arg > 0.0 and sm != 0.0 else 0.0)
+                   - dm * w2 - ctm * p2)
         w3 = w + 0.5 * h * a2
-        a3, b3 = self.f(w3, p + 0.5 * h * b2, xvm, tlm)
+        p3 = p + 0.5 * h * b2
+        tf = k1 * (tanh(k2 * w3) - tanh(k3 * w3)) + k4 * tanh(k5 * w3) + k6 * w3
+        a3 = (dm * p3 - bm * w3 - tf - tlm) * inv_j
+        arg = ps - sm * p3
+        b3 = cp * ((gxm * sqrt(arg) if arg > 0.0 and sm != 0.0 else 0.0)
+                   - dm * w3 - ctm * p3)
         w4 = w + h * a3
-        a4, b4 = self.f(w4, p + h * b3, xv1, tl1)
+        p4 = p + h * b3
+        tf = k1 * (tanh(k2 * w4) - tanh(k3 * w4)) + k4 * tanh(k5 * w4) + k6 * w4
+        a4 = (dm * p4 - bm * w4 - tf - tl1) * inv_j
+        arg = ps - s1 * p4
+        b4 = cp * ((gx1 * sqrt(arg) if arg > 0.0 and s1 != 0.0 else 0.0)
+                   - dm * w4 - ctm * p4)
         h6 = h / 6.0
         return (th + h6 * (w + 2.0 * w2 + 2.0 * w3 + w4),
                 w + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
@@ -426,6 +464,8 @@ class PlantSimulator:
                  'k3', 'k4', 'k5', 'k6', 'lc', 'la', 'lw', 'zone', 'zone_in')
         self._v = {n: np.array([getattr(c, n) for c in self._cores]) for n in names}
         self._v['phi_half'] = np.array([c.phi_half for c in self._cores]).T
+        self._v['kk'] = np.array([self._v['k2'], self._v['k3'], self._v['k5']])
+        self._sine_load = bool(np.any(self._v['la'] != 0.0))
 
     def reset(self, x0=None, t0=0.0):
         """Set the state (default: rest, all zeros) and the time; return the state."""
@@ -473,19 +513,21 @@ class PlantSimulator:
             t += h
         self.x = x
 
-    def _f_batch(self, w, p, xv, tl):
+    def _f_batch(self, w, p, gx, sgn, tl):
+        """Return (domega, dp_L) for the batch; ``gx = g clip(xv)``, ``sgn = sign(xv)``."""
         v = self._v
-        tf = (v['k1'] * (np.tanh(v['k2'] * w) - np.tanh(v['k3'] * w))
-              + v['k4'] * np.tanh(v['k5'] * w) + v['k6'] * w)
+        # seed eq. 8: the three tanh in one call
+        t = np.tanh(v['kk'] * w)
+        tf = v['k1'] * (t[0] - t[1]) + v['k4'] * t[2] + v['k6'] * w
         dw = (v['dm'] * p - v['bm'] * w - tf - tl) * v['inv_j']
-        xc = np.clip(xv, -1.0, 1.0)
-        arg = v['ps'] - np.sign(xc) * p
-        q = v['g'] * xc * np.sqrt(np.maximum(arg, 0.0))
+        q = gx * np.sqrt(np.maximum(v['ps'] - sgn * p, 0.0))
         dp = v['cp'] * (q - v['dm'] * w - v['ctm'] * p)
         return dw, dp
 
     def _load_batch(self, t, extra):
         v = self._v
+        if not self._sine_load:
+            return v['lc'] + extra
         return v['lc'] + extra + v['la'] * np.sin(v['lw'] * t)
 
     def _step_batch(self, u):
@@ -522,20 +564,24 @@ class PlantSimulator:
             tl0 = self._load_batch(t, extra)
             tlm = self._load_batch(t + 0.5 * h, extra)
             tl1 = self._load_batch(t + h, extra)
-            a1, c1 = self._f_batch(w, p, r + e, tl0)
+            xv0, xvm, xv1 = r + e, r + em, r + e1
+            g = v['g']
+            gx0, gxm, gx1 = (g * np.clip(xv0, -1.0, 1.0), g * np.clip(xvm, -1.0, 1.0),
+                             g * np.clip(xv1, -1.0, 1.0))
+            s0, sm, s1 = np.sign(xv0), np.sign(xvm), np.sign(xv1)
+            a1, c1 = self._f_batch(w, p, gx0, s0, tl0)
             w2 = w + 0.5 * h * a1
-            a2, c2 = self._f_batch(w2, p + 0.5 * h * c1, r + em, tlm)
+            a2, c2 = self._f_batch(w2, p + 0.5 * h * c1, gxm, sm, tlm)
             w3 = w + 0.5 * h * a2
-            a3, c3 = self._f_batch(w3, p + 0.5 * h * c2, r + em, tlm)
+            a3, c3 = self._f_batch(w3, p + 0.5 * h * c2, gxm, sm, tlm)
             w4 = w + h * a3
-            a4, c4 = self._f_batch(w4, p + h * c3, r + e1, tl1)
+            a4, c4 = self._f_batch(w4, p + h * c3, gx1, s1, tl1)
             h6 = h / 6.0
             th = th + h6 * (w + 2.0 * w2 + 2.0 * w3 + w4)
             nw = w + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
             p = p + h6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
             fast &= (nw * w > 0.0) & (np.abs(nw) >= v['zone_in'])
-            x0v = r + e
-            fast &= ~(((x0v * (r + e1)) < 0.0) | ((x0v * (r + em)) < 0.0))
+            fast &= ~(((xv0 * xv1) < 0.0) | ((xv0 * xvm) < 0.0))
             if k < n - 1:
                 fast &= np.abs(nw) >= v['zone']
             w, e, de = nw, e1, de1
