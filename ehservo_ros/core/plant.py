@@ -141,6 +141,8 @@ class _Core:
         self.res = it.friction_resolution
         self.dp_max = _DP_MAX * hyd.supply_pressure
         self.phi_half = valve_transition(self.h / 2.0, self.w, self.z)
+        self.phi_gamma = valve_transition(_GAMMA * self.h, self.w, self.z)
+        self.phi_full = valve_transition(self.h, self.w, self.z)
 
     def load(self, t, extra):
         """Return T_L(t) [N*m] (reference sec. 1) plus the externally set torque."""
@@ -270,7 +272,8 @@ class _Core:
                 dw = -lim
             w -= dw
             p -= dp
-            if abs(dw) <= 1e-13 * (abs(w) + self.s_min) and abs(dp) <= 1e-12 * (abs(p) + 1.0):
+            # Newton converges quadratically: the next correction would be ~1e-20 relative
+            if abs(dw) <= 1e-10 * (abs(w) + self.s_min) and abs(dp) <= 1e-10 * (abs(p) + 1.0):
                 return w, p
         return None
 
@@ -381,9 +384,12 @@ class _Core:
             h = max(h, 1e-12 * dt)
             while True:
                 if implicit:
-                    hg = _GAMMA * h
-                    g11, g12, _, _ = valve_transition(hg, wv, zv)
-                    a11, a12, a21, a22 = valve_transition(h, wv, zv)
+                    if h == hs:
+                        g11, g12, _, _ = self.phi_gamma
+                        a11, a12, a21, a22 = self.phi_full
+                    else:
+                        g11, g12, _, _ = valve_transition(_GAMMA * h, wv, zv)
+                        a11, a12, a21, a22 = valve_transition(h, wv, zv)
                     out = self.sdirk(th, w, p, t0 + tau, h, r + g11 * e + g12 * de,
                                      r + a11 * e + a12 * de, extra)
                     e1, de1 = a11 * e + a12 * de, a21 * e + a22 * de
