@@ -327,6 +327,26 @@ class _Core:
                 side = 1
         return hi if hi > 1e-9 * self.h else None
 
+    def valve_kink(self, r, e, de, h, xm, x1):
+        """
+        Return the first time in (0, h] where the spool crosses 0, +1 or -1, or None.
+
+        The orifice flow has a kink at each: ``sign(xv)`` at 0, the spool stop at +-1.
+        """
+        x0 = r + e
+        first = None
+        for level in (0.0, 1.0, -1.0):
+            a0 = x0 - level
+            if a0 * (xm - level) < 0.0:
+                hz = self.valve_zero(r - level, e, de, 0.5 * h)
+            elif a0 * (x1 - level) < 0.0:
+                hz = self.valve_zero(r - level, e, de, h)
+            else:
+                continue
+            if hz is not None and (first is None or hz < first):
+                first = hz
+        return first
+
     def advance(self, x, u, t0, extra=0.0):
         """Advance state list ``x`` over one plant step with command ``u`` held."""
         th, w, p, xv, dxv = x
@@ -351,10 +371,15 @@ class _Core:
                     a11, a12, a21, a22 = valve_transition(0.5 * h, wv, zv)
                 em, dem = a11 * e + a12 * de, a21 * e + a22 * de
                 e1, de1 = a11 * em + a12 * dem, a21 * em + a22 * dem
-                if (r + e) * (r + e1) < 0.0 or (r + e) * (r + em) < 0.0:
-                    hz = self.valve_zero(r, e, de, 0.5 * h if (r + e) * (r + em) < 0.0 else h)
-                    if hz is not None and hz < h:
-                        # split the step at the spool's zero crossing
+                x0, xm, x1 = r + e, r + em, r + e1
+                if x0 * x1 <= 0.0 or x0 * xm <= 0.0 or not (
+                        -1.0 < x0 < 1.0 and -1.0 < xm < 1.0 and -1.0 < x1 < 1.0):
+                    hz = self.valve_kink(r, e, de, h, xm, x1)
+                else:
+                    hz = None
+                if hz is not None:
+                    if hz < h:
+                        # split the step where the spool crosses 0 or its stop at +-1
                         h = hz
                         a11, a12, a21, a22 = valve_transition(0.5 * h, wv, zv)
                         em, dem = a11 * e + a12 * de, a21 * e + a22 * de
@@ -587,7 +612,9 @@ class PlantSimulator:
             nw = w + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
             p = p + h6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
             fast &= (nw * w > 0.0) & (np.abs(nw) >= v['zone_in'])
-            fast &= ~(((xv0 * xv1) < 0.0) | ((xv0 * xvm) < 0.0))
+            for level in (0.0, 1.0, -1.0):
+                a0 = xv0 - level
+                fast &= ~(((a0 * (xv1 - level)) < 0.0) | ((a0 * (xvm - level)) < 0.0))
             if k < n - 1:
                 fast &= np.abs(nw) >= v['zone']
             w, e, de = nw, e1, de1
