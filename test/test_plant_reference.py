@@ -36,24 +36,30 @@ def zero_command(k):
     return 0.0
 
 
+def square_command(k):
+    return 10.0 if (k // 100) % 2 == 0 else -10.0
+
+
 CASES = {
     'sine': ({}, sine_command),
     'creep': ({'load.constant': -CREEP_DRIVE}, zero_command),
+    'square': ({}, square_command),
 }
 
 
-def reference(case, cache):
+def reference(case, cache, steps=N):
     overrides, command = CASES[case]
     params = update(PlantParams(), overrides)
     key = hashlib.sha256((inspect.getsource(plant_model) + repr(sorted(overrides.items()))
-                          + case + repr((DT, N, SINE_V, SINE_HZ, ATOL))).encode()).hexdigest()
+                          + case + repr((DT, steps, SINE_V, SINE_HZ, ATOL))).encode()
+                         ).hexdigest()
     name = f'ehservo/plant_reference/{case}/{key[:16]}'
     stored = cache.get(name, None)
     if stored is not None:
         return params, command, np.array(stored)
     x = np.zeros(5)
     out = [x]
-    for k in range(N):
+    for k in range(steps):
         sol = solve_ivp(plant_rhs, (k * DT, (k + 1) * DT), x, method='Radau',
                         args=(command(k), params), rtol=1e-10, atol=ATOL, max_step=1e-4,
                         jac=plant_jacobian)
@@ -65,10 +71,10 @@ def reference(case, cache):
     return params, command, out
 
 
-def simulate(params, command):
+def simulate(params, command, steps=N):
     sim = PlantSimulator(params)
     out = [sim.x.copy()]
-    for k in range(N):
+    for k in range(steps):
         out.append(sim.step(command(k)).copy())
     return np.array(out)
 
@@ -100,6 +106,23 @@ def test_creep_0p001_deg_s_matches_stiff_reference(cache):
     assert got[-1, 1] == pytest.approx(ref[-1, 1], rel=0.01)
     err = np.abs(got[:, 0] - ref[:, 0]).max()
     assert err < 1e-7, f'angle error {err:.3g} rad'
+
+
+def test_full_valve_square_wave_saturated_regime(cache):
+    """
+    Saturated regime: +-10 V reversals every 0.1 s, spool at its stop, |p_L| beyond P_s.
+
+    Here the orifice's sqrt(P_s - sign(xv) p_L) has an unbounded slope and cuts off, and
+    the start from rest sticks while the pressure builds; the scheme localises the kinks
+    but stays at about 5e-6 rad (relative 5e-6 of the 1.3 rad travel), the accuracy of
+    this regime, not the 1e-7 of the normal operating range tested above.
+    """
+    params, command, ref = reference('square', cache, steps=300)
+    got = simulate(params, command, steps=300)
+    assert np.abs(ref[:, 2]).max() > 2.0 * params.hydraulics.supply_pressure
+    assert np.abs(ref[:, 3]).max() > 1.0
+    err = np.abs(got[:, 0] - ref[:, 0]).max()
+    assert err < 1e-5, f'angle error {err:.3g} rad'
 
 
 def test_classic_rk4_at_10khz_creeps_too_fast():

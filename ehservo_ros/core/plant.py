@@ -47,6 +47,10 @@ _ZONE_WIDTHS = 5.0
 _BAND_RESOLUTION = 0.5
 # largest load-pressure change per implicit step, as a fraction of the supply pressure
 _DP_MAX = 1e-4
+# pressure zone: |p_L| within this fraction of P_s of the supply pressure, where the orifice
+# flow's sqrt(P_s - sign(xv) p_L) has an unbounded slope and then cuts off
+_P_ZONE = 0.05
+_P_FLOOR = 1e-6
 
 
 @dataclass(frozen=True)
@@ -140,6 +144,9 @@ class _Core:
         self.h = it.step / it.substeps
         self.res = it.friction_resolution
         self.dp_max = _DP_MAX * hyd.supply_pressure
+        self.p_zone = _P_ZONE * hyd.supply_pressure
+        self.p_zone_in = 0.8 * self.p_zone
+        self.p_floor = _P_FLOOR * hyd.supply_pressure
         self.phi_half = valve_transition(self.h / 2.0, self.w, self.z)
         self.phi_gamma = valve_transition(_GAMMA * self.h, self.w, self.z)
         self.phi_full = valve_transition(self.h, self.w, self.z)
@@ -362,8 +369,10 @@ class _Core:
             if k >= n and rem <= 1e-12 * dt:
                 break
             aw = abs(w)
-            if aw >= self.zone:
-                # away from zero speed: the fixed grid, identical to the batch fast path
+            cut = self.ps - abs(p)
+            if aw >= self.zone and abs(cut) >= self.p_zone:
+                # away from zero speed and from supply pressure: the fixed grid, identical
+                # to the batch fast path
                 h = rem if rem <= hs * (1.0 + 1e-9) else hs
                 if abs(h - hs) <= 1e-12 * hs:
                     a11, a12, a21, a22 = self.phi_half
@@ -386,13 +395,15 @@ class _Core:
                         e1, de1 = a11 * em + a12 * dem, a21 * em + a22 * dem
                         k = n
                 nth, nw, np_ = self.rk4(th, w, p, t0 + tau, h, r + e, r + em, r + e1, extra)
-                if nw * w > 0.0 and abs(nw) >= self.zone_in:
+                ncut = self.ps - abs(np_)
+                if nw * w > 0.0 and abs(nw) >= self.zone_in and ncut * cut > 0.0 \
+                        and abs(ncut) >= self.p_zone_in:
                     th, w, p, e, de = nth, nw, np_, e1, de1
                     tau += h
                     k += 1
                     continue
-                # would run deep into the friction zone or through zero: redo with the zone
-                # rules from the start of this step
+                # would run deep into the friction or pressure zone or through zero: redo
+                # with the zone rules from the start of this step
             h = min(hs, rem)
             dw, dpl = self.f(w, p, r + e, self.load(t0 + tau, extra))
             implicit = aw < self.band
@@ -406,6 +417,11 @@ class _Core:
                 scale = self.res * aw
             if abs(dw) * h > scale:
                 h = scale / abs(dw)
+            acut = abs(cut)
+            if acut < self.p_zone:
+                pscale = self.res * max(acut, self.p_floor)
+                if abs(dpl) * h > pscale:
+                    h = pscale / abs(dpl)
             h = max(h, 1e-12 * dt)
             while True:
                 if implicit:
@@ -418,14 +434,17 @@ class _Core:
                     out = self.sdirk(th, w, p, t0 + tau, h, r + g11 * e + g12 * de,
                                      r + a11 * e + a12 * de, extra)
                     e1, de1 = a11 * e + a12 * de, a21 * e + a22 * de
-                    ok = out is not None and abs(out[1] - w) <= 3.0 * scale
+                    # the rates at the start can miss a valve that is just opening
+                    ok = out is not None and abs(out[1] - w) <= 3.0 * scale \
+                        and abs(out[2] - p) <= 3.0 * self.dp_max
                 else:
                     a11, a12, a21, a22 = valve_transition(0.5 * h, wv, zv)
                     em, dem = a11 * e + a12 * de, a21 * e + a22 * de
                     e1, de1 = a11 * em + a12 * dem, a21 * em + a22 * dem
                     out = self.rk4(th, w, p, t0 + tau, h, r + e, r + em, r + e1, extra)
                     # an explicit step must not dive deep into the stiff band
-                    ok = out[1] * w > 0.0 and abs(out[1]) >= 0.5 * self.band
+                    ok = out[1] * w > 0.0 and abs(out[1]) >= 0.5 * self.band and (
+                        acut <= 2.0 * self.p_floor or (self.ps - abs(out[2])) * cut > 0.0)
                 if ok or h <= 1e-12 * dt:
                     break
                 h *= 0.25
@@ -492,7 +511,8 @@ class PlantSimulator:
 
     def _stack(self):
         names = ('ps', 'g', 'cp', 'dm', 'ctm', 'bm', 'inv_j', 'umax', 'ipv', 'k1', 'k2',
-                 'k3', 'k4', 'k5', 'k6', 'lc', 'la', 'lw', 'zone', 'zone_in')
+                 'k3', 'k4', 'k5', 'k6', 'lc', 'la', 'lw', 'zone', 'zone_in', 'p_zone',
+                 'p_zone_in')
         self._v = {n: np.array([getattr(c, n) for c in self._cores]) for n in names}
         self._v['phi_half'] = np.array([c.phi_half for c in self._cores]).T
         self._v['kk'] = np.array([self._v['k2'], self._v['k3'], self._v['k5']])
@@ -578,7 +598,8 @@ class PlantSimulator:
         extra = np.broadcast_to(np.asarray(self.extra_load, dtype=float), (self.batch,))
         core = self._cores[0]
         hs, dt, n = core.h, core.dt, core.n
-        fast = np.abs(w) >= v['zone']
+        cut = v['ps'] - np.abs(p)
+        fast = (np.abs(w) >= v['zone']) & (np.abs(cut) >= v['p_zone'])
         a11, a12, a21, a22 = v['phi_half']
         tau = 0.0
         for k in range(n):
@@ -611,13 +632,15 @@ class PlantSimulator:
             th = th + h6 * (w + 2.0 * w2 + 2.0 * w3 + w4)
             nw = w + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
             p = p + h6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
-            fast &= (nw * w > 0.0) & (np.abs(nw) >= v['zone_in'])
+            ncut = v['ps'] - np.abs(p)
+            fast &= (nw * w > 0.0) & (np.abs(nw) >= v['zone_in']) & (ncut * cut > 0.0) \
+                & (np.abs(ncut) >= v['p_zone_in'])
             for level in (0.0, 1.0, -1.0):
                 a0 = xv0 - level
                 fast &= ~(((a0 * (xv1 - level)) < 0.0) | ((a0 * (xvm - level)) < 0.0))
             if k < n - 1:
-                fast &= np.abs(nw) >= v['zone']
-            w, e, de = nw, e1, de1
+                fast &= (np.abs(nw) >= v['zone']) & (np.abs(ncut) >= v['p_zone'])
+            w, e, de, cut = nw, e1, de1, ncut
             tau += h
         x = np.stack([th, w, p, r + e, de])
         for i in np.flatnonzero(~fast):
