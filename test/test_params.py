@@ -10,8 +10,11 @@ CONFIG = Path(__file__).resolve().parents[1] / 'config'
 
 
 def test_shipped_plant_yaml_is_the_reference_plant():
-    loaded = load_plant_params(CONFIG / 'plant.yaml')
-    assert to_flat(loaded) == pytest.approx(to_flat(PlantParams()), rel=1e-12)
+    loaded, default = to_flat(load_plant_params(CONFIG / 'plant.yaml')), to_flat(PlantParams())
+    text = {k for k, v in default.items() if isinstance(v, str)}
+    assert {k: loaded[k] for k in text} == {k: default[k] for k in text}
+    assert {k: v for k, v in loaded.items() if k not in text} == pytest.approx(
+        {k: v for k, v in default.items() if k not in text}, rel=1e-12)
 
 
 @pytest.mark.parametrize('text, words', [
