@@ -46,7 +46,9 @@ _ZONE_WIDTHS = 5.0
 # relative speed change per implicit step inside the stiff band, in band widths 1/|k3|
 _BAND_RESOLUTION = 0.5
 # largest load-pressure change per implicit step, as a fraction of the supply pressure
-_DP_MAX = 1e-4
+_DP_MAX = 1e-3
+# ... or this fraction of the load pressure itself, whichever is larger
+_DP_REL = 0.02
 # pressure zone: |p_L| within this fraction of P_s of the supply pressure, where the orifice
 # flow's sqrt(P_s - sign(xv) p_L) has an unbounded slope and then cuts off
 _P_ZONE = 0.05
@@ -144,6 +146,7 @@ class _Core:
         self.h = it.step / it.substeps
         self.res = it.friction_resolution
         self.dp_max = _DP_MAX * hyd.supply_pressure
+        self.dp_rel = _DP_REL
         self.p_zone = _P_ZONE * hyd.supply_pressure
         self.p_zone_in = 0.8 * self.p_zone
         self.p_floor = _P_FLOOR * hyd.supply_pressure
@@ -411,10 +414,13 @@ class _Core:
                 scale = _BAND_RESOLUTION * self.s_min + self.res * aw
                 # the order-2 scheme also carries the pressure: keep its change per step
                 # small while the shaft sticks and the pressure builds
-                if abs(dpl) * h > self.dp_max:
-                    h = self.dp_max / abs(dpl)
+                dp_lim = max(self.dp_max, self.dp_rel * abs(p))
+                if abs(dpl) * h > dp_lim:
+                    h = dp_lim / abs(dpl)
             else:
-                scale = self.res * aw
+                # floor: without a k3 band the relative rule alone would shrink the steps
+                # without bound as the speed passes zero
+                scale = self.res * max(aw, self.s_min)
             if abs(dw) * h > scale:
                 h = scale / abs(dw)
             acut = abs(cut)
@@ -436,7 +442,7 @@ class _Core:
                     e1, de1 = a11 * e + a12 * de, a21 * e + a22 * de
                     # the rates at the start can miss a valve that is just opening
                     ok = out is not None and abs(out[1] - w) <= 3.0 * scale \
-                        and abs(out[2] - p) <= 3.0 * self.dp_max
+                        and abs(out[2] - p) <= 3.0 * dp_lim
                 else:
                     a11, a12, a21, a22 = valve_transition(0.5 * h, wv, zv)
                     em, dem = a11 * e + a12 * de, a21 * e + a22 * de
