@@ -39,4 +39,4 @@ plant_node:
       step: 0.001                      # plant step = control period [s]
       substeps: 5                      # inner steps per plant step away from friction zone
       method: hybrid                   # hybrid (exact valve, RK4, implicit friction) | rk4
-      friction_resolution: 0.2         # max relative speed change per inner step near 0
+      friction_resolution: 0.4         # max relative speed change per inner step near 0

@@ -93,7 +93,7 @@ class IntegratorParams:
     method: str = param('hybrid', 'integration scheme: hybrid (exact valve, RK4, implicit '
                         'friction zone) or rk4 (classic RK4 on the full model)', '-',
                         choices=('hybrid', 'rk4'))
-    friction_resolution: float = param(0.2, 'largest relative speed change per inner step '
+    friction_resolution: float = param(0.4, 'largest relative speed change per inner step '
                                        'inside the friction zone (hybrid)', '-',
                                        low=0.0, high=1.0, low_open=True)
 
