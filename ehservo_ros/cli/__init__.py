@@ -15,6 +15,7 @@ __all__ = ['SUBCOMMANDS', 'build_parser', 'main']
 
 SUBCOMMANDS = [
     'identify',
+    'plant_info',
 ]
 
 
