@@ -37,7 +37,9 @@ plant_node:
       seed: 0
     integrator:
       step: 0.001                      # plant step = control period [s]
-      substeps: 10
+      substeps: 5                      # inner steps per plant step away from friction zone
+      method: hybrid                   # hybrid (exact valve, RK4, implicit friction) | rk4
+      friction_resolution: 0.4         # max relative speed change per inner step near 0
     node:                              # plant_node only (not the physics): see docs/nodes.md
       mode: lockstep                   # lockstep (plant owns /clock) | realtime
       joint_name: axis
