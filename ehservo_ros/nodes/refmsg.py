@@ -195,3 +195,37 @@ class PositionOnlyEstimator:
         c = self._coef @ np.asarray(self._buf)
         d = c * self._fact
         return Reference(float(r), float(d[1]), float(d[2]), float(d[3]))
+
+
+def preview_error(frequency, amplitude=0.017453292519943295, horizon=1e-3, samples=200):
+    """
+    Return the worst relative r''' error of both previews on a sine, ``(taylor, sampled)``.
+
+    The error is ``max |r'''_decoded - r'''| / (A w^3)`` over ``samples`` instants of one
+    horizon (``python -m ehservo_ros.nodes.refmsg`` prints a table).
+    """
+    w = 2.0 * np.pi * frequency
+    a = amplitude
+
+    def sine(t):
+        return Reference(a * np.sin(w * t), a * w * np.cos(w * t), -a * w * w * np.sin(w * t),
+                         -a * w ** 3 * np.cos(w * t))
+
+    h_ns = int(round(horizon * 1e9))
+    worst = [0.0, 0.0]
+    for k in range(samples):
+        t = k * horizon / samples * 7.0
+        ref, nxt = sine(t), sine(t + h_ns / 1e9)
+        for i, preview in enumerate((None, (nxt.r, nxt.rd, nxt.rdd))):
+            _, got, _ = decode_reference(encode_reference(0, ref, horizon_ns=h_ns,
+                                                          preview=preview))
+            worst[i] = max(worst[i], abs(got.rddd - ref.rddd) / (a * w ** 3))
+    return tuple(worst)
+
+
+if __name__ == '__main__':
+    print("1 deg sine, 1 ms preview: worst relative error of the decoded jerk r'''")
+    print(f'{"f [Hz]":>8} {"taylor":>10} {"sampled":>10}')
+    for f in (1.0, 13.0, 16.0, 25.0, 50.0):
+        taylor, sampled = preview_error(f)
+        print(f'{f:8g} {taylor:10.3g} {sampled:10.3g}')
