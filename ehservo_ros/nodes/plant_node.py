@@ -26,10 +26,13 @@ import math
 import sys
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from ehservo_ros.core.paramspec import nested, param, ParameterError
 from ehservo_ros.core.plant import PlantSimulator
+from ehservo_ros.core.plant_model import OMEGA, P_L, THETA, XV
 from ehservo_ros.core.plant_params import PlantParams
+from ehservo_ros.core.safety import CommandWatchdog, SafetyParams, TripMonitor
+from ehservo_ros.core.validation import check_command, InputCounters
 from ehservo_ros.nodes.common import (data_qos, EXECUTORS, MODES, spin_until_done,
                                       stamp_from_ns, step_ns)
 from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
@@ -44,6 +47,7 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
 
 __all__ = ['LockstepParams', 'PlantNodeParams', 'PlantNode', 'main']
 
@@ -97,7 +101,13 @@ class PlantNode(Node):
                        'executor', 'lockstep.'))
         self.plant_params = ParamBinding(self, PlantParams, read_only=('integrator.',),
                                          on_change=self._plant_params_changed)
-        check_unknown_overrides(self, [self.node_params, self.plant_params])
+        self.safety = ParamBinding(self, SafetyParams, prefix='safety.',
+                                   on_change=self._safety_changed)
+        check_unknown_overrides(self, [self.node_params, self.plant_params, self.safety])
+        self.watchdog = CommandWatchdog(self.safety.value.cmd_timeout_steps)
+        self.trips = TripMonitor(self.safety.value)
+        self.inputs = InputCounters()
+        self.create_service(Trigger, '~/reset_fault', self._reset_fault)
         cfg = self.node_params.value
         self.sim = PlantSimulator(self.plant_params.value)
         self.dt = self.plant_params.value.integrator.step
@@ -144,6 +154,47 @@ class PlantNode(Node):
         sim.reset(x0=self.sim.x, t0=self.sim.t)
         self.sim = sim
 
+    def _safety_changed(self, new, old):
+        self.watchdog.timeout_steps = new.cmd_timeout_steps
+        self.trips.params = new
+
+    def _reset_fault(self, request, response):
+        """Clear a latched trip (service ``~/reset_fault``)."""
+        fault = self.trips.fault
+        self.trips.reset()
+        # never resume with a command from before the trip: null until a new one arrives
+        self.u = 0.0
+        response.success = True
+        response.message = f'cleared {fault.kind}' if fault else 'no fault latched'
+        self.get_logger().warning(f'reset_fault: {response.message}')
+        return response
+
+    # -- safety ------------------------------------------------------------------------------
+    def _applied(self):
+        """Return the command the valve sees: null while tripped or timed out."""
+        if self.trips.tripped or self.watchdog.expired:
+            return 0.0
+        return self.u
+
+    def _advance(self):
+        """Step the plant one period with the applied command, then run the checks."""
+        if self.watchdog.tick():
+            self.get_logger().warning(
+                f'command watchdog: no valid command for {self.watchdog.timeout_steps} steps, '
+                'valve to null')
+        self.sim.step(self._applied())
+        self.k += 1
+        x = self.sim.x
+        before = self.trips.fault
+        fault = self.trips.check_state(self.k * self.dt, float(x[OMEGA]), float(x[P_L]),
+                                       float(x[THETA]), float(x[XV]))
+        if fault is not None and before is None:
+            self.get_logger().error(f'trip {fault.kind}: {fault.message}; valve to null '
+                                    '(latched, call ~/reset_fault)')
+            if not all(math.isfinite(float(v)) for v in x.ravel()):
+                # keep what is published finite: restart from rest at the same time
+                self.sim.reset(t0=self.sim.t)
+
     # -- publishing -------------------------------------------------------------------------
     def _publish_state(self, stamp_ns):
         """Publish the measurement of the current state stamped ``stamp_ns``."""
@@ -169,7 +220,19 @@ class PlantNode(Node):
         s.extra['plant_time_s'] = self.k * self.dt
         s.extra['finite_state'] = bool(all(math.isfinite(float(v)) for v in
                                            list(self.sim.x.ravel())))
-        if cfg.mode == 'lockstep' and not self.started:
+        s.extra['fault'] = self.trips.fault.kind if self.trips.fault else 'none'
+        s.extra['watchdog_expired'] = self.watchdog.expired
+        s.extra['watchdog_expirations'] = self.watchdog.expirations
+        for key, value in self.inputs.counts.items():
+            s.extra[f'input_{key}'] = value
+        s.level = DiagnosticStatus.OK
+        if self.trips.fault:
+            s.level = DiagnosticStatus.ERROR
+            s.message = f'FAULT {self.trips.fault.kind}: {self.trips.fault.message}'
+        elif self.watchdog.expired:
+            s.level = DiagnosticStatus.WARN
+            s.message = 'command watchdog: valve at null'
+        elif cfg.mode == 'lockstep' and not self.started:
             s.message = 'waiting for the graph (lockstep start gate)'
         elif self.finished:
             s.message = f'stopped at t = {self.k * self.dt:g} s'
@@ -211,11 +274,18 @@ class PlantNode(Node):
     def _on_command(self, msg):
         cfg = self.node_params.value
         now = time.perf_counter()
-        u = msg.data
-        if not math.isfinite(u):
-            # a spring-centred spool returns to null when the command is unusable
+        verdict = self.inputs.add(check_command(
+            msg.data, limit=self.plant_params.value.hydraulics.command_limit))
+        if verdict.accepted:
+            self.watchdog.feed()
+            u = verdict.value
+        else:
+            # an unusable command counts as missing: the last valid one stays until the
+            # watchdog nulls the valve
             self.stats.rejected += 1
-            u = 0.0
+            self.get_logger().warning(f'command {msg.data!r} rejected ({verdict.reason})',
+                                      throttle_duration_sec=1.0)
+            u = self.u
         if self.unanswered:
             self.stats.latency(now - self.unanswered.popleft())
         elif self.started and not self.finished and cfg.mode == 'lockstep':
@@ -229,8 +299,7 @@ class PlantNode(Node):
             return
         self.stats.tick(now)
         self.u = u
-        self.sim.step(u)
-        self.k += 1
+        self._advance()
         self.stats.computed(now)
         self._publish_step()
         self._check_stop()
@@ -272,8 +341,7 @@ class PlantNode(Node):
             # the command for the previous state is late: hold the last one (a miss)
             self.stats.missed_deadlines += 1
         if self.started:
-            self.sim.step(self.u)
-            self.k += 1
+            self._advance()
         else:
             self.t_first_step = now
         self.started = True
