@@ -46,8 +46,10 @@ class EstimatedSignal:
 def track(plant, controller, frequency, duration, window=None):
     """Return (amplitude_error_pct, phase_error_deg) of one run."""
     signal = make_signal('sine', {'amplitude': AMPLITUDE, 'frequency': frequency})
-    used = signal if window is None else EstimatedSignal(signal, plant.integrator.step,
-                                                        window)
+    if window is None:
+        used = signal
+    else:
+        used = EstimatedSignal(signal, plant.integrator.step, window)
     res = simulate(plant, controller, used, duration)
     exact = signal.evaluate(res.t).r
     err = tracking_error_at(res.t, exact, res.theta[0], frequency, settle_time=0.4)
