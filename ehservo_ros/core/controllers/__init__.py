@@ -1,5 +1,83 @@
-"""Controllers: state in, valve command [V] out (see :class:`.base.Controller`)."""
+"""
+Controllers: measurement and reference in, valve command [V] out (:class:`.base.Controller`).
 
+``make_controller(config, plant_params, dt=...)`` builds the controller of
+``config.kind`` from its parameter group; :func:`load_controller_config` reads
+``config/controller.yaml`` (``controller_node: ros__parameters:``).
+"""
+
+from ..paramspec import from_mapping, load_ros_parameters, ParameterError
 from .base import Controller
+from .config import (CONTROLLERS, ControllerConfig, EstimatorParams, FrictionFfParams,
+                     PidFfParams, PidParams, SmcParams, SmcPlusParams)
+from .model import ModelTerms
+from .pid import PidController
+from .smc import SlidingModeController, SmcTerms
 
-__all__ = ['Controller']
+__all__ = [
+    'CONTROLLERS',
+    'Controller',
+    'ControllerConfig',
+    'EstimatorParams',
+    'FrictionFfParams',
+    'ModelTerms',
+    'PidController',
+    'PidFfParams',
+    'PidParams',
+    'SlidingModeController',
+    'SmcParams',
+    'SmcPlusParams',
+    'SmcTerms',
+    'load_controller_config',
+    'make_controller',
+]
+
+
+def load_controller_config(path=None, node_name='controller_node', *, extra_keys=()):
+    """
+    Load a :class:`ControllerConfig` from a ROS parameter file (defaults if ``path`` is None).
+
+    Keys in ``extra_keys`` (node-only parameters such as topic names) are ignored here.
+    """
+    if path is None:
+        return ControllerConfig()
+    raw = load_ros_parameters(path, node_name)
+    for key in extra_keys:
+        raw.pop(key, None)
+    try:
+        return from_mapping(ControllerConfig, raw)
+    except ParameterError as exc:
+        raise ParameterError(f'{path}: {exc}') from None
+
+
+def make_controller(config, plant_params, *, dt, batch=None):
+    """
+    Build the controller ``config.kind`` for ``plant_params`` at control period ``dt`` [s].
+
+    Parameters
+    ----------
+    config : ControllerConfig or str
+        The configuration, or just a kind (then every other parameter is the default).
+    plant_params : PlantParams
+        The plant the model-based terms are computed for.
+    dt : float
+        Control period [s].
+    batch : int, optional
+        Number of plants controlled together; ``None`` for the scalar interface.
+
+    Returns
+    -------
+    Controller
+        A :class:`PidController` or :class:`SlidingModeController`.
+
+    """
+    if isinstance(config, str):
+        config = from_mapping(ControllerConfig, {'kind': config})
+    if not dt > 0.0:
+        raise ParameterError(f'parameter \'dt\' = {dt!r} is out of range: allowed 0 < value')
+    group = config.group()
+    if config.kind in ('pid', 'pid_ff'):
+        return PidController(group, plant_params, dt=dt, batch=batch,
+                             friction_ff=config.friction_ff)
+    return SlidingModeController(group, plant_params, dt=dt, batch=batch,
+                                 friction_ff=config.friction_ff, estimator=config.estimator)

@@ -1,0 +1,204 @@
+"""
+Offline closed loop: plant + controller + reference at the control rate (default 1 kHz).
+
+This is the oracle the ROS lockstep stack is compared against, so the order of one control
+step is fixed and explicit (:meth:`ClosedLoop.step`)::
+
+    t_k  = k * dt                        (k counts steps; no accumulated float sum)
+    y_k  = plant.measure()               sensors on the state x(t_k) (quantised angle)
+    r_k  = reference_at(signal, t_k)     r, r', r'', r''' evaluated, never differenced
+    u_k  = controller.update(t_k, y_k, r_k)   saturated at +-command_limit
+    plant.step(u_k)                      x(t_k) -> x(t_{k+1}), u_k held (ZOH), sub-stepped
+
+Recorded per step: ``t_k``, ``x(t_k)``, ``y_k``, ``r_k``, ``u_k`` (so ``u_k`` acts on the
+interval after ``t_k``). A batch runs N plants as the columns of one array, one signal and
+one controller state per column.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .controllers import make_controller
+from .controllers.config import ControllerConfig
+from .paramspec import ParameterError, update
+from .plant import PlantSimulator
+from .reference import Reference
+
+__all__ = ['reference_at', 'StepRecord', 'ClosedLoop', 'ClosedLoopResult', 'simulate']
+
+
+def reference_at(signal, t):
+    """
+    Evaluate ``signal`` at time ``t`` [s] as one :class:`Reference`.
+
+    ``signal`` is an object with ``evaluate(t) -> Reference`` (its fields may already be
+    arrays of N), or a sequence of such objects, one per plant of a batch (fields stacked).
+    """
+    if isinstance(signal, (list, tuple)):
+        refs = [s.evaluate(t) for s in signal]
+        return Reference(r=np.array([x.r for x in refs], dtype=float),
+                         rd=np.array([x.rd for x in refs], dtype=float),
+                         rdd=np.array([x.rdd for x in refs], dtype=float),
+                         rddd=np.array([x.rddd for x in refs], dtype=float))
+    return signal.evaluate(t)
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """One control step: time, true state before the step, measurement, reference, command."""
+
+    k: int
+    t: float
+    x: object
+    meas: object
+    ref: Reference
+    u: object
+
+
+@dataclass(frozen=True)
+class ClosedLoopResult:
+    """
+    A closed-loop run; arrays are indexed ``[signal, time]`` (``x``: ``[signal, state, time]``).
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (K,)
+        Control instants ``k dt`` [s].
+    x : numpy.ndarray, shape (N, 5, K)
+        True plant state at ``t_k`` (theta, omega, p_L, xv, dxv).
+    angle, speed, torque : numpy.ndarray, shape (N, K)
+        Measurements the controller saw [rad], [rad/s], [N*m].
+    r, rd, rdd, rddd : numpy.ndarray, shape (N, K)
+        Reference [rad] and its derivatives.
+    u : numpy.ndarray, shape (N, K)
+        Valve command [V] held over ``[t_k, t_k+1)``.
+    dt : float
+        Control period [s].
+
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    angle: np.ndarray
+    speed: np.ndarray
+    torque: np.ndarray
+    r: np.ndarray
+    rd: np.ndarray
+    rdd: np.ndarray
+    rddd: np.ndarray
+    u: np.ndarray
+    dt: float
+
+    @property
+    def theta(self):
+        """True shaft angle [rad], shape (N, K)."""
+        return self.x[:, 0, :]
+
+    @property
+    def omega(self):
+        """True shaft speed [rad/s], shape (N, K)."""
+        return self.x[:, 1, :]
+
+    @property
+    def error(self):
+        """Tracking error r - theta [rad] on the true angle, shape (N, K)."""
+        return self.r - self.theta
+
+
+class ClosedLoop:
+    """
+    The per-step closed loop (see the module text for the order of one step).
+
+    Parameters
+    ----------
+    plant_params : PlantParams
+        The plant; its ``integrator.step`` is the control period.
+    controller : Controller or ControllerConfig or str
+        A built controller (for this batch), or a config / kind to build one.
+    signal : object or sequence
+        The reference (see :func:`reference_at`).
+    batch : int, optional
+        Number of plants; defaults to ``len(signal)`` for a sequence, else scalar.
+    x0 : array_like, optional
+        Initial plant state (default rest).
+
+    """
+
+    def __init__(self, plant_params, controller, signal, *, batch=None, x0=None):
+        if batch is None and isinstance(signal, (list, tuple)):
+            batch = len(signal)
+        self.dt = plant_params.integrator.step
+        self.batch = batch
+        self.plant = PlantSimulator(plant_params, batch=batch)
+        if isinstance(controller, (str, ControllerConfig)):
+            controller = make_controller(controller, plant_params, dt=self.dt, batch=batch)
+        self.controller = controller
+        self.signal = signal
+        self.x0 = x0
+        self.reset()
+
+    def reset(self):
+        """Put the plant at ``x0`` (rest by default) and the controller at its initial state."""
+        self.k = 0
+        self.plant.reset(self.x0, 0.0)
+        self.controller.reset()
+
+    def step(self):
+        """Run one control step and return its :class:`StepRecord`."""
+        t = self.k * self.dt
+        x = self.plant.x
+        meas = self.plant.measure()
+        ref = reference_at(self.signal, t)
+        u = self.controller.update(t, meas, ref)
+        self.plant.step(u)
+        self.k += 1
+        return StepRecord(k=self.k - 1, t=t, x=x, meas=meas, ref=ref, u=u)
+
+
+def simulate(plant_params, controller, signal, duration, *, dt=None, batch=None, x0=None):
+    """
+    Run the closed loop for ``duration`` [s] and return a :class:`ClosedLoopResult`.
+
+    Parameters
+    ----------
+    plant_params : PlantParams
+        The plant (sensor quantisation on by default).
+    controller : Controller or ControllerConfig or str
+        See :class:`ClosedLoop`.
+    signal : object or sequence
+        The reference; a sequence runs one plant per signal in one batch.
+    duration : float
+        Simulated time [s]; ``round(duration / dt)`` steps.
+    dt : float, optional
+        Control period = plant step [s]; default ``plant_params.integrator.step`` (1 ms).
+    batch : int, optional
+        Number of plants (see :class:`ClosedLoop`).
+    x0 : array_like, optional
+        Initial plant state.
+
+    """
+    if dt is not None:
+        plant_params = update(plant_params, {'integrator.step': float(dt)})
+    dt = plant_params.integrator.step
+    if not duration > 0.0:
+        raise ParameterError(f'parameter \'duration\' = {duration!r} is out of range: '
+                             'allowed 0 < value')
+    n_steps = int(round(duration / dt))
+    loop = ClosedLoop(plant_params, controller, signal, batch=batch, x0=x0)
+    n = 1 if loop.batch is None else loop.batch
+    xs = np.empty((n, 5, n_steps))
+    chans = {name: np.empty((n, n_steps)) for name in
+             ('angle', 'speed', 'torque', 'r', 'rd', 'rdd', 'rddd', 'u')}
+    for k in range(n_steps):
+        rec = loop.step()
+        xs[:, :, k] = np.asarray(rec.x).reshape(5, n).T
+        chans['angle'][:, k] = rec.meas.angle
+        chans['speed'][:, k] = rec.meas.speed
+        chans['torque'][:, k] = rec.meas.torque
+        chans['r'][:, k] = rec.ref.r
+        chans['rd'][:, k] = rec.ref.rd
+        chans['rdd'][:, k] = rec.ref.rdd
+        chans['rddd'][:, k] = rec.ref.rddd
+        chans['u'][:, k] = rec.u
+    return ClosedLoopResult(t=np.arange(n_steps) * dt, x=xs, dt=dt, **chans)

@@ -1,0 +1,164 @@
+"""
+Validated parameters of every controller (one ROS parameter group per controller kind).
+
+``ControllerConfig.kind`` selects the controller; each kind reads its own group, and the
+two SMC kinds have groups of the same shape with different defaults:
+
+* ``smc_paper``: the seed's eq. 31 as printed (switching state = absolute angle x1, sgn,
+  no clamp, the paper's linear model for feed-forward and feedback) plus the friction
+  feed-forward of Fig. 5. Every composite+ option is off.
+* ``smc_plus`` ("composite+"): same gains, switching state = tracking error, boundary layer,
+  reaching-term clamp, orifice load-pressure compensation, valve-lag and ZOH lead.
+
+The kind only selects the group: every flag of both groups is an ordinary parameter, so a
+user can build e.g. ``smc_paper`` with a boundary layer by setting
+``smc_paper.switching: saturation``. Nothing is implied behind the user's back.
+"""
+
+from dataclasses import dataclass
+
+from ..paramspec import nested, param
+
+__all__ = [
+    'CONTROLLERS',
+    'PidParams',
+    'PidFfParams',
+    'SmcParams',
+    'SmcPlusParams',
+    'FrictionFfParams',
+    'EstimatorParams',
+    'ControllerConfig',
+]
+
+CONTROLLERS = ('pid', 'pid_ff', 'smc_paper', 'smc_plus')
+
+
+@dataclass(frozen=True)
+class PidParams:
+    """PID on the angle error e = r - theta (seed sec. 5.2 gains, read as V per rad)."""
+
+    kp: float = param(410.0, 'proportional gain P', 'V/rad', low=0.0, high=1e7)
+    ki: float = param(30.0, 'integral gain I', 'V/(rad*s)', low=0.0, high=1e7)
+    kd: float = param(18.5, 'derivative gain D', 'V*s/rad', low=0.0, high=1e7)
+    derivative_source: str = param(
+        'difference', "derivative of e: 'difference' (backward difference of e) or 'speed' "
+        '(r\' - measured speed)', choices=('difference', 'speed'))
+    derivative_filter: float = param(
+        0.0005, 'time constant of the first-order low-pass on the derivative (0: none)', 's',
+        low=0.0, high=10.0)
+    integral_limit: float = param(
+        10.0, 'anti-windup: bound on the integral term ki*int(e)', 'V', low=0.0, high=1e3)
+    friction_feedforward: bool = param(
+        False, 'add the friction feed-forward (seed sec. 3.3) to the command')
+
+
+@dataclass(frozen=True)
+class PidFfParams(PidParams):
+    """
+    PID plus velocity/acceleration feed-forward from the reference.
+
+    The feed-forward gains are scales of the model values of the plant's linearisation
+    (seed eq. 27): ``u_ff = s_v wh^2/b r' + s_a 2 xi_h wh/b r'' + s_j r'''/b``. The model
+    values are the flow that moves the motor at r' and the leakage flow of the pressure
+    that accelerates it; scale 1 is the tuning for the reference plant (it is the
+    plant's own inverse, no fitting), the jerk term is off as in a typical industrial
+    drive.
+    """
+
+    velocity_ff_scale: float = param(1.0, 'scale on the model velocity gain wh^2/b', '-',
+                                     low=0.0, high=10.0)
+    acceleration_ff_scale: float = param(1.0, 'scale on the model acceleration gain '
+                                         '2 xi_h wh/b', '-', low=0.0, high=10.0)
+    jerk_ff_scale: float = param(0.0, 'scale on the model jerk gain 1/b', '-',
+                                 low=0.0, high=10.0)
+
+
+@dataclass(frozen=True)
+class SmcParams:
+    """Sliding-mode controller of seed eq. 21, 28, 31; defaults are the paper's."""
+
+    c1: float = param(80.0, 'sliding surface gain c1 (seed eq. 28)', '1/s^2',
+                      low=0.0, high=1e9, low_open=True)
+    c2: float = param(60.0, 'sliding surface gain c2 (seed eq. 28)', '1/s',
+                      low=0.0, high=1e9, low_open=True)
+    k1: float = param(30.0, 'power reaching gain k1 (seed eq. 21)', '-',
+                      low=0.0, high=1e9)
+    k2: float = param(10.0, 'variable-speed reaching gain k2 (seed eq. 21)', 'rad/s^3',
+                      low=0.0, high=1e9)
+    alpha: float = param(1.1, 'reaching exponent alpha (seed eq. 21 asks > 1, eq. 26 needs '
+                         '< 1)', '-', low=0.0, high=5.0, low_open=True)
+    switching_state: str = param(
+        'angle', "state x in the variable-speed term: 'angle' (x1, as printed in eq. 31) or "
+        "'error' (e, the state of the error dynamics)", choices=('angle', 'error'))
+    switching: str = param(
+        'sign', "switching function: 'sign' (sgn(s)) or 'saturation' (sat(s/phi))",
+        choices=('sign', 'saturation'))
+    boundary_layer: float = param(1.0, 'boundary-layer width phi of sat(s/phi)', 'rad/s^2',
+                                  low=0.0, high=1e9, low_open=True)
+    reaching_clamp: float = param(
+        0.0, 'clamp |s| in the power term k1 |s|^alpha at this value (0: no clamp)',
+        'rad/s^2', low=0.0, high=1e12)
+    friction_feedforward: bool = param(True, 'add the friction feed-forward (seed Fig. 5)')
+    orifice_compensation: bool = param(
+        False, 'divide flow demands by sqrt((P_s - sign(Q) p_L)/P_s) (composite+)')
+    valve_compensation: bool = param(
+        False, 'lead the feed-forward by the valve lag 2 z_sv / w_sv (composite+)')
+    zoh_lead: bool = param(
+        False, 'lead the feed-forward by half a control period for the ZOH (composite+)')
+
+
+@dataclass(frozen=True)
+class SmcPlusParams(SmcParams):
+    """The composite+ option set: same gains, every compensation on."""
+
+    switching_state: str = param(
+        'error', "state x in the variable-speed term: 'angle' (x1, as printed in eq. 31) or "
+        "'error' (e, the state of the error dynamics)", choices=('angle', 'error'))
+    switching: str = param(
+        'saturation', "switching function: 'sign' (sgn(s)) or 'saturation' (sat(s/phi))",
+        choices=('sign', 'saturation'))
+    reaching_clamp: float = param(
+        100.0, 'clamp |s| in the power term k1 |s|^alpha at this value (0: no clamp)',
+        'rad/s^2', low=0.0, high=1e12)
+    orifice_compensation: bool = param(
+        True, 'divide flow demands by sqrt((P_s - sign(Q) p_L)/P_s) (composite+)')
+    valve_compensation: bool = param(
+        True, 'lead the feed-forward by the valve lag 2 z_sv / w_sv (composite+)')
+    zoh_lead: bool = param(
+        True, 'lead the feed-forward by half a control period for the ZOH (composite+)')
+
+
+@dataclass(frozen=True)
+class FrictionFfParams:
+    """How the friction model becomes a valve command (seed sec. 3.3)."""
+
+    speed_source: str = param(
+        'reference', "speed the friction model is evaluated at: 'reference' (r') or "
+        "'measured'", choices=('reference', 'measured'))
+    rate_term: bool = param(
+        True, 'include the flow that builds the friction pressure as T_f changes')
+
+
+@dataclass(frozen=True)
+class EstimatorParams:
+    """Shaft-acceleration estimate x3 from the torque balance (seed eq. 3)."""
+
+    friction_model: bool = param(
+        True, 'subtract the friction model T_f(speed) in x3 = (D_m p_L - B w - T_f) / J')
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Everything ``controller_node`` and the offline runner need to build a controller."""
+
+    kind: str = param('smc_plus', 'controller kind', choices=CONTROLLERS)
+    pid: PidParams = nested(PidParams, 'paper PID baseline')
+    pid_ff: PidFfParams = nested(PidFfParams, 'PID with velocity/acceleration feed-forward')
+    smc_paper: SmcParams = nested(SmcParams, 'paper-faithful SMC (seed eq. 31)')
+    smc_plus: SmcPlusParams = nested(SmcPlusParams, 'composite+ SMC')
+    friction_ff: FrictionFfParams = nested(FrictionFfParams, 'friction feed-forward')
+    estimator: EstimatorParams = nested(EstimatorParams, 'acceleration estimate')
+
+    def group(self):
+        """Return the parameter group of the selected kind."""
+        return getattr(self, self.kind)
