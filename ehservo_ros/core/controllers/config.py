@@ -58,18 +58,33 @@ class PidFfParams(PidParams):
     PID plus velocity/acceleration feed-forward from the reference.
 
     The feed-forward gains are scales of the model values of the plant's linearisation
-    (seed eq. 27): ``u_ff = s_v wh^2/b r' + s_a 2 xi_h wh/b r'' + s_j r'''/b``. The model
-    values are the flow that moves the motor at r' and the leakage flow of the pressure
-    that accelerates it; scale 1 is the tuning for the reference plant (it is the
-    plant's own inverse, no fitting), the jerk term is off as in a typical industrial
-    drive.
+    (seed eq. 27): ``u_ff = s_v wh^2/b r' + s_a 2 xi_h wh/b r'' + s_j r'''/b``: the flow
+    that moves the motor at r', the leakage flow of the pressure that accelerates it, and
+    the compressibility flow that builds that pressure. Scale 1 is the plant's own inverse
+    (no fitting); the jerk term is on because without it the ff excites the lightly
+    damped hydraulic mode (xi_h = 0.2 at 12 Hz). With the friction feed-forward on, the
+    feedback only corrects what the model misses, so it is kept well inside the
+    stability limit: kp = 5 V/rad (the undamped loop's Routh limit is
+    2 xi_h wh^3 / b = 13 V/rad), kd = 0.2 V s/rad on the speed error, ki = 5 V/(rad s),
+    picked from a small grid (kp 3..100, kd 0..0.2) on the 15 Hz sine.
     """
 
+    kp: float = param(5.0, 'proportional gain P', 'V/rad', low=0.0, high=1e7)
+    ki: float = param(5.0, 'integral gain I', 'V/(rad*s)', low=0.0, high=1e7)
+    kd: float = param(0.2, 'derivative gain D', 'V*s/rad', low=0.0, high=1e7)
+    derivative_source: str = param(
+        'speed', "derivative of e: 'difference' (backward difference of e) or 'speed' "
+        '(r\' - measured speed)', choices=('difference', 'speed'))
+    derivative_filter: float = param(
+        0.0, 'time constant of the first-order low-pass on the derivative (0: none)', 's',
+        low=0.0, high=10.0)
     velocity_ff_scale: float = param(1.0, 'scale on the model velocity gain wh^2/b', '-',
                                      low=0.0, high=10.0)
     acceleration_ff_scale: float = param(1.0, 'scale on the model acceleration gain '
                                          '2 xi_h wh/b', '-', low=0.0, high=10.0)
-    jerk_ff_scale: float = param(0.0, 'scale on the model jerk gain 1/b', '-',
+    friction_feedforward: bool = param(
+        True, 'add the friction feed-forward (seed sec. 3.3) to the command')
+    jerk_ff_scale: float = param(1.0, 'scale on the model jerk gain 1/b', '-',
                                  low=0.0, high=10.0)
 
 

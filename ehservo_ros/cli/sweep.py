@@ -1,0 +1,100 @@
+"""
+``ehservo sweep``: the seed's Table 4 (sine sweep, double-ten bandwidth) and Table 5 (ramp).
+
+Examples::
+
+    ehservo sweep --controller smc_plus --amplitude-deg 1
+    ehservo sweep --controller pid --json
+    ehservo sweep --ramp                       # every controller, friction ff on and off
+"""
+
+import json
+
+__all__ = ['add_parser', 'run']
+
+
+def add_parser(subparsers):
+    """Register the ``sweep`` subcommand."""
+    from ..core.controllers import CONTROLLERS
+    p = subparsers.add_parser(
+        'sweep', help='offline sine sweep (double-ten bandwidth) or ramp (creep) study',
+        description='Closed-loop offline sweeps of the reference plant (core/sweep.py).')
+    p.add_argument('--controller', choices=CONTROLLERS, action='append',
+                   help='controller kind (repeat for several; default: smc_plus, or all '
+                   'with --ramp)')
+    p.add_argument('--amplitude-deg', type=float, default=1.0, help='sine amplitude [deg]')
+    p.add_argument('--f-min', type=float, default=1.0, help='first sweep frequency [Hz]')
+    p.add_argument('--f-max', type=float, default=30.0, help='last sweep frequency [Hz]')
+    p.add_argument('--f-step', type=float, default=1.0, help='sweep step [Hz]')
+    p.add_argument('--resolution', type=float, default=0.1, help='bisection resolution [Hz]')
+    p.add_argument('--settle-time', type=float, default=0.5, help='settling time [s]')
+    p.add_argument('--plant', default=None, help='plant parameter file (default: reference)')
+    p.add_argument('--params', default=None, help='controller parameter file '
+                   '(controller_node: ros__parameters:)')
+    p.add_argument('--ramp', action='store_true', help='ramp study instead of a sine sweep')
+    p.add_argument('--rate-deg-s', type=float, default=0.001, help='ramp speed [deg/s]')
+    p.add_argument('--duration', type=float, default=5.0, help='ramp duration [s]')
+    p.add_argument('--json', action='store_true', help='print JSON')
+    p.set_defaults(func=run)
+    return p
+
+
+def _fmt(x, spec):
+    return 'nan' if x != x else format(x, spec)
+
+
+def run(args):
+    """Run the sweep or ramp study; print a table or JSON; return 0 (2 on bad input)."""
+    from ..core.controllers import CONTROLLERS, load_controller_config
+    from ..core.paramspec import ParameterError
+    from ..core.plant_params import load_plant_params
+    from ..core.sweep import ramp_study, sweep_bandwidth
+    try:
+        plant = load_plant_params(args.plant)
+        config = load_controller_config(args.params)
+        if args.ramp:
+            kinds = args.controller or list(CONTROLLERS)
+            rows = ramp_study(kinds, rate_deg_s=args.rate_deg_s, duration=args.duration,
+                              plant_params=plant, config=config)
+            return _print_ramp(rows, args)
+        results = [sweep_bandwidth(k, amplitude_deg=args.amplitude_deg, f_min=args.f_min,
+                                   f_max=args.f_max, f_step=args.f_step,
+                                   resolution=args.resolution, plant_params=plant,
+                                   config=config, settle_time=args.settle_time)
+                   for k in (args.controller or ['smc_plus'])]
+    except (ParameterError, ValueError) as exc:
+        print(f'ehservo sweep: error: {exc}')
+        return 2
+    if args.json:
+        out = [r.as_dict() for r in results]
+        print(json.dumps(out[0] if len(out) == 1 else out, indent=2))
+        return 0
+    for res in results:
+        limit = '' if res.f_limit_hz is None else f', actuator limit {res.f_limit_hz:.1f} Hz'
+        print(f'{res.controller}: double-ten bandwidth {res.bandwidth_hz:.1f} Hz at '
+              f'{res.amplitude_deg:g} deg{limit}')
+        print(f'  {"f [Hz]":>7} {"amp err [%]":>11} {"phase [deg]":>11} {"distort [%]":>11} '
+              f'{"sat [%]":>7}  double ten')
+        for r in res.rows:
+            print(f'  {r.frequency_hz:7.1f} {_fmt(r.amplitude_error_pct, "11.2f")} '
+                  f'{_fmt(r.phase_error_deg, "11.2f")} {_fmt(r.distortion_pct, "11.2f")} '
+                  f'{r.saturated_pct:7.1f}  {"pass" if r.passes else "FAIL"}')
+    return 0
+
+
+def _print_ramp(rows, args):
+    if args.json:
+        print(json.dumps({'rate_deg_s': args.rate_deg_s, 'duration_s': args.duration,
+                          'rows': [r.as_dict() for r in rows]}, indent=2))
+        return 0
+    unit = rows[0].unit if rows else 'deg'
+    print(f'ramp {args.rate_deg_s:g} deg/s for {args.duration:g} s; errors e = r - theta in '
+          f'{unit} (MSE in {unit}^2), MAPE as a fraction')
+    print(f'  {"controller":<10} {"fric ff":>7} {"MSE":>10} {"MAE":>10} {"RMSE":>10} '
+          f'{"MAPE":>8} {"max|e|":>10}  creep (reversals/stalls, speed/ref min..max)')
+    for r in rows:
+        print(f'  {r.controller:<10} {"on" if r.friction_feedforward else "off":>7} '
+              f'{r.mse:10.3e} {r.mae:10.3e} {r.rmse:10.3e} {_fmt(r.mape, "8.4f")} '
+              f'{r.max_abs_error:10.3e}  {"CREEP" if r.creep else "none"} '
+              f'({r.reversals}/{r.stalls}, {r.min_speed_ratio:.2f}..{r.max_speed_ratio:.2f})')
+    return 0
