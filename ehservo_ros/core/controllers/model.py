@@ -29,7 +29,7 @@ __all__ = ['ModelTerms', 'sign']
 
 def sign(x):
     """Return sgn(x) as float (0 at 0), for floats and arrays."""
-    return np.sign(x) if isinstance(x, np.ndarray) else float((x > 0) - (x < 0))
+    return np.sign(x) if isinstance(x, np.ndarray) else float(np.sign(x))
 
 
 class ModelTerms:
