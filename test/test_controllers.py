@@ -3,7 +3,7 @@
 import math
 from pathlib import Path
 
-from ehservo_ros.core.controllers import (CONTROLLERS, ControllerConfig, load_controller_config,
+from ehservo_ros.core.controllers import (ControllerConfig, CONTROLLERS, load_controller_config,
                                           make_controller, ModelTerms, PidController,
                                           SlidingModeController)
 from ehservo_ros.core.friction import friction_torque

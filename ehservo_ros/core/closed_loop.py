@@ -92,17 +92,17 @@ class ClosedLoopResult:
 
     @property
     def theta(self):
-        """True shaft angle [rad], shape (N, K)."""
+        """Return the true shaft angle [rad], shape (N, K)."""
         return self.x[:, 0, :]
 
     @property
     def omega(self):
-        """True shaft speed [rad/s], shape (N, K)."""
+        """Return the true shaft speed [rad/s], shape (N, K)."""
         return self.x[:, 1, :]
 
     @property
     def error(self):
-        """Tracking error r - theta [rad] on the true angle, shape (N, K)."""
+        """Return the tracking error r - theta [rad] on the true angle, shape (N, K)."""
         return self.r - self.theta
 
 
@@ -182,7 +182,7 @@ def simulate(plant_params, controller, signal, duration, *, dt=None, batch=None,
         plant_params = update(plant_params, {'integrator.step': float(dt)})
     dt = plant_params.integrator.step
     if not duration > 0.0:
-        raise ParameterError(f'parameter \'duration\' = {duration!r} is out of range: '
+        raise ParameterError(f"parameter 'duration' = {duration!r} is out of range: "
                              'allowed 0 < value')
     n_steps = int(round(duration / dt))
     loop = ClosedLoop(plant_params, controller, signal, batch=batch, x0=x0)

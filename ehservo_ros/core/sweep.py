@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from .closed_loop import simulate
-from .controllers import CONTROLLERS, ControllerConfig, make_controller, ModelTerms
+from .controllers import ControllerConfig, CONTROLLERS, make_controller, ModelTerms
 from .paramspec import ParameterError, update
 from .plant_params import PlantParams
 
@@ -141,7 +141,7 @@ class SweepResult:
 def config_for(kind, config=None, **overrides):
     """Return ``config`` (default: defaults) with ``kind`` and dotted ``overrides`` set."""
     if kind not in CONTROLLERS:
-        raise ParameterError(f'parameter \'controller\' = {kind!r} is not allowed: one of '
+        raise ParameterError(f"parameter 'controller' = {kind!r} is not allowed: one of "
                              + ', '.join(repr(c) for c in CONTROLLERS))
     config = ControllerConfig() if config is None else config
     return update(config, {'kind': kind, **overrides})
@@ -189,10 +189,10 @@ def sine_sweep(controllers, frequencies, *, amplitude_deg=1.0, plant_params=None
                for c in controllers]
     freqs = [float(f) for f in frequencies]
     if not freqs or min(freqs) <= 0.0:
-        raise ParameterError(f'parameter \'frequencies\' = {frequencies!r} is out of range: '
+        raise ParameterError(f"parameter 'frequencies' = {frequencies!r} is out of range: "
                              'allowed non-empty, each 0 < value')
     if not amplitude_deg > 0.0:
-        raise ParameterError(f'parameter \'amplitude_deg\' = {amplitude_deg!r} is out of '
+        raise ParameterError(f"parameter 'amplitude_deg' = {amplitude_deg!r} is out of "
                              'range: allowed 0 < value')
     amp = amplitude_deg * DEG
     nf = len(freqs)
@@ -218,7 +218,7 @@ def sine_sweep(controllers, frequencies, *, amplitude_deg=1.0, plant_params=None
             a, p = float(tr.amplitude_error_pct), float(tr.phase_error_deg)
             ok = bool(double_ten(a, p)) and dist < max_distortion_pct
             rows.append(SweepRow(f, a, p, dist, sat, ok))
-        out[c.kind if len(set(x.kind for x in configs)) == len(configs) else i] = rows
+        out[c.kind if len({x.kind for x in configs}) == len(configs) else i] = rows
     return out
 
 

@@ -6,13 +6,13 @@ Controllers: measurement and reference in, valve command [V] out (:class:`.base.
 ``config/controller.yaml`` (``controller_node: ros__parameters:``).
 """
 
-from ..paramspec import from_mapping, load_ros_parameters, ParameterError
 from .base import Controller
-from .config import (CONTROLLERS, ControllerConfig, EstimatorParams, FrictionFfParams,
+from .config import (ControllerConfig, CONTROLLERS, EstimatorParams, FrictionFfParams,
                      PidFfParams, PidParams, SmcParams, SmcPlusParams)
 from .model import ModelTerms
 from .pid import PidController
 from .smc import SlidingModeController, SmcTerms
+from ..paramspec import from_mapping, load_ros_parameters, ParameterError
 
 __all__ = [
     'CONTROLLERS',
@@ -74,7 +74,7 @@ def make_controller(config, plant_params, *, dt, batch=None):
     if isinstance(config, str):
         config = from_mapping(ControllerConfig, {'kind': config})
     if not dt > 0.0:
-        raise ParameterError(f'parameter \'dt\' = {dt!r} is out of range: allowed 0 < value')
+        raise ParameterError(f"parameter 'dt' = {dt!r} is out of range: allowed 0 < value")
     group = config.group()
     if config.kind in ('pid', 'pid_ff'):
         return PidController(group, plant_params, dt=dt, batch=batch,

@@ -42,7 +42,7 @@ class PidParams:
     kd: float = param(18.5, 'derivative gain D', 'V*s/rad', low=0.0, high=1e7)
     derivative_source: str = param(
         'difference', "derivative of e: 'difference' (backward difference of e) or 'speed' "
-        '(r\' - measured speed)', choices=('difference', 'speed'))
+        "(r' - measured speed)", choices=('difference', 'speed'))
     derivative_filter: float = param(
         0.0005, 'time constant of the first-order low-pass on the derivative (0: none)', 's',
         low=0.0, high=10.0)
@@ -74,7 +74,7 @@ class PidFfParams(PidParams):
     kd: float = param(0.2, 'derivative gain D', 'V*s/rad', low=0.0, high=1e7)
     derivative_source: str = param(
         'speed', "derivative of e: 'difference' (backward difference of e) or 'speed' "
-        '(r\' - measured speed)', choices=('difference', 'speed'))
+        "(r' - measured speed)", choices=('difference', 'speed'))
     derivative_filter: float = param(
         0.0, 'time constant of the first-order low-pass on the derivative (0: none)', 's',
         low=0.0, high=10.0)
