@@ -31,12 +31,28 @@ def add_parser(subparsers):
     p.add_argument('--plant', default=None, help='plant parameter file (default: reference)')
     p.add_argument('--params', default=None, help='controller parameter file '
                    '(controller_node: ros__parameters:)')
+    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   help='override a controller parameter, e.g. '
+                   'smc_plus.orifice_compensation=false (repeatable)')
     p.add_argument('--ramp', action='store_true', help='ramp study instead of a sine sweep')
     p.add_argument('--rate-deg-s', type=float, default=0.001, help='ramp speed [deg/s]')
     p.add_argument('--duration', type=float, default=5.0, help='ramp duration [s]')
     p.add_argument('--json', action='store_true', help='print JSON')
     p.set_defaults(func=run)
     return p
+
+
+def _overrides(items):
+    """Parse ``NAME=VALUE`` items (YAML scalars: true, 1.5, sign) into a dict."""
+    import yaml
+    from ..core.paramspec import ParameterError
+    out = {}
+    for item in items:
+        name, sep, value = item.partition('=')
+        if not sep or not name:
+            raise ParameterError(f'--set {item!r}: expected NAME=VALUE')
+        out[name.strip()] = yaml.safe_load(value)
+    return out
 
 
 def _fmt(x, spec):
@@ -52,6 +68,9 @@ def run(args):
     try:
         plant = load_plant_params(args.plant)
         config = load_controller_config(args.params)
+        if args.set:
+            from ..core.paramspec import update
+            config = update(config, _overrides(args.set))
         if args.ramp:
             kinds = args.controller or list(CONTROLLERS)
             rows = ramp_study(kinds, rate_deg_s=args.rate_deg_s, duration=args.duration,
