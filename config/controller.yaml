@@ -50,7 +50,7 @@ controller_node:
       friction_feedforward: true   # add the friction feed-forward (seed Fig. 5)
       orifice_compensation: true   # divide by sqrt((P_s - sign(Q) p_L)/P_s)
       valve_compensation: true     # lead the feed-forward by the valve lag 2 z_sv / w_sv
-      zoh_lead: true               # lead the feed-forward by dt/2 (ZOH)
+      zoh_lead: false              # lead the feed-forward by dt/2 (ZOH)
     friction_ff:                    # friction feed-forward
       speed_source: reference      # T_f evaluated at 'reference' or 'measured' speed
       rate_term: true              # flow that builds the friction pressure

@@ -65,7 +65,7 @@ def test_factory_builds_each_kind_and_the_kinds_differ():
     assert (paper.orifice_compensation, plus.orifice_compensation) == (False, True)
     assert (paper.switching_state, plus.switching_state) == ('angle', 'error')
     assert kinds['smc_paper'].lead == 0.0
-    assert kinds['smc_plus'].lead == pytest.approx(0.5e-3 + 2 * 0.7 / 1250.0)
+    assert kinds['smc_plus'].lead == pytest.approx(2 * 0.7 / 1250.0)
     with pytest.raises(ParameterError, match='dt'):
         make_controller('pid', PLANT, dt=0.0)
 

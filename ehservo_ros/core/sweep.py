@@ -153,7 +153,7 @@ def _duration(frequencies, settle_time, periods, window):
 
 def sine_sweep(controllers, frequencies, *, amplitude_deg=1.0, plant_params=None,
                config=None, settle_time=0.5, periods=3.0, window=0.2,
-               max_distortion_pct=10.0):
+               max_distortion_pct=10.0, model_params=None):
     """
     Run a sine sweep for one or several controllers in ONE batch; return rows per controller.
 
@@ -173,6 +173,9 @@ def sine_sweep(controllers, frequencies, *, amplitude_deg=1.0, plant_params=None
         Settling time [s], minimum fitted periods and minimum fitted time [s].
     max_distortion_pct : float
         Residual RMS of the fit above which a row does not pass [% of amplitude].
+    model_params : PlantParams, optional
+        The plant the controllers are designed for (default ``plant_params``); a
+        different one is a model-mismatch (robustness) study.
 
     Returns
     -------
@@ -198,7 +201,8 @@ def sine_sweep(controllers, frequencies, *, amplitude_deg=1.0, plant_params=None
     nf = len(freqs)
     signals = [Sine(amplitude=amp, frequency=f) for f in freqs] * len(configs)
     dt = plant_params.integrator.step
-    ctl = ColumnGroups([make_controller(c, plant_params, dt=dt, batch=nf) for c in configs],
+    model_params = plant_params if model_params is None else model_params
+    ctl = ColumnGroups([make_controller(c, model_params, dt=dt, batch=nf) for c in configs],
                        [nf] * len(configs))
     from .closed_loop import reference_at
     x0 = trajectory_state(plant_params, reference_at(signals, 0.0))

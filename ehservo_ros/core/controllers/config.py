@@ -8,7 +8,9 @@ two SMC kinds have groups of the same shape with different defaults:
   no clamp, the paper's linear model for feed-forward and feedback) plus the friction
   feed-forward of Fig. 5. Every composite+ option is off.
 * ``smc_plus`` ("composite+"): same gains, switching state = tracking error, boundary layer,
-  reaching-term clamp, orifice load-pressure compensation, valve-lag and ZOH lead.
+  reaching-term clamp, orifice load-pressure compensation and valve-lag lead. The ZOH
+  half-period lead is available but off: measured in the sweep, it over-compensates once
+  the valve lead is on (phase error +1.2 instead of -1.3 deg at 20 Hz, lower bandwidth).
 
 The kind only selects the group: every flag of both groups is an ordinary parameter, so a
 user can build e.g. ``smc_paper`` with a boundary layer by setting
@@ -140,7 +142,8 @@ class SmcPlusParams(SmcParams):
     valve_compensation: bool = param(
         True, 'lead the feed-forward by the valve lag 2 z_sv / w_sv (composite+)')
     zoh_lead: bool = param(
-        True, 'lead the feed-forward by half a control period for the ZOH (composite+)')
+        False, 'lead the feed-forward by half a control period for the ZOH (measured: no '
+        'gain on top of valve_compensation, so off)')
 
 
 @dataclass(frozen=True)
