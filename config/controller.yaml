@@ -38,9 +38,9 @@ controller_node:
       valve_compensation: false    # lead the feed-forward by the valve lag 2 z_sv / w_sv
       zoh_lead: false              # lead the feed-forward by dt/2 (ZOH)
     smc_plus:                       # composite+ SMC
-      c1: 80.0                     # sliding surface gain c1 (seed eq. 28) [1/s^2]
-      c2: 60.0                     # sliding surface gain c2 (seed eq. 28) [1/s]
-      k1: 30.0                     # power reaching gain k1 (seed eq. 21)
+      c1: 40000.0                  # sliding surface gain c1 (seed eq. 28) [1/s^2]
+      c2: 400.0                    # sliding surface gain c2 (seed eq. 28) [1/s]
+      k1: 300.0                    # power reaching gain k1 (seed eq. 21)
       k2: 10.0                     # variable-speed reaching gain k2 (seed eq. 21) [rad/s^3]
       alpha: 1.1                   # reaching exponent (eq. 21: > 1; eq. 26 needs < 1)
       switching_state: error       # x in k2 |x|/(|x|+1): 'angle' (x1) or 'error'

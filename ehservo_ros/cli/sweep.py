@@ -34,6 +34,9 @@ def add_parser(subparsers):
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a controller parameter, e.g. '
                    'smc_plus.orifice_compensation=false (repeatable)')
+    p.add_argument('--plant-set', action='append', default=[], metavar='NAME=VALUE',
+                   help='change the simulated plant only (the controllers keep the model of '
+                   '--plant): a model-mismatch study, e.g. hydraulics.inertia=3.3')
     p.add_argument('--ramp', action='store_true', help='ramp study instead of a sine sweep')
     p.add_argument('--rate-deg-s', type=float, default=0.001, help='ramp speed [deg/s]')
     p.add_argument('--duration', type=float, default=5.0, help='ramp duration [s]')
@@ -71,15 +74,20 @@ def run(args):
         if args.set:
             from ..core.paramspec import update
             config = update(config, _overrides(args.set))
+        model = plant
+        if args.plant_set:
+            from ..core.paramspec import update as update_params
+            plant = update_params(plant, _overrides(args.plant_set))
         if args.ramp:
             kinds = args.controller or list(CONTROLLERS)
             rows = ramp_study(kinds, rate_deg_s=args.rate_deg_s, duration=args.duration,
-                              plant_params=plant, config=config)
+                              plant_params=plant, config=config, model_params=model)
             return _print_ramp(rows, args)
         results = [sweep_bandwidth(k, amplitude_deg=args.amplitude_deg, f_min=args.f_min,
                                    f_max=args.f_max, f_step=args.f_step,
                                    resolution=args.resolution, plant_params=plant,
-                                   config=config, settle_time=args.settle_time)
+                                   config=config, settle_time=args.settle_time,
+                                   model_params=model)
                    for k in (args.controller or ['smc_plus'])]
     except (ParameterError, ValueError) as exc:
         print(f'ehservo sweep: error: {exc}')

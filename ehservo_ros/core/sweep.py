@@ -298,7 +298,8 @@ class RampRow:
 
 
 def ramp_study(controllers=CONTROLLERS, *, rate_deg_s=0.001, duration=5.0, skip_time=1.0,
-               plant_params=None, config=None, unit='deg', friction_ff=(True, False)):
+               plant_params=None, config=None, unit='deg', friction_ff=(True, False),
+               model_params=None):
     """
     Track a ramp with every controller, friction feed-forward on and off, in ONE batch.
 
@@ -318,6 +319,8 @@ def ramp_study(controllers=CONTROLLERS, *, rate_deg_s=0.001, duration=5.0, skip_
         Unit of the error metrics.
     friction_ff : sequence of bool
         Feed-forward settings to run.
+    model_params : PlantParams, optional
+        The plant the controllers are designed for (default ``plant_params``).
 
     Returns
     -------
@@ -331,7 +334,8 @@ def ramp_study(controllers=CONTROLLERS, *, rate_deg_s=0.001, duration=5.0, skip_
     cfgs = [config_for(k, config, **{f'{k}.friction_feedforward': bool(ff)})
             for k, ff in cases]
     dt = plant_params.integrator.step
-    ctl = ColumnGroups([make_controller(c, plant_params, dt=dt, batch=1) for c in cfgs],
+    model_params = plant_params if model_params is None else model_params
+    ctl = ColumnGroups([make_controller(c, model_params, dt=dt, batch=1) for c in cfgs],
                        [1] * len(cfgs))
     rate = rate_deg_s * DEG
     res = simulate(plant_params, ctl, [Ramp(rate=rate)] * len(cfgs), duration)

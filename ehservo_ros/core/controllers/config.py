@@ -126,8 +126,21 @@ class SmcParams:
 
 @dataclass(frozen=True)
 class SmcPlusParams(SmcParams):
-    """The composite+ option set: same gains, every compensation on."""
+    """
+    The composite+ option set: a faster sliding surface and every compensation on.
 
+    Gains: ``s = 0`` is ``(p + 200)^2 e = 0`` (c1 = 200^2, c2 = 2 * 200) and k1 = 300, against
+    the paper's c1 = 80, c2 = 60 (roots -1.4 and -58.6 1/s) and k1 = 30: with the paper's
+    gains the feedback is too weak to correct a 20 % friction-model error at 2 Hz (-38 %
+    amplitude error, measured), with these it stays within 1 % (see docs/control.md).
+    """
+
+    c1: float = param(40000.0, 'sliding surface gain c1 (seed eq. 28)', '1/s^2',
+                      low=0.0, high=1e9, low_open=True)
+    c2: float = param(400.0, 'sliding surface gain c2 (seed eq. 28)', '1/s',
+                      low=0.0, high=1e9, low_open=True)
+    k1: float = param(300.0, 'power reaching gain k1 (seed eq. 21)', '-',
+                      low=0.0, high=1e9)
     switching_state: str = param(
         'error', "state x in the variable-speed term: 'angle' (x1, as printed in eq. 31) or "
         "'error' (e, the state of the error dynamics)", choices=('angle', 'error'))
