@@ -227,18 +227,9 @@ def sine_sweep(controllers, frequencies, *, amplitude_deg=1.0, plant_params=None
 
 
 def actuator_limit_hz(plant_params, amplitude_deg):
-    """Return the actuator's sine-tracking limit [Hz] from core/envelope.py, or None."""
-    try:
-        from . import envelope
-    except ImportError:
-        return None
-    fn = getattr(envelope, 'sine_limit_hz', None) or getattr(envelope, 'f_limit', None)
-    if fn is None:
-        return None
-    try:
-        return float(fn(plant_params, amplitude_deg * DEG))
-    except (TypeError, ValueError):
-        return None
+    """Return the actuator's sine-tracking limit [Hz] (:func:`.envelope.frequency_limit`)."""
+    from .envelope import frequency_limit
+    return round(float(frequency_limit(plant_params, amplitude_deg * DEG)), 2)
 
 
 def sweep_bandwidth(controller, *, amplitude_deg=1.0, f_min=1.0, f_max=30.0, f_step=1.0,
