@@ -5,8 +5,7 @@ import io
 import json
 
 from ehservo_ros.cli import main
-from ehservo_ros.core.paramspec import ParameterError, update
-from ehservo_ros.core.plant_params import PlantParams
+from ehservo_ros.core.paramspec import ParameterError
 from ehservo_ros.core.sweep import ramp_study, sine_sweep
 import pytest
 
@@ -47,14 +46,17 @@ def test_bad_sweep_input_is_refused():
 
 
 def test_ramp_without_creep_with_friction_feedforward_and_stall_without():
-    # 100 substeps: the RK4 plant needs them at creep speeds (stiff friction near 0)
-    plant = update(PlantParams(), {'integrator.substeps': 100})
-    on, off = ramp_study(['smc_plus'], duration=1.0, skip_time=0.4, plant_params=plant)
-    assert on.friction_feedforward and not off.friction_feedforward
-    assert not on.creep and on.reversals == 0 and on.stalls == 0
-    assert 0.9 < on.min_speed_ratio and on.max_speed_ratio < 1.1
-    assert off.creep and off.stalls > 0
-    assert on.unit == 'deg' and on.rmse < off.rmse
+    rows = ramp_study(['smc_paper', 'smc_plus'], duration=1.0, skip_time=0.4)
+    paper_on, paper_off, plus_on, plus_off = rows
+    assert [(r.controller, r.friction_feedforward) for r in rows] == [
+        ('smc_paper', True), ('smc_paper', False), ('smc_plus', True), ('smc_plus', False)]
+    for on in (paper_on, plus_on):
+        assert not on.creep and on.reversals == 0 and on.stalls == 0
+        assert 0.9 < on.min_speed_ratio and on.max_speed_ratio < 1.1
+        assert on.unit == 'deg'
+    # without it the paper gains never break the friction loose: a stall
+    assert paper_off.creep and paper_off.stalls > 0
+    assert paper_off.rmse > 10 * paper_on.rmse and plus_off.rmse > 10 * plus_on.rmse
 
 
 def test_cli_json_has_the_documented_keys():
@@ -64,7 +66,8 @@ def test_cli_json_has_the_documented_keys():
                      '--json'])
     assert code == 0
     data = json.loads(buf.getvalue())
-    assert {'controller', 'amplitude_deg', 'bandwidth_hz', 'rows'} <= set(data)
+    assert {'controller', 'amplitude_deg', 'bandwidth_hz', 'f_limit_hz', 'rows'} <= set(data)
+    assert 21.0 < data['f_limit_hz'] < 23.0  # reference-plant.md sec. 3: about 22 Hz
     assert data['controller'] == 'smc_plus' and data['amplitude_deg'] == 1.0
     assert data['bandwidth_hz'] == 15.0
     assert [r['frequency_hz'] for r in data['rows']] == [14.0, 15.0]
