@@ -54,7 +54,13 @@ def _overrides(items):
         name, sep, value = item.partition('=')
         if not sep or not name:
             raise ParameterError(f'--set {item!r}: expected NAME=VALUE')
-        out[name.strip()] = yaml.safe_load(value)
+        parsed = yaml.safe_load(value)
+        if isinstance(parsed, str):
+            try:  # YAML 1.1 reads 5.6e8 (no dot, no sign) as a string
+                parsed = float(parsed)
+            except ValueError:
+                pass
+        out[name.strip()] = parsed
     return out
 
 
