@@ -5,8 +5,9 @@ import io
 import json
 
 from ehservo_ros.cli import main
-from ehservo_ros.core.paramspec import ParameterError
-from ehservo_ros.core.sweep import ramp_study, sine_sweep
+from ehservo_ros.core.paramspec import ParameterError, update
+from ehservo_ros.core.plant_params import PlantParams
+from ehservo_ros.core.sweep import config_for, ramp_study, sine_sweep
 import pytest
 
 
@@ -80,3 +81,36 @@ def test_cli_bad_amplitude_exits_with_error():
     with contextlib.redirect_stdout(buf):
         code = main(['sweep', '--amplitude-deg', '-2', '--f-min', '5', '--f-max', '5'])
     assert code == 2 and 'amplitude_deg' in buf.getvalue()
+
+
+def test_each_composite_plus_compensation_is_a_measured_gain_at_20_hz():
+    cfgs = [config_for('smc_plus'),
+            config_for('smc_plus', **{'smc_plus.orifice_compensation': False}),
+            config_for('smc_plus', **{'smc_plus.valve_compensation': False})]
+    rows = [r[0] for r in sine_sweep(cfgs, [20.0]).values()]
+
+    def size(row):
+        return abs(row.amplitude_error_pct) + abs(row.phase_error_deg)
+
+    full, no_orifice, no_valve = rows
+    assert size(full) < 0.5 * size(no_orifice)
+    assert size(full) < 0.8 * size(no_valve)
+
+
+def test_cli_set_and_plant_set_overrides():
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main(['sweep', '--controller', 'smc_plus', '--f-min', '20', '--f-max', '20',
+                     '--set', 'smc_plus.orifice_compensation=false',
+                     '--plant-set', 'hydraulics.bulk_modulus=5.6e8', '--json'])
+    assert code == 0
+    row = json.loads(buf.getvalue())['rows'][0]
+    alone = sine_sweep(config_for('smc_plus', **{'smc_plus.orifice_compensation': False}),
+                       [20.0], plant_params=update(PlantParams(),
+                                                   {'hydraulics.bulk_modulus': 5.6e8}),
+                       model_params=PlantParams())['smc_plus'][0]
+    assert row['amplitude_error_pct'] == pytest.approx(alone.amplitude_error_pct, rel=1e-9)
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main(['sweep', '--set', 'smc_plus.c9=1', '--f-min', '5', '--f-max', '5'])
+    assert code == 2 and 'smc_plus.c9' in buf.getvalue()
