@@ -7,10 +7,11 @@ two SMC kinds have groups of the same shape with different defaults:
 * ``smc_paper``: the seed's eq. 31 as printed (switching state = absolute angle x1, sgn,
   no clamp, the paper's linear model for feed-forward and feedback) plus the friction
   feed-forward of Fig. 5. Every composite+ option is off.
-* ``smc_plus`` ("composite+"): same gains, switching state = tracking error, boundary layer,
-  reaching-term clamp, orifice load-pressure compensation and valve-lag lead. The ZOH
-  half-period lead is available but off: measured in the sweep, it over-compensates once
-  the valve lead is on (phase error +1.2 instead of -1.3 deg at 20 Hz, lower bandwidth).
+* ``smc_plus`` ("composite+"): a faster sliding surface (c1 = 40000, c2 = 400, k1 = 300),
+  switching state = tracking error, boundary layer, reaching-term clamp, friction
+  feed-forward, orifice load-pressure compensation and valve-lag lead. The ZOH
+  half-period lead is available but off: measured in the sweep it adds nothing on top of
+  the valve lead (20 Hz: -0.43 % / +0.30 deg with it, +0.02 % / +0.31 deg without).
 
 The kind only selects the group: every flag of both groups is an ordinary parameter, so a
 user can build e.g. ``smc_paper`` with a boundary layer by setting
