@@ -18,6 +18,7 @@ SUBCOMMANDS = [
     'plant_info',
     'run',
     'setpoint',
+    'sweep',
 ]
 
 
