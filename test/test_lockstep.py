@@ -177,6 +177,42 @@ def test_lockstep_deterministic_and_equal_to_offline(tmp_path, controller):
                     for m, y in zip(a.states[:steps], offline.speed[0]))
     u_err = max(abs(c.data - y) for c, y in zip(a.commands[:steps], offline.u[0]))
     assert err <= 1e-9, (err, speed_err, u_err)
-    assert speed_err <= 1e-6
+    # measured: 0 for pid, about 3e-12 rad/s for the SMCs (r''' through the Hermite preview)
+    assert speed_err <= 1e-9
+    assert u_err <= 1e-8
     # the run did track something: the reference is 1 deg
     assert max(abs(x) for x in angle) > 0.5 * SIGNAL['amplitude']
+
+
+class EstimatedSignal:
+    """A signal seen through a position-only stream (as controller_node estimates it)."""
+
+    def __init__(self, signal, dt):
+        self.signal = signal
+        self.estimator = PositionOnlyEstimator(dt, 8)
+
+    def evaluate(self, t):
+        """Feed the next sample (once per step, in order) and return the estimate."""
+        return self.estimator.update(self.signal.evaluate(t).r)
+
+
+@needs_stack
+@pytest.mark.timeout(240)
+def test_position_only_reference_equals_offline_with_the_same_estimator(tmp_path):
+    from ehservo_ros.core.closed_loop import simulate
+    from ehservo_ros.core.signals import make_signal
+    duration = 0.3
+    steps = int(round(duration / 1e-3))
+    w, _ = run_stack(tmp_path, 'pos', 'smc_plus', duration, SIGNAL,
+                     {'command_node': {'node.position_only': True}})
+    assert len(w.states) == steps + 1 and len(w.commands) == steps + 1
+    offline = simulate(load_plant_params(PLANT_YAML), 'smc_plus',
+                       EstimatedSignal(make_signal('sine', SIGNAL), 1e-3), duration)
+    speed_err = max(abs(m.velocity[0] - y)
+                    for m, y in zip(w.states[:steps], offline.speed[0]))
+    u_err = max(abs(c.data - y) for c, y in zip(w.commands[:steps], offline.u[0]))
+    assert speed_err <= 1e-9 and u_err <= 1e-8, (speed_err, u_err)
+    # and it differs from the full reference run: the estimate is not the exact jerk
+    exact = simulate(load_plant_params(PLANT_YAML), 'smc_plus', make_signal('sine', SIGNAL),
+                     duration)
+    assert max(abs(c.data - y) for c, y in zip(w.commands[:steps], exact.u[0])) > 1e-3
