@@ -11,6 +11,7 @@ import time
 from ehservo_ros.rosenv import child_env
 import psutil
 import pytest
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.timeout(180)
@@ -63,6 +64,13 @@ def test_run_smoke_experiment_leaves_summary_and_no_process(tmp_path):
     assert (out / 'params' / 'plant_node.yaml').is_file()
     assert (out / 'logs' / 'plant_node.log').is_file()
     assert_no_process_left(summary['pids'])
+    if summary['recorded']:
+        # nothing lost: the recorder's counts equal the published counts
+        meta = yaml.safe_load((out / 'bag' / 'metadata.yaml').read_text())
+        counts = {t['topic_metadata']['name']: t['message_count'] for t in
+                  meta['rosbag2_bagfile_information']['topics_with_message_count']}
+        for topic, expected in summary['messages_expected'].items():
+            assert counts[topic] == expected == 201, (topic, counts)
 
 
 def test_failing_node_gives_nonzero_exit_and_no_process(tmp_path):

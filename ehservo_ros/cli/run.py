@@ -156,8 +156,12 @@ def node_plan(exp, out, mode=None):
     record = exp.record and recorder_available()
     plant_file = exp.resolve('plant')
     plan = []
+    readers = 2 if record else 1
     if record:
-        values = {'use_sim_time': lockstep, 'output_dir': str(out / 'bag')}
+        files = [str(f) for f in (exp.path, plant_file, exp.resolve('controller'),
+                                  exp.resolve('command')) if f]
+        values = {'use_sim_time': lockstep, 'output_dir': str(out), 'bag_name': 'bag',
+                  'config_files': files, 'command_line': ' '.join(sys.argv)}
         values.update(exp.overrides.get(NODE_RECORDER, {}))
         files = [f for f in [exp.resolve('recorder')] if f]
         plan.append((NODE_RECORDER, files + [_write_params(
@@ -170,7 +174,8 @@ def node_plan(exp, out, mode=None):
     files = [f for f in [exp.resolve('controller')] if f]
     plan.append((NODE_CONTROLLER, files + [_write_params(
         params_dir / f'{NODE_CONTROLLER}.yaml', NODE_CONTROLLER, values)]))
-    values = {'use_sim_time': lockstep, 'node.mode': mode, 'node.step': exp.step}
+    values = {'use_sim_time': lockstep, 'node.mode': mode, 'node.step': exp.step,
+              'node.wait_subscribers': readers}
     if exp.profile:
         values['profile'] = exp.profile
         values.update({f'{exp.profile}.{k}': v for k, v in exp.signal.items()})
@@ -180,9 +185,9 @@ def node_plan(exp, out, mode=None):
         params_dir / f'{NODE_COMMAND}.yaml', NODE_COMMAND, values)]))
     values = {'node.mode': mode, 'node.stop_time': exp.duration, 'node.exit_when_done': True,
               'integrator.step': exp.step,
-              'node.lockstep.wait_subscribers': 2 if record else 1,
-              'node.lockstep.wait_command_subscribers': 2 if record else 1,
-              'node.lockstep.wait_clock_subscribers': 1,
+              'node.lockstep.wait_subscribers': readers,
+              'node.lockstep.wait_command_subscribers': readers,
+              'node.lockstep.wait_clock_subscribers': readers,
               'node.lockstep.start_timeout': 60.0}
     values.update(exp.overrides.get(NODE_PLANT, {}))
     files = [plant_file] if plant_file else []
@@ -264,6 +269,8 @@ def run_experiment(exp, out, *, mode=None, log=print):
         'pids': {p.node: p.pid for p in procs},
         'recorded': bool(exp.record and recorder_available()),
         'bag': str(out / 'bag') if exp.record and recorder_available() else None,
+        'messages_expected': {'/joint_states': steps + 1, '/valve_command': steps + 1}
+        if mode == 'lockstep' else None,
         'ok': failure is None,
         'failure': failure,
         'command_line': sys.argv,

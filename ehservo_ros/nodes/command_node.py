@@ -242,6 +242,12 @@ class CommandNode(Node):
             return
         cfg = self.node_params.value
         if self.ref_pub.get_subscription_count() < cfg.wait_subscribers:
+            now = time.monotonic()
+            if now - getattr(self, '_gate_logged', 0.0) > 5.0:
+                self._gate_logged = now
+                self.get_logger().info(
+                    f'waiting for {cfg.wait_subscribers} subscriptions on the reference topic '
+                    f'(have {self.ref_pub.get_subscription_count()})')
             return
         last = self.clock_k + cfg.lookahead
         while self.next_k <= last:

@@ -226,6 +226,10 @@ class ControllerNode(Node):
         for key, value in self.ref_kinds.items():
             s.extra[f'reference_{key}'] = value
         s.extra['pending_references'] = len(self.refs)
+        if self.pending is not None:
+            s.message = (f'lockstep: joint state t = {self.pending[0] * 1e-9:.6f} s waits for '
+                         'its reference')
+            self.get_logger().warning(s.message, throttle_duration_sec=5.0)
         if not s.message:
             s.message = f'{self.config.value.kind} running'
         self.diag_pub.publish(diagnostics_array(self.get_clock().now().to_msg(),

@@ -139,6 +139,7 @@ class PlantNode(Node):
         if cfg.mode == 'lockstep':
             self._gate_since = None
             self._gate_t0 = time.monotonic()
+            self._gate_logged = self._gate_t0
             self.gate_timer = self.create_timer(0.02, self._gate, clock=self.steady)
         else:
             self.t0_ns = None
@@ -256,6 +257,18 @@ class PlantNode(Node):
         now = time.monotonic()
         if not self._graph_ready():
             self._gate_since = None
+            if now - self._gate_logged > 5.0:
+                self._gate_logged = now
+                cfg = self.node_params.value
+                self.get_logger().info(
+                    'lockstep: waiting for the graph: state subscriptions '
+                    f'{self.state_pub.get_subscription_count()}/{gate.wait_subscribers}, '
+                    f'/clock subscriptions {self.clock_pub.get_subscription_count()}/'
+                    f'{gate.wait_clock_subscribers}, command publishers '
+                    f'{self.count_publishers(cfg.command_topic)}/'
+                    f'{gate.wait_command_publishers}, command subscriptions '
+                    f'{self.count_subscribers(cfg.command_topic)}/'
+                    f'{gate.wait_command_subscribers}')
             if gate.start_timeout and now - self._gate_t0 > gate.start_timeout:
                 self.get_logger().error('lockstep start gate timed out: graph incomplete')
                 self.exit_code = 1
