@@ -162,6 +162,7 @@ class ControllerNode(Node):
                 # a newer state before the reference of the older one: the older is lost
                 self.stats.missed_deadlines += 1
             self.pending = (stamp, meas)
+            self.pending_since = time.monotonic()
             self._try_lockstep()
             return
         self.latest_state = (stamp, meas, time.monotonic())
@@ -226,7 +227,7 @@ class ControllerNode(Node):
         for key, value in self.ref_kinds.items():
             s.extra[f'reference_{key}'] = value
         s.extra['pending_references'] = len(self.refs)
-        if self.pending is not None:
+        if self.pending is not None and time.monotonic() - self.pending_since > 1.0:
             s.message = (f'lockstep: joint state t = {self.pending[0] * 1e-9:.6f} s waits for '
                          'its reference')
             self.get_logger().warning(s.message, throttle_duration_sec=5.0)
