@@ -11,7 +11,9 @@ Lockstep throughput of the full stack against a bare rclpy ping-pong, measured i
 3. Context: the cost of one core plant step (``PlantSimulator.step``) in this process.
 
 JSON keys: ``steps_per_s``, ``pingpong_rt_per_s``, ``ratio`` (= steps_per_s /
-pingpong_rt_per_s; target >= 0.5), and ``plant_step_us``, ``recorder``, ``controller``.
+pingpong_rt_per_s; target >= 0.5; the ping-pong runs before and after the stack and
+``pingpong_rt_per_s`` pools both), and ``pingpong_before_rt_per_s``,
+``pingpong_after_rt_per_s``, ``plant_step_us``, ``recorder``, ``controller``.
 """
 
 import argparse
@@ -78,15 +80,19 @@ def main(argv=None):
     parser.add_argument('--controller', default='pid', help='controller kind')
     parser.add_argument('--out', help='folder for the stack run (default: a temp folder)')
     args = parser.parse_args(argv)
-    rtts = pingpong(args.pingpong)
-    rt_per_s = len(rtts) / sum(rtts)
+    # the baseline before and after the stack run: on a shared machine the load drifts
+    before = pingpong(args.pingpong)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(args.out) if args.out else Path(tmp) / 'run'
         summary = stack(args.duration, args.controller, out)
+    after = pingpong(args.pingpong)
+    rt_per_s = (len(before) + len(after)) / (sum(before) + sum(after))
     steps = summary['steps_per_s']
     result = {
         'steps_per_s': steps,
         'pingpong_rt_per_s': rt_per_s,
+        'pingpong_before_rt_per_s': len(before) / sum(before),
+        'pingpong_after_rt_per_s': len(after) / sum(after),
         'ratio': steps / rt_per_s if steps else None,
         'plant_step_us': plant_step_us(),
         'recorder': recorder_available(),

@@ -69,8 +69,10 @@ def stack(duration, executor, out, controller):
 
 def measure(executor, args, tmp):
     """Return the metrics of one executor kind."""
-    rtts = np.array(pingpong(args.pingpong, executor))
+    # the baseline before and after the stack run (the load of a shared machine drifts)
+    rtts = pingpong(args.pingpong, executor)
     summary = stack(args.duration, executor, Path(tmp) / executor, args.controller)
+    rtts = np.array(rtts + pingpong(args.pingpong, executor))
     st = summary['plant_stats'] or {}
     steps = st.get('steps') or 0
     return {
