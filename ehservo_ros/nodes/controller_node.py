@@ -98,6 +98,8 @@ class ControllerNode(Node):
         self.latest_state = None
         self.last_state_ns = None
         self.inputs = InputCounters()
+        self.last_command = None
+        self.late_states = 0
         self.ref_kinds = {}
         self.stats = LoopStats('ehservo/controller_node', 0.0 if cfg.mode == 'lockstep'
                                else self.dt)
@@ -167,6 +169,14 @@ class ControllerNode(Node):
             return
         self.latest_state = (stamp, meas, time.monotonic())
         if cfg.trigger == 'state':
+            age = self.get_clock().now().nanoseconds - stamp
+            if age > 1.5 * self.dt * 1e9 and self.last_command is not None:
+                # a backlog after a hiccup: answer the old state at once with the last
+                # command (one per state keeps the plant's pairing) instead of computing
+                self.late_states += 1
+                self.cmd.data = self.last_command
+                self.cmd_pub.publish(self.cmd)
+                return
             self._realtime_command()
 
     # -- lockstep ----------------------------------------------------------------------------
@@ -198,6 +208,7 @@ class ControllerNode(Node):
             u = 0.0
         self.cmd.data = u
         self.cmd_pub.publish(self.cmd)
+        self.last_command = u
         self.stats.computed(start)
 
     # -- real time ---------------------------------------------------------------------------
@@ -227,6 +238,7 @@ class ControllerNode(Node):
         for key, value in self.ref_kinds.items():
             s.extra[f'reference_{key}'] = value
         s.extra['pending_references'] = len(self.refs)
+        s.extra['late_states'] = self.late_states
         if self.pending is not None and time.monotonic() - self.pending_since > 1.0:
             s.message = (f'lockstep: joint state t = {self.pending[0] * 1e-9:.6f} s waits for '
                          'its reference')
