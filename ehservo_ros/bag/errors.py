@@ -1,0 +1,48 @@
+"""
+Every error the bag package raises, each a subclass of a built-in exception.
+
+* :class:`BagError` (an :class:`OSError`): the bag cannot be written or read, e.g. the folder
+  is not writable or the disk is full. ``errno`` and ``filename`` are set when known.
+* :class:`BagExistsError` (also a :class:`FileExistsError`): the bag folder already exists; a
+  bag is never overwritten.
+* :class:`BagFormatError` (also a :class:`ValueError`): the files are not a rosbag2 MCAP bag,
+  or are damaged beyond what the tolerant reader accepts.
+* :class:`UnknownTopicError` (a :class:`KeyError`): a topic was written before it was added.
+* :class:`DefinitionNotFoundError` (a :class:`LookupError`): no ``.msg`` definition was found
+  for a message type among the installed ROS packages.
+* :class:`BagClosedError` (a :class:`ValueError`, as for a closed Python file): the writer was
+  used after :meth:`~ehservo_ros.bag.BagWriter.finish`.
+"""
+
+__all__ = [
+    'BagError',
+    'BagExistsError',
+    'BagFormatError',
+    'UnknownTopicError',
+    'DefinitionNotFoundError',
+    'BagClosedError',
+]
+
+
+class BagError(OSError):
+    """A bag cannot be written or read (I/O level: permissions, full disk, missing file)."""
+
+
+class BagExistsError(BagError, FileExistsError):
+    """The bag folder exists already; bags are never overwritten."""
+
+
+class BagFormatError(BagError, ValueError):
+    """The files are not a readable rosbag2 MCAP bag."""
+
+
+class UnknownTopicError(KeyError):
+    """A message was written to a topic that was not added to the bag."""
+
+
+class DefinitionNotFoundError(LookupError):
+    """No ``.msg`` definition was found for a message type."""
+
+
+class BagClosedError(ValueError):
+    """The writer was used after it was finished."""
