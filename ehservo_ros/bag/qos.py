@@ -19,7 +19,8 @@ INFINITE_NS = 2 ** 63 - 1
 _HISTORY = ('keep_last', 'keep_all', 'system_default', 'unknown')
 _RELIABILITY = ('reliable', 'best_effort', 'system_default', 'best_available', 'unknown')
 _DURABILITY = ('volatile', 'transient_local', 'system_default', 'best_available', 'unknown')
-_LIVELINESS = ('automatic', 'manual_by_topic', 'manual_by_node', 'system_default', 'best_available', 'unknown')
+_LIVELINESS = ('automatic', 'manual_by_topic', 'manual_by_node', 'system_default',
+               'best_available', 'unknown')
 
 
 @dataclass(frozen=True)

@@ -125,6 +125,11 @@ class BagWriter:
                                  str(self.path))
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
+            if not self.path.parent.is_dir():
+                raise NotADirectoryError(_errno.ENOTDIR, 'not a folder', str(self.path.parent))
+        except OSError as exc:
+            raise self._bag_error(exc, 'cannot create the bag folder', self.path) from None
+        try:
             self.path.mkdir()
         except FileExistsError:
             raise BagExistsError(_errno.EEXIST, 'bag exists, refusing to overwrite it',
