@@ -1,0 +1,420 @@
+"""
+``recorder_node``: record the stack's topics into a rosbag2-compatible MCAP bag.
+
+Subscriptions are raw (serialised CDR bytes are written as received, no decode/encode),
+reliable, keep-last ``qos_depth`` (default 1000: at 1 kHz that is one second of messages the
+recorder may fall behind before the middleware drops any). Log time is the node clock at
+reception (sim time with ``use_sim_time``, as rosbag2 does) or, with ``time_source: header``,
+the message's own header stamp for stamped types.
+
+The run's configuration goes into the bag: every ``config_files`` entry and every
+``--params-file`` of this process as an attachment, the command line and the recorder's
+parameters as the ``ehservo.run`` metadata record.
+
+SIGINT and SIGTERM finish the bag (summary and ``metadata.yaml``). A bag is never
+overwritten: an existing name gets a ``_1``, ``_2`` ... suffix. Counts are published on
+``/diagnostics`` and returned by the ``~/stats`` service (``std_srvs/Trigger``; the message is
+JSON: ``{"bag", "messages", "topics": {topic: count}, "errors"}``).
+
+Run: ``ros2 run ehservo_ros recorder_node --ros-args --params-file config/recorder.yaml``
+or ``python -m ehservo_ros.nodes.recorder_node --ros-args -p output_dir:=bags``.
+"""
+
+from dataclasses import dataclass, field
+import json
+import os
+import shlex
+import signal
+import sys
+import time
+
+from ehservo_ros.rosenv import ensure_loopback
+
+ensure_loopback()
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
+from ehservo_ros.bag import (BagError, BagWriter, has_header_stamp, message_class,  # noqa: E402
+                             normalize_type, QosProfile, unique_bag_path)
+from ehservo_ros.core.paramspec import ParameterError  # noqa: E402
+from rcl_interfaces.msg import (IntegerRange, FloatingPointRange,  # noqa: E402
+                                ParameterDescriptor)
+import rclpy  # noqa: E402
+from rclpy.exceptions import (InvalidParameterValueException,  # noqa: E402
+                              ParameterUninitializedException)
+from rclpy.executors import ExternalShutdownException  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,  # noqa: E402
+                       ReliabilityPolicy)
+from std_srvs.srv import Trigger  # noqa: E402
+
+__all__ = ['DEFAULT_TOPICS', 'RecorderConfig', 'RecorderNode', 'bag_qos_from_rclpy', 'main']
+
+# The stack's topics and their types ('' = take the type from the ROS graph when it appears).
+DEFAULT_TOPICS = {
+    '/joint_states': 'sensor_msgs/msg/JointState',
+    '/valve_command': 'std_msgs/msg/Float64',
+    '/reference': 'trajectory_msgs/msg/JointTrajectory',
+    '/setpoint': 'std_msgs/msg/Float64',
+    '/clock': 'rosgraph_msgs/msg/Clock',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+}
+
+
+@dataclass
+class RecorderConfig:
+    """
+    Validated recorder parameters (see ``config/recorder.yaml`` for their meaning).
+
+    Raises
+    ------
+    ParameterError
+        A value is out of its allowed range; the message names parameter, value and range.
+
+    """
+
+    output_dir: str = 'bags'
+    bag_name: str = ''
+    topics: list = field(default_factory=lambda: list(DEFAULT_TOPICS))
+    types: list = field(default_factory=list)
+    chunk_size: int = 256 * 1024
+    compression: str = 'none'
+    qos_depth: int = 1000
+    time_source: str = 'receive'
+    config_files: list = field(default_factory=list)
+    command_line: str = ''
+    diagnostics_period: float = 1.0
+    discovery_period: float = 0.2
+
+    def __post_init__(self):
+        """Check every value."""
+        def bad(name, value, allowed):
+            raise ParameterError(f'parameter {name!r} = {value!r} is not allowed: {allowed}')
+
+        if not self.output_dir:
+            bad('output_dir', self.output_dir, 'a non-empty folder path')
+        if self.bag_name and ('/' in self.bag_name or self.bag_name in ('.', '..')):
+            bad('bag_name', self.bag_name, 'a plain folder name (no "/")')
+        if not self.topics:
+            bad('topics', self.topics, 'at least one topic name')
+        for topic in self.topics:
+            if not topic.startswith('/') or ' ' in topic:
+                bad('topics', topic, 'absolute topic names such as /joint_states')
+        if len(set(self.topics)) != len(self.topics):
+            bad('topics', self.topics, 'each topic once')
+        if self.types and len(self.types) != len(self.topics):
+            bad('types', self.types, f'empty or one type per topic ({len(self.topics)})')
+        for msg_type in self.types:
+            if msg_type:
+                try:
+                    normalize_type(msg_type)
+                except ValueError:
+                    bad('types', msg_type, "'pkg/msg/Type' or '' (from the graph)")
+        if not 1024 <= self.chunk_size <= 64 * 1024 * 1024:
+            bad('chunk_size', self.chunk_size, '1024 <= value <= 67108864 [bytes]')
+        if self.compression not in ('none', 'zstd', 'lz4'):
+            bad('compression', self.compression, "one of 'none', 'zstd', 'lz4'")
+        if not 1 <= self.qos_depth <= 100000:
+            bad('qos_depth', self.qos_depth, '1 <= value <= 100000')
+        if self.time_source not in ('receive', 'header'):
+            bad('time_source', self.time_source, "one of 'receive', 'header'")
+        if not 0.01 <= self.diagnostics_period <= 3600.0:
+            bad('diagnostics_period', self.diagnostics_period, '0.01 <= value <= 3600 [s]')
+        if not 0.01 <= self.discovery_period <= 60.0:
+            bad('discovery_period', self.discovery_period, '0.01 <= value <= 60 [s]')
+
+    def topic_types(self):
+        """Return ``{topic: type or ''}``: given, else the stack's, else '' (the graph's)."""
+        types = self.types or [''] * len(self.topics)
+        return {t: normalize_type(m or DEFAULT_TOPICS.get(t, '')) if (m or t in DEFAULT_TOPICS)
+                else '' for t, m in zip(self.topics, types)}
+
+
+_DESCRIPTIONS = {
+    'output_dir': 'folder in which the bag folder is created',
+    'bag_name': "bag folder name; '' = rosbag2_YYYY_MM_DD-HH_MM_SS; never overwritten",
+    'topics': 'topics to record',
+    'types': "type per topic ('' = the stack's type, else from the ROS graph); [] = all ''",
+    'chunk_size': 'MCAP chunk size [bytes]; a kill -9 loses at most the current chunk',
+    'compression': 'MCAP chunk compression: none, zstd or lz4',
+    'qos_depth': 'keep-last depth of the reliable subscriptions [messages]',
+    'time_source': 'log time: receive (node clock, sim time if use_sim_time) or header stamp',
+    'config_files': "parameter files of the run, stored in the bag as attachments",
+    'command_line': "command line of the run to store ('' = this process's)",
+    'diagnostics_period': 'period of the counts on /diagnostics [s]',
+    'discovery_period': 'period of the ROS graph check for topic types [s]',
+}
+_INT_RANGES = {'chunk_size': (1024, 64 * 1024 * 1024), 'qos_depth': (1, 100000)}
+_FLOAT_RANGES = {'diagnostics_period': (0.01, 3600.0), 'discovery_period': (0.01, 60.0)}
+
+
+def bag_qos_from_rclpy(qos):
+    """Return the :class:`ehservo_ros.bag.QosProfile` of an rclpy ``QoSProfile``."""
+    def name(policy):
+        text = getattr(policy, 'name', str(policy)).lower()
+        return 'best_available' if text == 'best_available' else text
+
+    def ns(duration):
+        value = int(getattr(duration, 'nanoseconds', 0))
+        return min(max(value, 0), 2 ** 63 - 1)
+
+    liveliness = name(qos.liveliness)
+    return QosProfile(
+        history=name(qos.history), depth=int(qos.depth), reliability=name(qos.reliability),
+        durability=name(qos.durability), deadline_ns=ns(qos.deadline),
+        lifespan_ns=ns(qos.lifespan), liveliness=liveliness,
+        liveliness_lease_duration_ns=ns(qos.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions))
+
+
+def _params_files(argv):
+    """Return the ``--params-file`` paths of a ROS command line."""
+    out = []
+    for i, arg in enumerate(argv):
+        if arg == '--params-file' and i + 1 < len(argv):
+            out.append(argv[i + 1])
+    return out
+
+
+class RecorderNode(Node):
+    """
+    Record topics raw into a :class:`~ehservo_ros.bag.BagWriter` bag.
+
+    Raises
+    ------
+    ParameterError
+        An invalid parameter at start.
+    BagError
+        The bag cannot be created.
+
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__('recorder_node', **kwargs)
+        self.config = self._declare_and_read()
+        self.failed = None
+        self._subs = {}  # topic -> (type, subscription)
+        self._pending = {}  # topic -> type, subscribed, not yet a bag channel
+        self._counts = {}
+        self._header_time = {}
+        path = unique_bag_path(self.config.output_dir, self.config.bag_name or None)
+        compression = None if self.config.compression == 'none' else self.config.compression
+        self.bag = BagWriter(path, chunk_size=self.config.chunk_size, compression=compression)
+        self._store_run_configuration()
+        self._qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.config.qos_depth,
+                               reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.VOLATILE)
+        for topic, msg_type in self.config.topic_types().items():
+            if msg_type:
+                self._subscribe(topic, msg_type)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_service(Trigger, '~/stats', self._on_stats)
+        self.create_timer(self.config.diagnostics_period, self._publish_diagnostics)
+        self.create_timer(self.config.discovery_period, self._discover)
+        self.get_logger().info(f'recording {len(self.config.topics)} topics to {self.bag.path}')
+
+    # ----------------------------------------------------------------------- parameters
+    def _declare_and_read(self):
+        defaults = RecorderConfig()
+        values = {}
+        for name, description in _DESCRIPTIONS.items():
+            default = getattr(defaults, name)
+            desc = ParameterDescriptor(description=description, read_only=True)
+            if name in _INT_RANGES:
+                low, high = _INT_RANGES[name]
+                desc.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
+            if name in _FLOAT_RANGES:
+                low, high = _FLOAT_RANGES[name]
+                desc.floating_point_range = [FloatingPointRange(from_value=low,
+                                                                to_value=high)]
+            if isinstance(default, list) and not default:
+                self.declare_parameter(name, Parameter.Type.STRING_ARRAY, desc)
+            else:
+                self.declare_parameter(name, default, desc)
+            try:
+                values[name] = self.get_parameter(name).value
+            except ParameterUninitializedException:
+                values[name] = []
+            if isinstance(default, list):
+                values[name] = [str(v) for v in (values[name] or [])]
+                if name != 'types':  # a YAML file cannot hold a typed empty list: ['']
+                    values[name] = [v for v in values[name] if v]
+        return RecorderConfig(**values)
+
+    def _store_run_configuration(self):
+        argv = sys.argv
+        command_line = self.config.command_line or ' '.join(shlex.quote(a) for a in argv)
+        files = list(self.config.config_files) + [
+            f for f in _params_files(argv) if f not in self.config.config_files]
+        missing = []
+        for path in files:
+            try:
+                with open(path, 'rb') as stream:
+                    data = stream.read()
+            except OSError as exc:
+                missing.append(f'{path}: {exc.strerror}')
+                self.get_logger().warn(f'config file {path!r} not stored: {exc.strerror}')
+                continue
+            self.bag.add_attachment(os.path.abspath(path), data, 'application/yaml')
+        params = {name: getattr(self.config, name) for name in _DESCRIPTIONS}
+        self.bag.add_metadata('ehservo.run', {
+            'command_line': command_line,
+            'cwd': os.getcwd(),
+            'config_files': json.dumps(files),
+            'missing_config_files': json.dumps(missing),
+            'recorder_parameters': json.dumps(params),
+            'use_sim_time': str(self.get_parameter('use_sim_time').value).lower(),
+            'wall_time_start_ns': str(time.time_ns()),
+            'ros_domain_id': os.environ.get('ROS_DOMAIN_ID', ''),
+            'hostname': os.uname().nodename,
+        })
+
+    # ----------------------------------------------------------------------- recording
+    def _subscribe(self, topic, msg_type):
+        cls = message_class(msg_type)
+        self._header_time[topic] = (self.config.time_source == 'header'
+                                    and has_header_stamp(msg_type))
+
+        def callback(data, info, topic=topic):
+            self._on_message(topic, data, info)
+
+        sub = self.create_subscription(cls, topic, callback, self._qos, raw=True)
+        self._subs[topic] = (msg_type, sub)
+        self._pending[topic] = msg_type
+        self._counts.setdefault(topic, 0)
+
+    def _offered_qos(self, topic):
+        try:
+            infos = self.get_publishers_info_by_topic(topic)
+        except Exception:  # noqa: B902 - graph queries may fail during shutdown
+            infos = []
+        profiles = [bag_qos_from_rclpy(i.qos_profile) for i in infos]
+        return profiles or [bag_qos_from_rclpy(self._qos)]
+
+    def _on_message(self, topic, data, info):
+        if self.failed is not None:
+            return
+        if topic in self._pending:
+            self.bag.add_topic(topic, self._pending.pop(topic), qos=self._offered_qos(topic))
+        if self._header_time[topic] and len(data) >= 12:
+            sec = int.from_bytes(data[4:8], 'little' if data[1] else 'big', signed=True)
+            nsec = int.from_bytes(data[8:12], 'little' if data[1] else 'big')
+            log_time = max(sec * 1_000_000_000 + nsec, 0)
+        else:
+            log_time = self.get_clock().now().nanoseconds
+        try:
+            self.bag.write(topic, data, log_time,
+                           publish_time_ns=info.get('source_timestamp', log_time))
+        except BagError as exc:
+            self.failed = exc
+            self.get_logger().error(f'recording stopped: {exc}')
+            raise SystemExit(2) from None
+        self._counts[topic] += 1
+
+    def _discover(self):
+        wanted = self.config.topic_types()
+        for topic, types in self.get_topic_names_and_types():
+            if topic not in wanted or not types:
+                continue
+            graph_type = normalize_type(types[0])
+            current = self._subs.get(topic)
+            if current is None:
+                self.get_logger().info(f'{topic}: recording as {graph_type} (from the graph)')
+                self._subscribe(topic, graph_type)
+            elif current[0] != graph_type and graph_type not in types[1:] and \
+                    self._counts.get(topic, 0) == 0 and topic in self._pending:
+                self.get_logger().warn(
+                    f'{topic} is published as {graph_type}, not {current[0]}: switching')
+                self.destroy_subscription(current[1])
+                del self._subs[topic]
+                del self._pending[topic]
+                self._subscribe(topic, graph_type)
+
+    # ----------------------------------------------------------------------- reporting
+    def stats(self):
+        """Return ``{'bag', 'messages', 'topics', 'errors'}`` of the recording so far."""
+        return {'bag': str(self.bag.path), 'messages': sum(self._counts.values()),
+                'topics': dict(self._counts),
+                'errors': '' if self.failed is None else str(self.failed)}
+
+    def _on_stats(self, request, response):
+        response.success = self.failed is None
+        response.message = json.dumps(self.stats())
+        return response
+
+    def _publish_diagnostics(self):
+        stats = self.stats()
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.OK if self.failed is None else DiagnosticStatus.ERROR,
+            name='recorder_node: bag', hardware_id=str(self.bag.path),
+            message='recording' if self.failed is None else f'failed: {self.failed}')
+        status.values = [KeyValue(key='bag', value=stats['bag']),
+                         KeyValue(key='messages', value=str(stats['messages']))]
+        status.values += [KeyValue(key=f'count {t}', value=str(n))
+                          for t, n in stats['topics'].items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
+
+    def _say(self, text, error=False):
+        # after a signal the context is gone and rosout with it: then stderr only
+        if self.context.ok():
+            (self.get_logger().error if error else self.get_logger().info)(text)
+        else:
+            print(f'[recorder_node] {text}', file=sys.stderr)
+
+    def close(self):
+        """Finish the bag (safe twice); return the exit code (0 ok, 2 write failure)."""
+        if self.bag.closed:
+            return 0 if self.failed is None else 2
+        try:
+            if self.failed is None:
+                # subscribed topics that got nothing are listed too, as rosbag2 does
+                for topic, msg_type in list(self._pending.items()):
+                    self.bag.add_topic(topic, msg_type, qos=[bag_qos_from_rclpy(self._qos)])
+                    del self._pending[topic]
+            self.bag.finish()
+        except BagError as exc:
+            self.failed = self.failed or exc
+        if self.failed is not None:
+            self._say(f'bag {self.bag.path} not finished: {self.failed}; recover it with '
+                      f'`python -m ehservo_ros.bag {self.bag.path}`', error=True)
+            return 2
+        self._say(f'bag {self.bag.path} finished: {self.bag.message_count} messages')
+        return 0
+
+
+def _terminate(signum, frame):
+    """Turn SIGTERM into the same clean stop as SIGINT."""
+    raise KeyboardInterrupt
+
+
+def main(args=None):
+    """Run the recorder until SIGINT/SIGTERM; return the exit code."""
+    rclpy.init(args=args)
+    signal.signal(signal.SIGTERM, _terminate)
+    node = None
+    code = 0
+    try:
+        node = RecorderNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    except (ParameterError, BagError, InvalidParameterValueException) as exc:
+        print(f'recorder_node: {exc}', file=sys.stderr)
+        code = 1
+    finally:
+        # nothing may interrupt finishing the bag
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if node is not None:
+            code = node.close() or code
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
