@@ -9,6 +9,8 @@ PACKAGE = 'ehservo_ros'
 
 # One executable per node, found by `ros2 run ehservo_ros <node>` under lib/ehservo_ros.
 NODES = [
+    'recorder_node',
+    'replay_node',
 ]
 
 setup(

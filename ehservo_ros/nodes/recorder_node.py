@@ -28,25 +28,22 @@ import signal
 import sys
 import time
 
-from ehservo_ros.rosenv import ensure_loopback
-
-ensure_loopback()
-
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
-from ehservo_ros.bag import (BagError, BagWriter, has_header_stamp, message_class,  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from ehservo_ros.bag import (BagError, BagWriter, has_header_stamp, message_class,
                              normalize_type, QosProfile, unique_bag_path)
-from ehservo_ros.core.paramspec import ParameterError  # noqa: E402
-from rcl_interfaces.msg import (IntegerRange, FloatingPointRange,  # noqa: E402
-                                ParameterDescriptor)
-import rclpy  # noqa: E402
-from rclpy.exceptions import (InvalidParameterValueException,  # noqa: E402
-                              ParameterUninitializedException)
-from rclpy.executors import ExternalShutdownException  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,  # noqa: E402
-                       ReliabilityPolicy)
-from std_srvs.srv import Trigger  # noqa: E402
+from ehservo_ros.core.paramspec import ParameterError
+from ehservo_ros.rosenv import ensure_loopback
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+import rclpy
+from rclpy.exceptions import InvalidParameterValueException, ParameterUninitializedException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+# DDS reads the discovery range when rclpy.init creates the context: set it before that.
+ensure_loopback()
 
 __all__ = ['DEFAULT_TOPICS', 'RecorderConfig', 'RecorderNode', 'bag_qos_from_rclpy', 'main']
 
@@ -139,7 +136,7 @@ _DESCRIPTIONS = {
     'compression': 'MCAP chunk compression: none, zstd or lz4',
     'qos_depth': 'keep-last depth of the reliable subscriptions [messages]',
     'time_source': 'log time: receive (node clock, sim time if use_sim_time) or header stamp',
-    'config_files': "parameter files of the run, stored in the bag as attachments",
+    'config_files': 'parameter files of the run, stored in the bag as attachments',
     'command_line': "command line of the run to store ('' = this process's)",
     'diagnostics_period': 'period of the counts on /diagnostics [s]',
     'discovery_period': 'period of the ROS graph check for topic types [s]',
@@ -243,7 +240,8 @@ class RecorderNode(Node):
 
     def _store_run_configuration(self):
         argv = sys.argv
-        command_line = self.config.command_line or ' '.join(shlex.quote(a) for a in argv)
+        original = getattr(sys, 'orig_argv', argv)  # with the interpreter and -m
+        command_line = self.config.command_line or ' '.join(shlex.quote(a) for a in original)
         files = list(self.config.config_files) + [
             f for f in _params_files(argv) if f not in self.config.config_files]
         missing = []
