@@ -1,0 +1,292 @@
+"""
+``replay_node``: republish a bag's topics with their recorded timing.
+
+Messages are published raw (the recorded CDR bytes; rclpy's ``Publisher.publish`` accepts
+``bytes``), in log-time order, at ``rate`` times the recorded speed, from ``start_offset``
+seconds into the bag, optionally only some ``topics``, optionally in a ``loop``. With
+``publish_clock`` the node publishes ``/clock`` from the bag's log times (every
+``clock_period`` of bag time and before each message), so nodes with ``use_sim_time`` follow
+the bag; a recorded ``/clock`` topic is then not replayed.
+
+Publishers are reliable, keep-last ``qos_depth``, with the durability the bag recorded.
+``~/stats`` (``std_srvs/Trigger``) returns JSON ``{"published": {topic: n}, "done": bool,
+"loops": n}``.
+
+Run: ``ehservo replay BAG [--rate 2]`` or
+``ros2 run ehservo_ros replay_node --ros-args -p bag:=BAG -p rate:=2.0``.
+"""
+
+from dataclasses import dataclass, field
+import json
+import signal
+import sys
+import threading
+import time
+
+from ehservo_ros.bag import BagError, BagReader, message_class
+from ehservo_ros.core.paramspec import ParameterError
+from ehservo_ros.rosenv import ensure_loopback
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+import rclpy
+from rclpy.duration import Duration
+from rclpy.exceptions import InvalidParameterValueException, ParameterUninitializedException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
+
+# DDS reads the discovery range when rclpy.init creates the context: set it before that.
+ensure_loopback()
+
+__all__ = ['ReplayConfig', 'ReplayNode', 'main']
+
+
+@dataclass
+class ReplayConfig:
+    """
+    Validated replay parameters (see ``config/replay.yaml``).
+
+    Raises
+    ------
+    ParameterError
+        A value is out of its allowed range; the message names parameter, value and range.
+
+    """
+
+    bag: str = ''
+    rate: float = 1.0
+    start_offset: float = 0.0
+    topics: list = field(default_factory=list)
+    loop: bool = False
+    publish_clock: bool = False
+    clock_period: float = 0.01
+    qos_depth: int = 1000
+    wait_for_subscribers: float = 0.0
+    exit_at_end: bool = True
+
+    def __post_init__(self):
+        """Check every value."""
+        def bad(name, value, allowed):
+            raise ParameterError(f'parameter {name!r} = {value!r} is not allowed: {allowed}')
+
+        if not self.bag:
+            bad('bag', self.bag, 'a bag folder or .mcap file')
+        if not 1e-3 <= self.rate <= 1e3:
+            bad('rate', self.rate, '0.001 <= value <= 1000')
+        if not 0.0 <= self.start_offset <= 1e7:
+            bad('start_offset', self.start_offset, '0 <= value <= 1e7 [s]')
+        if not 1e-4 <= self.clock_period <= 10.0:
+            bad('clock_period', self.clock_period, '0.0001 <= value <= 10 [s]')
+        if not 1 <= self.qos_depth <= 100000:
+            bad('qos_depth', self.qos_depth, '1 <= value <= 100000')
+        if not 0.0 <= self.wait_for_subscribers <= 3600.0:
+            bad('wait_for_subscribers', self.wait_for_subscribers, '0 <= value <= 3600 [s]')
+
+
+_DESCRIPTIONS = {
+    'bag': 'bag folder (or .mcap file) to replay',
+    'rate': 'time scale of the replay: 2.0 = twice as fast as recorded',
+    'start_offset': 'skip this much of the start of the bag [s]',
+    'topics': 'topics to replay; none = all',
+    'loop': 'start again at the end of the bag',
+    'publish_clock': 'publish /clock from the bag log time',
+    'clock_period': 'bag time between /clock messages [s]',
+    'qos_depth': 'keep-last depth of the reliable publishers [messages]',
+    'wait_for_subscribers': 'wait up to this long for a subscriber on every topic [s]',
+    'exit_at_end': 'stop the node when the bag is done (unless loop)',
+}
+_INT_RANGES = {'qos_depth': (1, 100000)}
+_FLOAT_RANGES = {'rate': (1e-3, 1e3), 'start_offset': (0.0, 1e7),
+                 'clock_period': (1e-4, 10.0), 'wait_for_subscribers': (0.0, 3600.0)}
+
+
+class ReplayNode(Node):
+    """
+    Republish a bag; :meth:`play` runs the replay (in a thread of its own in :func:`main`).
+
+    Raises
+    ------
+    ParameterError
+        An invalid parameter at start.
+    BagError
+        The bag cannot be read.
+
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__('replay_node', **kwargs)
+        self.config = self._declare_and_read()
+        self.reader = BagReader(self.config.bag)
+        channels = self.reader.channels()
+        wanted = set(self.config.topics) or set(channels)
+        unknown = sorted(wanted - set(channels))
+        if unknown:
+            raise ParameterError(f"parameter 'topics' = {unknown!r} is not allowed: topics "
+                                 f'of the bag are {sorted(channels)}')
+        if self.config.publish_clock:
+            wanted.discard('/clock')
+        self._pubs = {}
+        for topic in sorted(wanted):
+            info = channels[topic]
+            durability = DurabilityPolicy.VOLATILE
+            if info['qos'] and all(q.durability == 'transient_local' for q in info['qos']):
+                durability = DurabilityPolicy.TRANSIENT_LOCAL
+            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.config.qos_depth,
+                             reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+            self._pubs[topic] = self.create_publisher(message_class(info['type']), topic, qos)
+        self._clock_pub = None
+        if self.config.publish_clock:
+            self._clock_pub = self.create_publisher(
+                Clock, '/clock', QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        self.published = dict.fromkeys(self._pubs, 0)
+        self.loops = 0
+        self.done = False
+        self._stop = threading.Event()
+        self.create_service(Trigger, '~/stats', self._on_stats)
+        self.get_logger().info(
+            f'replaying {len(self._pubs)} topics of {self.config.bag} at rate '
+            f'{self.config.rate:g}')
+
+    def _declare_and_read(self):
+        defaults = ReplayConfig.__dataclass_fields__
+        values = {}
+        for name, description in _DESCRIPTIONS.items():
+            f = defaults[name]
+            default = f.default_factory() if callable(f.default_factory) else f.default
+            desc = ParameterDescriptor(description=description, read_only=True)
+            if name in _INT_RANGES:
+                low, high = _INT_RANGES[name]
+                desc.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
+            if name in _FLOAT_RANGES:
+                low, high = _FLOAT_RANGES[name]
+                desc.floating_point_range = [FloatingPointRange(from_value=low,
+                                                                to_value=high)]
+            if isinstance(default, list):
+                self.declare_parameter(name, Parameter.Type.STRING_ARRAY, desc)
+            else:
+                self.declare_parameter(name, default, desc)
+            try:
+                values[name] = self.get_parameter(name).value
+            except ParameterUninitializedException:
+                values[name] = []
+            if isinstance(default, list):
+                values[name] = [str(v) for v in (values[name] or []) if str(v)]
+        return ReplayConfig(**values)
+
+    def _on_stats(self, request, response):
+        response.success = True
+        response.message = json.dumps({'published': self.published, 'done': self.done,
+                                       'loops': self.loops})
+        return response
+
+    def wait_for_subscribers(self):
+        """Wait up to ``wait_for_subscribers`` s until every publisher has a subscriber."""
+        end = time.monotonic() + self.config.wait_for_subscribers
+        pubs = list(self._pubs.values())
+        while time.monotonic() < end and not self._stop.is_set():
+            if all(p.get_subscription_count() > 0 for p in pubs):
+                return True
+            time.sleep(0.02)
+        return all(p.get_subscription_count() > 0 for p in pubs)
+
+    def stop(self):
+        """Ask :meth:`play` to return."""
+        self._stop.set()
+
+    def _sleep_until(self, target):
+        while not self._stop.is_set():
+            delay = target - time.monotonic()
+            if delay <= 0:
+                return True
+            self._stop.wait(min(delay, 0.05))
+        return False
+
+    def _publish_clock(self, log_time_ns):
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(int(log_time_ns), 1_000_000_000)
+        self._clock_pub.publish(msg)
+
+    def play(self):
+        """Replay the bag (and loop if asked); return when done or stopped."""
+        if self.config.wait_for_subscribers > 0:
+            self.wait_for_subscribers()
+        rate = self.config.rate
+        offset_ns = int(round(self.config.start_offset * 1e9))
+        clock_step = int(round(self.config.clock_period * 1e9))
+        first_ns = None
+        for item in self.reader.messages():
+            first_ns = item.log_time_ns
+            break
+        while first_ns is not None and not self._stop.is_set():
+            start_ns = first_ns + offset_ns
+            wall0 = time.monotonic()
+            next_clock = start_ns
+            for item in self.reader.messages(list(self._pubs), start_ns=start_ns):
+                if self._clock_pub is not None:
+                    # /clock at every clock_period of bag time up to this message, then it
+                    while next_clock < item.log_time_ns:
+                        if not self._sleep_until(wall0 + (next_clock - start_ns) / 1e9 / rate):
+                            return
+                        self._publish_clock(next_clock)
+                        next_clock += clock_step
+                if not self._sleep_until(wall0 + (item.log_time_ns - start_ns) / 1e9 / rate):
+                    return
+                if self._clock_pub is not None:
+                    self._publish_clock(item.log_time_ns)
+                    next_clock = item.log_time_ns + clock_step
+                self._pubs[item.topic].publish(item.data)
+                self.published[item.topic] += 1
+            self.loops += 1
+            if not self.config.loop:
+                break
+        # reliable delivery of the tail before the node may shut down
+        for pub in self._pubs.values():
+            pub.wait_for_all_acked(Duration(seconds=5.0))
+        self.done = True
+
+
+def _terminate(signum, frame):
+    """Turn SIGTERM into the same clean stop as SIGINT."""
+    raise KeyboardInterrupt
+
+
+def main(args=None):
+    """Replay until the bag ends (or SIGINT/SIGTERM); return the exit code."""
+    rclpy.init(args=args)
+    signal.signal(signal.SIGTERM, _terminate)
+    node = None
+    code = 0
+    player = None
+    try:
+        node = ReplayNode()
+
+        def run():
+            try:
+                node.play()
+            finally:
+                if node.config.exit_at_end and not node.config.loop:
+                    # wakes rclpy.spin in the main thread (ExternalShutdownException)
+                    rclpy.try_shutdown(context=node.context)
+
+        player = threading.Thread(target=run, name='replay', daemon=True)
+        player.start()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ParameterError, BagError, InvalidParameterValueException) as exc:
+        print(f'replay_node: {exc}', file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            node.stop()
+            if player is not None:
+                player.join(timeout=5.0)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
