@@ -40,6 +40,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
 # DDS reads the discovery range when rclpy.init creates the context: set it before that.
@@ -382,15 +383,11 @@ class RecorderNode(Node):
         return 0
 
 
-def _terminate(signum, frame):
-    """Turn SIGTERM into the same clean stop as SIGINT."""
-    raise KeyboardInterrupt
-
-
 def main(args=None):
     """Run the recorder until SIGINT/SIGTERM; return the exit code."""
-    rclpy.init(args=args)
-    signal.signal(signal.SIGTERM, _terminate)
+    # rclpy's handlers for SIGINT and SIGTERM shut the context down: spin() then raises
+    # ExternalShutdownException and the finally clause finishes cleanly
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
     node = None
     code = 0
     try:

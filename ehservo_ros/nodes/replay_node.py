@@ -18,7 +18,6 @@ Run: ``ehservo replay BAG [--rate 2]`` or
 
 from dataclasses import dataclass, field
 import json
-import signal
 import sys
 import threading
 import time
@@ -34,6 +33,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
@@ -247,15 +247,11 @@ class ReplayNode(Node):
         self.done = True
 
 
-def _terminate(signum, frame):
-    """Turn SIGTERM into the same clean stop as SIGINT."""
-    raise KeyboardInterrupt
-
-
 def main(args=None):
     """Replay until the bag ends (or SIGINT/SIGTERM); return the exit code."""
-    rclpy.init(args=args)
-    signal.signal(signal.SIGTERM, _terminate)
+    # rclpy's handlers for SIGINT and SIGTERM shut the context down: spin() then raises
+    # ExternalShutdownException and the finally clause finishes cleanly
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
     node = None
     code = 0
     player = None
