@@ -29,13 +29,9 @@ import time
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ehservo_ros.rosenv import child_env, ensure_loopback  # noqa: E402
-
-ensure_loopback()
-os.environ.setdefault('ROS_DOMAIN_ID', str(102 + os.getpid() % 100))
-
 from builtin_interfaces.msg import Time  # noqa: E402
 from ehservo_ros.bag import BagReader, BagWriter  # noqa: E402
+from ehservo_ros.rosenv import child_env, ensure_loopback  # noqa: E402
 import psutil  # noqa: E402
 import rclpy  # noqa: E402
 import rclpy.executors  # noqa: E402
@@ -46,6 +42,10 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+
+# before rclpy.init: loopback discovery and a domain of its own (children inherit both)
+ensure_loopback()
+os.environ.setdefault('ROS_DOMAIN_ID', str(102 + os.getpid() % 100))
 
 STACK_TOPICS = {
     '/joint_states': JointState,
