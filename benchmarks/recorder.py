@@ -45,7 +45,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 
 # before rclpy.init: loopback discovery and a domain of its own (children inherit both)
 ensure_loopback()
-os.environ.setdefault('ROS_DOMAIN_ID', str(102 + os.getpid() % 100))
+os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 101))  # 0..101: safe ports
 
 STACK_TOPICS = {
     '/joint_states': JointState,

@@ -321,3 +321,48 @@ def test_environment_is_loopback():
     env = child_env()
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
     assert env.get('ROS_DOMAIN_ID') == os.environ.get('ROS_DOMAIN_ID')
+
+
+def test_types_from_the_graph(tmp_path, peer, children):
+    """'' types come from the graph; a stack topic published with another type switches."""
+    from std_msgs.msg import Float64MultiArray, String
+    proc = start_recorder(tmp_path, 'topics:=[/custom,/reference]', "types:=['','']",
+                          'discovery_period:=0.05', name='graph')
+    children.append(proc)
+    custom = peer.publisher(String, '/custom')
+    # /reference defaults to JointTrajectory; this publisher offers another type
+    ref = peer.publisher(Float64MultiArray, '/reference')
+    for i in range(20):
+        custom.publish(String(data=f'm{i}'))
+        ref.publish(Float64MultiArray(data=[float(i)]))
+        time.sleep(0.002)
+    stats = peer.wait_counts({'/custom': 20, '/reference': 20})
+    assert stats['topics'] == {'/custom': 20, '/reference': 20}
+    assert stop(proc)[0] == 0
+    reader = BagReader(tmp_path / 'graph')
+    assert reader.topics() == {'/custom': 'std_msgs/msg/String',
+                               '/reference': 'std_msgs/msg/Float64MultiArray'}
+    assert [deserialize(m.data, m.msg_type).data for m in reader
+            if m.topic == '/custom'] == [f'm{i}' for i in range(20)]
+
+
+def test_log_time_is_sim_time(tmp_path, peer, children):
+    """With use_sim_time the log time is the /clock time (lockstep)."""
+    from rosgraph_msgs.msg import Clock
+    proc = start_recorder(tmp_path, 'use_sim_time:=true',
+                          'topics:=[/clock,/valve_command]', name='sim')
+    children.append(proc)
+    clock = peer.publisher(Clock, '/clock', subscribers=2)  # recording + the time source
+    cmd = peer.publisher(Float64, '/valve_command')
+    # rclpy's time source subscribes best effort: a first sample may go before it matches
+    clock.publish(Clock(clock=Time(sec=100)))
+    time.sleep(0.3)
+    for k in range(1, 6):
+        clock.publish(Clock(clock=Time(sec=100 + k)))
+        peer.wait_counts({'/clock': k + 1})
+        time.sleep(0.1)  # the recorder's time source takes the same message
+        cmd.publish(Float64(data=float(k)))
+        peer.wait_counts({'/valve_command': k})
+    assert stop(proc)[0] == 0
+    times = [m.log_time_ns for m in BagReader(tmp_path / 'sim') if m.topic == '/valve_command']
+    assert times == [(100 + k) * 10 ** 9 for k in range(1, 6)]
