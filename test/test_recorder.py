@@ -366,3 +366,39 @@ def test_log_time_is_sim_time(tmp_path, peer, children):
     assert stop(proc)[0] == 0
     times = [m.log_time_ns for m in BagReader(tmp_path / 'sim') if m.topic == '/valve_command']
     assert times == [(100 + k) * 10 ** 9 for k in range(1, 6)]
+
+
+def _limit_file_size():
+    """Child setup: a 64 KiB file-size limit, and EFBIG errors instead of SIGXFSZ."""
+    import resource
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (64 * 1024, 64 * 1024))
+
+
+def test_full_disk_stops_cleanly_and_keeps_the_data(tmp_path, peer, children):
+    """A write that fails (file-size limit, as a full disk) ends the recorder with a clear error."""
+    args = [sys.executable, '-m', 'ehservo_ros.nodes.recorder_node', '--ros-args',
+            '-p', f'output_dir:={tmp_path}', '-p', 'bag_name:=full', '-p', 'chunk_size:=8192',
+            '-p', 'topics:=[/valve_command]']
+    proc = subprocess.Popen(args, env=child_env({'PYTHONPATH': str(ROOT)}),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_limit_file_size)
+    children.append(proc)
+    pub = peer.publisher(Float64, '/valve_command')
+    start = time.monotonic()
+    i = 0
+    while proc.poll() is None and time.monotonic() - start < 30:
+        pub.publish(Float64(data=float(i)))
+        i += 1
+        time.sleep(0.0005)
+    code, _, err = stop(proc)
+    assert code == 2, err
+    assert 'Traceback' not in err
+    assert 'writing the bag failed' in err and 'full' in err
+    assert 'python -m ehservo_ros.bag' in err
+    reader = BagReader(tmp_path / 'full')
+    assert reader.truncated
+    values = [deserialize(m.data, m.msg_type).data for m in reader]
+    assert len(values) > 1000 and values == [float(k) for k in range(len(values))]
+    report = recover(tmp_path / 'full')
+    assert report.messages == len(values)
