@@ -376,7 +376,7 @@ def _limit_file_size():
 
 
 def test_full_disk_stops_cleanly_and_keeps_the_data(tmp_path, peer, children):
-    """A write that fails (file-size limit, as a full disk) ends the recorder with a clear error."""
+    """A failing write (file-size limit, as a full disk) ends the recorder with a clear error."""
     args = [sys.executable, '-m', 'ehservo_ros.nodes.recorder_node', '--ros-args',
             '-p', f'output_dir:={tmp_path}', '-p', 'bag_name:=full', '-p', 'chunk_size:=8192',
             '-p', 'topics:=[/valve_command]']
