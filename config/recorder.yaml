@@ -17,4 +17,6 @@ recorder_node:
     command_line: ''              # '' = this process's command line
     diagnostics_period: 1.0       # [s]
     discovery_period: 0.2         # [s]
+    take_mode: poll               # poll: drain all subscriptions every poll_period (cheap) | callback
+    poll_period: 0.005            # [s] steady clock; depth 1000 leaves 1 s of slack at 1 kHz
     use_sim_time: false           # true in lockstep: log time = /clock

@@ -399,6 +399,7 @@ def test_full_disk_stops_cleanly_and_keeps_the_data(tmp_path, peer, children):
     reader = BagReader(tmp_path / 'full')
     assert reader.truncated
     values = [deserialize(m.data, m.msg_type).data for m in reader]
-    assert len(values) > 1000 and values == [float(k) for k in range(len(values))]
+    # 64 KiB hold ~1100 messages (43 B record + 16 B index); at most one 8 KiB chunk is lost
+    assert len(values) > 700 and values == [float(k) for k in range(len(values))]
     report = recover(tmp_path / 'full')
     assert report.messages == len(values)

@@ -35,6 +35,7 @@ from ehservo_ros.core.paramspec import ParameterError
 from ehservo_ros.rosenv import ensure_loopback
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterValueException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -46,7 +47,8 @@ from std_srvs.srv import Trigger
 # DDS reads the discovery range when rclpy.init creates the context: set it before that.
 ensure_loopback()
 
-__all__ = ['DEFAULT_TOPICS', 'RecorderConfig', 'RecorderNode', 'bag_qos_from_rclpy', 'main']
+__all__ = ['DEFAULT_TOPICS', 'RecorderConfig', 'RecorderNode', 'StopRequested',
+           'bag_qos_from_rclpy', 'main']
 
 # The stack's topics and their types ('' = take the type from the ROS graph when it appears).
 DEFAULT_TOPICS = {
@@ -83,6 +85,8 @@ class RecorderConfig:
     command_line: str = ''
     diagnostics_period: float = 1.0
     discovery_period: float = 0.2
+    take_mode: str = 'poll'
+    poll_period: float = 0.005
 
     def __post_init__(self):
         """Check every value."""
@@ -120,6 +124,10 @@ class RecorderConfig:
             bad('diagnostics_period', self.diagnostics_period, '0.01 <= value <= 3600 [s]')
         if not 0.01 <= self.discovery_period <= 60.0:
             bad('discovery_period', self.discovery_period, '0.01 <= value <= 60 [s]')
+        if self.take_mode not in ('poll', 'callback'):
+            bad('take_mode', self.take_mode, "one of 'poll', 'callback'")
+        if not 1e-4 <= self.poll_period <= 1.0:
+            bad('poll_period', self.poll_period, '0.0001 <= value <= 1 [s]')
 
     def topic_types(self):
         """Return ``{topic: type or ''}``: given, else the stack's, else '' (the graph's)."""
@@ -141,9 +149,13 @@ _DESCRIPTIONS = {
     'command_line': "command line of the run to store ('' = this process's)",
     'diagnostics_period': 'period of the counts on /diagnostics [s]',
     'discovery_period': 'period of the ROS graph check for topic types [s]',
+    'take_mode': 'poll (drain every subscription each poll_period, in reception order) '
+                 'or callback (one executor callback per message)',
+    'poll_period': 'period of the drain in poll mode [s]',
 }
 _INT_RANGES = {'chunk_size': (1024, 64 * 1024 * 1024), 'qos_depth': (1, 100000)}
-_FLOAT_RANGES = {'diagnostics_period': (0.01, 3600.0), 'discovery_period': (0.01, 60.0)}
+_FLOAT_RANGES = {'diagnostics_period': (0.01, 3600.0), 'discovery_period': (0.01, 60.0),
+                 'poll_period': (1e-4, 1.0)}
 
 
 def bag_qos_from_rclpy(qos):
@@ -202,13 +214,26 @@ class RecorderNode(Node):
         self._qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.config.qos_depth,
                                reliability=ReliabilityPolicy.RELIABLE,
                                durability=DurabilityPolicy.VOLATILE)
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
+        # timers on the steady clock: with use_sim_time a sim clock that stops (the end of a
+        # lockstep run) must not stop the recorder taking messages or seeing a signal
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._sim_now = None
+        self._take_node = None
+        if self.config.take_mode == 'poll':
+            # subscriptions on a node no executor spins: the poll timer takes their messages
+            self._take_node = rclpy.create_node(f'{self.get_name()}_take',
+                                                context=self.context)
+            self.create_timer(self.config.poll_period, self._poll, clock=self._steady)
         for topic, msg_type in self.config.topic_types().items():
             if msg_type:
                 self._subscribe(topic, msg_type)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_service(Trigger, '~/stats', self._on_stats)
-        self.create_timer(self.config.diagnostics_period, self._publish_diagnostics)
-        self.create_timer(self.config.discovery_period, self._discover)
+        self.create_timer(self.config.diagnostics_period, self._publish_diagnostics,
+                          clock=self._steady)
+        self.create_timer(self.config.discovery_period, self._discover, clock=self._steady)
+        self.create_timer(0.02, _check_stop, clock=self._steady)
         self.get_logger().info(f'recording {len(self.config.topics)} topics to {self.bag.path}')
 
     # ----------------------------------------------------------------------- parameters
@@ -277,7 +302,8 @@ class RecorderNode(Node):
         def callback(data, info, topic=topic):
             self._on_message(topic, data, info)
 
-        sub = self.create_subscription(cls, topic, callback, self._qos, raw=True)
+        owner = self._take_node or self
+        sub = owner.create_subscription(cls, topic, callback, self._qos, raw=True)
         self._subs[topic] = (msg_type, sub)
         self._pending[topic] = msg_type
         self._counts.setdefault(topic, 0)
@@ -290,20 +316,47 @@ class RecorderNode(Node):
         profiles = [bag_qos_from_rclpy(i.qos_profile) for i in infos]
         return profiles or [bag_qos_from_rclpy(self._qos)]
 
-    def _on_message(self, topic, data, info):
+    def _poll(self):
+        """Take every waiting message, write them in the order the middleware got them."""
+        batch = []
+        limit = self.config.qos_depth
+        for topic, (_, sub) in list(self._subs.items()):
+            with sub.handle:
+                for _ in range(limit):
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                    if taken is None:
+                        break
+                    batch.append((taken[1].get('received_timestamp', 0), topic, taken[0],
+                                  taken[1]))
+        if not batch:
+            return
+        batch.sort(key=lambda item: item[0])
+        clock_topic = self._sim_time and '/clock' in self._subs
+        for received, topic, data, info in batch:
+            log_time = None
+            if clock_topic:
+                if topic == '/clock' and len(data) >= 12:
+                    self._sim_now = _stamp_ns(data)
+                if self._sim_now is None:
+                    self._sim_now = self.get_clock().now().nanoseconds
+                log_time = self._sim_now
+            elif not self._sim_time:
+                log_time = received
+            self._on_message(topic, data, info, log_time)
+
+    def _on_message(self, topic, data, info, log_time=None):
         if self.failed is not None:
             return
         if topic in self._pending:
             self.bag.add_topic(topic, self._pending.pop(topic), qos=self._offered_qos(topic))
         if self._header_time[topic] and len(data) >= 12:
-            sec = int.from_bytes(data[4:8], 'little' if data[1] else 'big', signed=True)
-            nsec = int.from_bytes(data[8:12], 'little' if data[1] else 'big')
-            log_time = max(sec * 1_000_000_000 + nsec, 0)
-        else:
+            log_time = _stamp_ns(data)
+        elif log_time is None:
             log_time = self.get_clock().now().nanoseconds
         try:
             self.bag.write(topic, data, log_time,
-                           publish_time_ns=info.get('source_timestamp', log_time))
+                           publish_time_ns=info.get('source_timestamp', log_time),
+                           sequence=info.get('publication_sequence_number') or 0)
         except BagError as exc:
             self.failed = exc
             self.get_logger().error(f'recording stopped: {exc}')
@@ -324,7 +377,7 @@ class RecorderNode(Node):
                     self._counts.get(topic, 0) == 0 and topic in self._pending:
                 self.get_logger().warn(
                     f'{topic} is published as {graph_type}, not {current[0]}: switching')
-                self.destroy_subscription(current[1])
+                (self._take_node or self).destroy_subscription(current[1])
                 del self._subs[topic]
                 del self._pending[topic]
                 self._subscribe(topic, graph_type)
@@ -383,17 +436,43 @@ class RecorderNode(Node):
         return 0
 
 
+class StopRequested(Exception):
+    """SIGINT or SIGTERM arrived: leave spin() between callbacks, never inside a write."""
+
+
+_STOP = {'signal': None}
+
+
+def _on_signal(signum, frame):
+    """Note the signal; the 20 ms steady timer raises :class:`StopRequested`."""
+    _STOP['signal'] = signum
+
+
+def _check_stop():
+    if _STOP['signal'] is not None:
+        raise StopRequested(signal.Signals(_STOP['signal']).name)
+
+
+def _stamp_ns(data):
+    """Return the time stamp [ns] at the start of a CDR message (Header or Time first)."""
+    order = 'little' if data[1] else 'big'
+    sec = int.from_bytes(data[4:8], order, signed=True)
+    return max(sec * 1_000_000_000 + int.from_bytes(data[8:12], order), 0)
+
+
 def main(args=None):
     """Run the recorder until SIGINT/SIGTERM; return the exit code."""
-    # rclpy's handlers for SIGINT and SIGTERM shut the context down: spin() then raises
-    # ExternalShutdownException and the finally clause finishes cleanly
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
+    # Our own SIGINT/SIGTERM handlers: rclpy's would shut the context down at once, and the
+    # messages still queued in the middleware could no longer be taken into the bag.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
     node = None
     code = 0
     try:
         node = RecorderNode()
         rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except (KeyboardInterrupt, ExternalShutdownException, StopRequested):
         pass
     except SystemExit as exc:
         code = int(exc.code or 0)
@@ -405,7 +484,11 @@ def main(args=None):
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
+            if node.context.ok() and node.failed is None:
+                node._poll()  # what arrived before the stop
             code = node.close() or code
+            if node._take_node is not None:
+                node._take_node.destroy_node()
             node.destroy_node()
         rclpy.try_shutdown()
     return code
