@@ -147,11 +147,11 @@ class Feeder:
         rclpy.try_shutdown(context=self.context)
 
 
-def start_recorder(folder, name):
+def start_recorder(folder, name, take_mode='poll'):
     topics = '[' + ','.join(STACK_TOPICS) + ']'
     args = [sys.executable, '-m', 'ehservo_ros.nodes.recorder_node', '--ros-args',
             '-p', f'output_dir:={folder}', '-p', f'bag_name:={name}',
-            '-p', f'topics:={topics}']
+            '-p', f'topics:={topics}', '-p', f'take_mode:={take_mode}']
     return subprocess.Popen(args, env=child_env({'PYTHONPATH': str(ROOT)}),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
@@ -169,8 +169,9 @@ def wait_settled(feeder, expected, timeout=20.0):
     return count
 
 
-def bench_recorder(folder, levels, level_s, duration_s):
-    proc = start_recorder(folder, 'recorder')
+def bench_recorder(folder, levels, level_s, duration_s, take_mode='poll'):
+    name = f'recorder_{take_mode}'
+    proc = start_recorder(folder, name, take_mode)
     feeder = Feeder()
     results = []
     rss = []
@@ -188,6 +189,8 @@ def bench_recorder(folder, levels, level_s, duration_s):
                 break
         # memory: the 1 kHz stack mix for duration_s, RSS sampled every half second
         ps = psutil.Process(proc.pid)
+        recorded0 = wait_settled(feeder, 4 * published)
+        cpu0 = sum(ps.cpu_times()[:2])
         t_end = time.monotonic() + duration_s
         t0 = time.monotonic()
         while time.monotonic() < t_end:
@@ -195,6 +198,8 @@ def bench_recorder(folder, levels, level_s, duration_s):
             published += int(STACK_RATE_HZ * 0.5)
             rss.append((time.monotonic() - t0, ps.memory_info().rss))
         recorded = wait_settled(feeder, 4 * published)
+        # CPU seconds per recorded message: independent of how busy the machine is
+        cpu_per_msg = (sum(ps.cpu_times()[:2]) - cpu0) / max(recorded - recorded0, 1)
         long_lost = 4 * published - recorded - results[-1]['lost']
     finally:
         feeder.close()
@@ -205,13 +210,16 @@ def bench_recorder(folder, levels, level_s, duration_s):
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.communicate()
-    count = BagReader(Path(folder) / 'recorder').message_count
+    count = BagReader(Path(folder) / name).message_count
     lossless = [r for r in results if r['lost'] == 0]
     warm = [v for t, v in rss if t >= 0.2 * duration_s] or [rss[-1][1]]
     return {
         'levels': results,
         'recorder_lossless_msgs_per_s': max((r['msgs_per_s'] for r in lossless), default=0.0),
         'stack_msgs_per_s': 4 * STACK_RATE_HZ,
+        'take_mode': take_mode,
+        'recorder_cpu_us_per_msg': 1e6 * cpu_per_msg,
+        'recorder_core_share_at_stack_rate': cpu_per_msg * 4 * STACK_RATE_HZ,
         'long_run_s': duration_s,
         'long_run_lost': long_lost,
         'bag_messages': count,
@@ -231,11 +239,19 @@ def main(argv=None):
                         help='duration of each throughput level [s]')
     parser.add_argument('--writer-steps', type=int, default=100000,
                         help='stack steps for the writer-only figure')
+    parser.add_argument('--compare-callback', action='store_true',
+                        help='also measure take_mode=callback (one callback per message)')
+
     args = parser.parse_args(argv)
     levels = [500.0, 1000.0, 2000.0, 3000.0, 4000.0, 6000.0, 8000.0]
     with tempfile.TemporaryDirectory(prefix='ehservo_bench_') as folder:
         out = bench_writer(args.writer_steps, folder)
         out.update(bench_recorder(folder, levels, args.level_seconds, args.duration))
+        if args.compare_callback:
+            out['callback'] = bench_recorder(folder, levels, args.level_seconds,
+                                             args.duration, 'callback')
+            out['callback']['ratio'] = (out['callback']['recorder_lossless_msgs_per_s']
+                                        / out['stack_msgs_per_s'])
     out['ratio'] = out['recorder_lossless_msgs_per_s'] / out['stack_msgs_per_s']
     out['writer_ratio'] = out['writer_msgs_per_s'] / out['stack_msgs_per_s']
     if args.json:
@@ -248,9 +264,16 @@ def main(argv=None):
               f"{level['msgs_per_s']:7.0f} msg/s, lost {level['lost']}")
     print(f"recorder lossless:     {out['recorder_lossless_msgs_per_s']:10.0f} msg/s "
           f"(ratio {out['ratio']:.2f} to the stack)")
+    print(f"recorder CPU:          {out['recorder_cpu_us_per_msg']:10.1f} us/msg "
+          f"({out['recorder_core_share_at_stack_rate']:.2f} of a core at the stack rate)")
     print(f"memory over {out['long_run_s']:.0f} s at the stack rate: RSS "
           f"{out['rss_mb_start']:.1f} -> {out['rss_mb_end']:.1f} MiB "
           f"({out['rss_growth_pct']:+.1f} %), lost {out['long_run_lost']}")
+    if 'callback' in out:
+        cb = out['callback']
+        print(f"take_mode=callback:    lossless {cb['recorder_lossless_msgs_per_s']:.0f} msg/s "
+              f"(ratio {cb['ratio']:.2f}), {cb['recorder_cpu_us_per_msg']:.1f} us/msg, "
+              f"lost {cb['long_run_lost']} in the long run")
     return 0
 
 
