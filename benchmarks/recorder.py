@@ -216,6 +216,8 @@ def bench_recorder(folder, levels, level_s, duration_s, take_mode='poll'):
     return {
         'levels': results,
         'recorder_lossless_msgs_per_s': max((r['msgs_per_s'] for r in lossless), default=0.0),
+        # False: even the highest level lost nothing, the limit is above what was tried
+        'loss_limit_found': len(lossless) < len(results) or not results,
         'stack_msgs_per_s': 4 * STACK_RATE_HZ,
         'take_mode': take_mode,
         'recorder_cpu_us_per_msg': 1e6 * cpu_per_msg,
@@ -262,8 +264,9 @@ def main(argv=None):
     for level in out['levels']:
         print(f"recorder at {level['target_msgs_per_s']:6.0f} msg/s target: published "
               f"{level['msgs_per_s']:7.0f} msg/s, lost {level['lost']}")
-    print(f"recorder lossless:     {out['recorder_lossless_msgs_per_s']:10.0f} msg/s "
-          f"(ratio {out['ratio']:.2f} to the stack)")
+    at_least = '' if out['loss_limit_found'] else 'at least '
+    print(f"recorder lossless:     {at_least}{out['recorder_lossless_msgs_per_s']:.0f} msg/s "
+          f"(ratio {at_least}{out['ratio']:.2f} to the stack)")
     print(f"recorder CPU:          {out['recorder_cpu_us_per_msg']:10.1f} us/msg "
           f"({out['recorder_core_share_at_stack_rate']:.2f} of a core at the stack rate)")
     print(f"memory over {out['long_run_s']:.0f} s at the stack rate: RSS "
