@@ -188,11 +188,13 @@ def _check_bag(bag, sent):
     assert [deserialize(m.data, m.msg_type) for m in ours] == sent['/joint_states']
 
 
-@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_recorded_count_equals_published(tmp_path, peer, children, sig):
+@pytest.mark.parametrize('sig,mode', [(signal.SIGINT, 'poll'), (signal.SIGTERM, 'poll'),
+                                      (signal.SIGINT, 'callback')],
+                         ids=['SIGINT', 'SIGTERM', 'SIGINT-callback'])
+def test_recorded_count_equals_published(tmp_path, peer, children, sig, mode):
     cfg = tmp_path / 'experiment.yaml'
     cfg.write_text('plant_node:\n  ros__parameters:\n    rate: 1000.0\n')
-    proc = start_recorder(tmp_path, f'config_files:=[{cfg}]')
+    proc = start_recorder(tmp_path, f'config_files:=[{cfg}]', f'take_mode:={mode}')
     children.append(proc)
     n = 1500
     sent = publish_stack(peer, n)
