@@ -9,8 +9,10 @@ import sys
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from ehservo_ros.bag import (BagClosedError, BagError, BagExistsError, BagReader, BagWriter,
-                             deserialize, message_definition, parse_qos_profiles,
-                             QosProfile, recover, type_hash, UnknownTopicError)
+                             deserialize, dump_qos_profiles, message_definition,
+                             parse_qos_profiles, QosProfile, recover, reindex, type_hash,
+                             unique_bag_path, UnknownTopicError)
+from ehservo_ros.bag.qos import INFINITE_NS
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
@@ -375,3 +377,41 @@ def test_truncated_file_reads_up_to_last_chunk_then_recovers(tmp_path):
     assert not BagReader(bag).truncated
     # a second recovery has nothing to do and keeps the data
     assert recover(bag).recovered_files == []
+
+
+def test_reindex_rebuilds_metadata(tmp_path):
+    messages = _stack_messages(20)
+    bag = tmp_path / 'ri'
+    _write(bag, messages)
+    original = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    (bag / 'metadata.yaml').unlink()
+    reindex(bag)
+    rebuilt = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    assert rebuilt == original
+    with RosbagsReader(bag) as reader:
+        assert reader.message_count == len(messages)
+
+
+def test_qos_strings_round_trip_and_old_versions():
+    profiles = [QosProfile(), QosProfile(history='unknown', depth=0, durability='transient_local',
+                                         lifespan_ns=INFINITE_NS)]
+    text = dump_qos_profiles(profiles)
+    assert parse_qos_profiles(text) == profiles
+    assert text.splitlines()[0] == '- history: keep_last'
+    # metadata version <= 8 stored the rmw enum values as integers
+    old = parse_qos_profiles('- history: 1\n  depth: 5\n  reliability: 2\n  durability: 1\n'
+                             '  deadline: {sec: 0, nsec: 0}\n  lifespan: {sec: 0, nsec: 0}\n'
+                             '  liveliness: 1\n  liveliness_lease_duration: {sec: 0, nsec: 0}\n'
+                             '  avoid_ros_namespace_conventions: false')
+    assert old == [QosProfile(depth=5, reliability='best_effort',
+                              durability='transient_local')]
+    with pytest.raises(ValueError):
+        QosProfile(reliability='sometimes')
+
+
+def test_unique_bag_names(tmp_path):
+    assert unique_bag_path(tmp_path, 'a') == tmp_path / 'a'
+    (tmp_path / 'a').mkdir()
+    (tmp_path / 'a_1').mkdir()
+    assert unique_bag_path(tmp_path, 'a') == tmp_path / 'a_2'
+    assert unique_bag_path(tmp_path).name.startswith('rosbag2_')
