@@ -415,3 +415,24 @@ def test_unique_bag_names(tmp_path):
     (tmp_path / 'a_1').mkdir()
     assert unique_bag_path(tmp_path, 'a') == tmp_path / 'a_2'
     assert unique_bag_path(tmp_path).name.startswith('rosbag2_')
+
+
+def test_recover_command_line(tmp_path):
+    bag = tmp_path / 'cli'
+    _write(bag, _stack_messages(200), chunk_size=4096)
+    (bag / 'metadata.yaml').unlink()
+    mcap_file = bag / 'cli_0.mcap'
+    with open(mcap_file, 'r+b') as f:
+        f.truncate(mcap_file.stat().st_size // 2)
+    proc = subprocess.run([sys.executable, '-m', 'ehservo_ros.bag', str(bag)],
+                          capture_output=True, text=True, timeout=60,
+                          env={**os.environ, 'PYTHONPATH': str(ROOT)})
+    assert proc.returncode == 0, proc.stderr
+    assert 'recovered' in proc.stdout
+    with RosbagsReader(bag) as reader:
+        assert 0 < reader.message_count < 200 * 4
+    proc = subprocess.run([sys.executable, '-m', 'ehservo_ros.bag', str(tmp_path / 'none')],
+                          capture_output=True, text=True, timeout=60,
+                          env={**os.environ, 'PYTHONPATH': str(ROOT)})
+    assert proc.returncode == 1 and 'no such bag' in proc.stderr
+    assert 'Traceback' not in proc.stderr
