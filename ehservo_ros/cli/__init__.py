@@ -17,6 +17,7 @@ SUBCOMMANDS = [
     'identify',
     'plant_info',
     'sweep',
+    'replay',
 ]
 
 
