@@ -12,6 +12,8 @@ NODES = [
     'plant_node',
     'controller_node',
     'command_node',
+    'recorder_node',
+    'replay_node',
 ]
 
 setup(

@@ -19,6 +19,7 @@ SUBCOMMANDS = [
     'run',
     'setpoint',
     'sweep',
+    'replay',
 ]
 
 
