@@ -28,7 +28,7 @@ from ehservo_ros.core.signals import make_signal  # noqa: E402
 from ehservo_ros.nodes.refmsg import PositionOnlyEstimator  # noqa: E402
 
 AMPLITUDE = math.radians(1.0)
-FREQUENCIES = (5.0, 10.0, 13.0, 14.0, 15.0, 16.0, 18.0, 20.0)
+FREQUENCIES = (5.0, 10.0, 13.0, 14.0, 15.0, 16.0, 18.0, 20.0, 22.0, 25.0)
 
 
 class EstimatedSignal:
@@ -71,7 +71,7 @@ def main(argv=None):
     """Run the comparison; print a table or JSON."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--json', action='store_true')
-    parser.add_argument('--controllers', default='pid,smc_plus')
+    parser.add_argument('--controllers', default='pid,smc_paper,smc_plus')
     parser.add_argument('--window', type=int, default=8, help='estimator samples')
     parser.add_argument('--duration', type=float, default=1.0, help='run length [s]')
     args = parser.parse_args(argv)
