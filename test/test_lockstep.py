@@ -124,19 +124,25 @@ class Watcher:
         rclpy.try_shutdown(context=self.context)
 
 
-def run_stack(tmp_path, name, controller, duration, signal, overrides=None):
+def run_stack(tmp_path, name, controller, duration, signal, overrides=None, profile='sine',
+              during=None):
     """Run the stack through ``ehservo run``'s machinery with the test as a second reader."""
     from ehservo_ros.cli.run import Experiment, run_experiment
     exp = Experiment({
         'name': name, 'mode': 'lockstep', 'duration': duration, 'step': 0.001,
-        'controller': controller, 'profile': 'sine', 'signal': signal, 'record': False,
+        'controller': controller, 'profile': profile, 'signal': signal, 'record': False,
         'timeout': 120,
         'overrides': {'plant_node': {'node.lockstep.wait_subscribers': 2,
                                      'node.lockstep.wait_command_subscribers': 2},
                       **(overrides or {})}})
     watcher = Watcher()
+    helper = threading.Thread(target=during, daemon=True) if during else None
+    if helper:
+        helper.start()
     try:
         code, summary = run_experiment(exp, tmp_path / name, log=lambda *a: None)
+        if helper:
+            helper.join(30)
         time.sleep(0.3)
     finally:
         watcher.close()
@@ -216,3 +222,22 @@ def test_position_only_reference_equals_offline_with_the_same_estimator(tmp_path
     exact = simulate(load_plant_params(PLANT_YAML), 'smc_plus', make_signal('sine', SIGNAL),
                      duration)
     assert max(abs(c.data - y) for c, y in zip(w.commands[:steps], exact.u[0])) > 1e-3
+
+
+@needs_stack
+@pytest.mark.timeout(240)
+def test_setpoint_by_topic_moves_the_axis_there(tmp_path):
+    from ehservo_ros.cli.setpoint import publish_setpoint
+    target, max_speed = 0.3, 1.0
+    sent = []
+    w, _ = run_stack(tmp_path, 'setpoint', 'smc_plus', 1.5, {},
+                     {'command_node': {'setpoint.max_speed': max_speed}}, profile='setpoint',
+                     during=lambda: sent.append(publish_setpoint(target, wait=30.0)))
+    assert sent == [1]
+    angle = [m.position[0] for m in w.states]
+    speed = [m.velocity[0] for m in w.states]
+    assert abs(angle[-1] - target) < 1e-3, angle[-1]
+    assert abs(speed[-1]) < 0.01
+    # the shaped reference keeps the axis within (about) the shaper's speed limit
+    assert max(abs(v) for v in speed) < 1.1 * max_speed
+    assert max(angle) < target + 5e-3
