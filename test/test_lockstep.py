@@ -241,3 +241,50 @@ def test_setpoint_by_topic_moves_the_axis_there(tmp_path):
     # the shaped reference keeps the axis within (about) the shaper's speed limit
     assert max(abs(v) for v in speed) < 1.1 * max_speed
     assert max(angle) < target + 5e-3
+
+
+@needs_stack
+@pytest.mark.timeout(240)
+def test_controller_killed_and_restarted_resumes_lockstep(tmp_path):
+    from ehservo_ros.cli.run import Experiment, node_plan
+    from ehservo_ros.nodes.procs import NodeProcess, stop_all
+    duration = 1.0
+    exp = Experiment({'name': 'restart', 'duration': duration, 'controller': 'smc_plus',
+                      'profile': 'sine', 'signal': SIGNAL, 'record': False,
+                      'overrides': {'plant_node': {'node.lockstep.wait_subscribers': 2,
+                                                   'node.lockstep.resend_timeout': 0.5}}})
+    plan = dict(node_plan(exp, tmp_path))
+    watcher = Watcher()
+    procs = []
+    try:
+        controller = NodeProcess('controller_node', plan['controller_node'],
+                                 log_dir=tmp_path / 'a')
+        procs = [controller, NodeProcess('command_node', plan['command_node'],
+                                         log_dir=tmp_path),
+                 NodeProcess('plant_node', plan['plant_node'], log_dir=tmp_path)]
+        deadline = time.monotonic() + 60
+        while len(watcher.states) < 300 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert len(watcher.states) >= 300, procs[2].output()
+        controller.proc.kill()
+        controller.wait(10)
+        time.sleep(1.0)
+        stalled = len(watcher.states)
+        again = NodeProcess('controller_node', plan['controller_node'], log_dir=tmp_path / 'b')
+        procs.append(again)
+        assert procs[2].wait(120) == 0, procs[2].output()
+        time.sleep(0.3)
+    finally:
+        codes = stop_all(procs)
+        watcher.close()
+    stamps = [ns_from_stamp(m.header.stamp) for m in watcher.states]
+    steps = int(round(duration / 1e-3))
+    # every step once, plus the republished state(s) of the step the dead controller left
+    assert sorted(set(stamps)) == [k * 1_000_000 for k in range(steps + 1)]
+    assert len(stamps) > len(set(stamps))
+    assert stalled < steps
+    assert 'republishing' in procs[2].output()
+    assert codes['plant_node'] == 0
+    # control resumed: the axis tracks the 1 deg sine again at the end
+    tail = [m.position[0] for m in watcher.states[-200:]]
+    assert max(tail) > 0.8 * SIGNAL['amplitude'] and min(tail) < -0.8 * SIGNAL['amplitude']

@@ -67,6 +67,9 @@ class LockstepParams:
                                          'step 0', '-', low=0, high=100)
     start_delay: float = param(0.3, 'wall time to wait after the graph is complete, so that '
                                'every reader is matched', 's', low=0.0, high=60.0)
+    resend_timeout: float = param(1.0, 'republish the current state when its command has not '
+                                  'come for this wall time (a restarted controller picks it '
+                                  'up); 0 never', 's', low=0.0, high=3600.0)
     start_timeout: float = param(0.0, 'give up (exit 1) if the graph is not complete after '
                                  'this wall time; 0 waits forever', 's', low=0.0, high=3600.0)
 
@@ -141,6 +144,8 @@ class PlantNode(Node):
             self._gate_t0 = time.monotonic()
             self._gate_logged = self._gate_t0
             self.gate_timer = self.create_timer(0.02, self._gate, clock=self.steady)
+            self.resends = 0
+            self.create_timer(0.1, self._resend, clock=self.steady)
         else:
             self.t0_ns = None
             self.step_timer = self.create_timer(self.dt, self._realtime_tick, clock=self.steady)
@@ -283,6 +288,21 @@ class PlantNode(Node):
         self.t_first_step = self.stats.tick()
         self._publish_step()
         self._check_stop()
+
+    def _resend(self):
+        """Lockstep: republish step k when its command is overdue (e.g. controller restart)."""
+        timeout = self.node_params.value.lockstep.resend_timeout
+        if not (self.started and not self.finished and timeout > 0.0 and self.unanswered):
+            return
+        if time.perf_counter() - self.unanswered[-1] < timeout:
+            return
+        self.resends += 1
+        self.stats.extra['resends'] = self.resends
+        self.get_logger().warning(f'lockstep: no command for step {self.k} after {timeout:g} s, '
+                                  'republishing its state', throttle_duration_sec=5.0)
+        # the state is the same sample: one pending entry, refreshed
+        self.unanswered.clear()
+        self._publish_step()
 
     def _on_command(self, msg):
         cfg = self.node_params.value
