@@ -12,6 +12,10 @@ from ehservo_ros.rosenv import ensure_loopback
 
 ensure_loopback()
 # a node that does not stop can be asked where it hangs (procs.stop sends this before SIGKILL)
-faulthandler.register(signal.SIGUSR1, all_threads=True)
+try:
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
+except (OSError, ValueError, RuntimeError):
+    # stderr is not a real file (e.g. captured by pytest in-process): no stack dumps then
+    pass
 
 __all__ = []
