@@ -288,3 +288,17 @@ def test_controller_killed_and_restarted_resumes_lockstep(tmp_path):
     # control resumed: the axis tracks the 1 deg sine again at the end
     tail = [m.position[0] for m in watcher.states[-200:]]
     assert max(tail) > 0.8 * SIGNAL['amplitude'] and min(tail) < -0.8 * SIGNAL['amplitude']
+
+
+@needs_stack
+@pytest.mark.timeout(240)
+def test_following_error_trip_nulls_the_command(tmp_path):
+    # a 3 rad jump: the axis (at most ~20 rad/s) stays outside the 5 deg window > 0.1 s
+    w, _ = run_stack(tmp_path, 'trip', 'smc_plus', 0.6, {'value': 3.0}, profile='constant')
+    log = (tmp_path / 'trip' / 'logs' / 'controller_node.log').read_text()
+    assert 'trip following_error' in log
+    # latched: after the trip every command is null and the axis stops short of the target
+    first = next(i for i, c in enumerate(w.commands) if c.data == 0.0 and i > 10)
+    assert all(c.data == 0.0 for c in w.commands[first:])
+    assert w.states[-1].position[0] < 3.0 - 0.5
+    assert abs(w.states[-1].velocity[0]) < 0.1

@@ -26,11 +26,12 @@ import math
 import sys
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from ehservo_ros.core.controllers import ControllerConfig, make_controller
 from ehservo_ros.core.paramspec import param, ParameterError
 from ehservo_ros.core.plant import Measurement
 from ehservo_ros.core.plant_params import load_plant_params
+from ehservo_ros.core.safety import SafetyParams, TripMonitor
 from ehservo_ros.core.validation import check_joint_sample, check_reference, InputCounters
 from ehservo_ros.nodes.common import data_qos, EXECUTORS, MODES, ns_from_stamp, spin_until_done
 from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
@@ -43,6 +44,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 __all__ = ['ControllerNodeParams', 'ControllerNode', 'TRIGGERS', 'main']
@@ -87,7 +89,12 @@ class ControllerNode(Node):
                                        extra_keys=('node',))
         self.dt = self.model.integrator.step
         self.config = ParamBinding(self, ControllerConfig, on_change=self._config_changed)
-        check_unknown_overrides(self, [self.node_params, self.config])
+        self.safety = ParamBinding(self, SafetyParams, prefix='safety.',
+                                   on_change=lambda new, old: setattr(self.trips, 'params', new))
+        check_unknown_overrides(self, [self.node_params, self.config, self.safety])
+        # the following-error trip (CiA 402 window and time-out) lives where r and theta meet
+        self.trips = TripMonitor(self.safety.value)
+        self.create_service(Trigger, '~/reset_fault', self._reset_fault)
         self.controller = make_controller(self.config.value, self.model, dt=self.dt)
         self.controller.reset()
         self.estimator = PositionOnlyEstimator(self.dt, cfg.estimator_window)
@@ -193,8 +200,29 @@ class ControllerNode(Node):
             del self.refs[old]
         self._command(stamp * 1e-9, meas, ref)
 
+    def _reset_fault(self, request, response):
+        """Clear a latched following-error trip (service ``~/reset_fault``)."""
+        fault = self.trips.fault
+        self.trips.reset()
+        self.controller.reset()
+        response.success = True
+        response.message = f'cleared {fault.kind}' if fault else 'no fault latched'
+        self.get_logger().warning(f'reset_fault: {response.message}')
+        return response
+
     def _command(self, t, meas, ref):
         start = self.stats.tick()
+        before = self.trips.fault
+        if self.trips.check_following(t, float(ref.r) - float(meas.angle)) is not None:
+            if before is None:
+                self.get_logger().error(f'trip {self.trips.fault.kind}: '
+                                        f'{self.trips.fault.message}; null command (latched, '
+                                        'call ~/reset_fault)')
+            self.cmd.data = 0.0
+            self.cmd_pub.publish(self.cmd)
+            self.last_command = 0.0
+            self.stats.computed(start)
+            return
         try:
             u = float(self.controller.update(t, meas, ref))
         except (ArithmeticError, ValueError, TypeError) as exc:
@@ -243,6 +271,10 @@ class ControllerNode(Node):
             s.message = (f'lockstep: joint state t = {self.pending[0] * 1e-9:.6f} s waits for '
                          'its reference')
             self.get_logger().warning(s.message, throttle_duration_sec=5.0)
+        s.extra['fault'] = self.trips.fault.kind if self.trips.fault else 'none'
+        s.level = DiagnosticStatus.ERROR if self.trips.fault else DiagnosticStatus.OK
+        if self.trips.fault:
+            s.message = f'FAULT {self.trips.fault.kind}: {self.trips.fault.message}'
         if not s.message:
             s.message = f'{self.config.value.kind} running'
         self.diag_pub.publish(diagnostics_array(self.get_clock().now().to_msg(),
