@@ -60,7 +60,7 @@ def test_at_prints_model_values(capsys):
 def test_yaml_loads_as_friction_params(tmp_path, capsys):
     out = tmp_path / 'friction.yaml'
     data = _json(capsys, '--out-yaml', str(out), '--runs', '4')
-    params = load_ros_parameters(out, 'controller_node')
+    params = load_ros_parameters(out, 'plant_node')
     fp = from_mapping(FrictionParams, params['friction'])
     assert fp.as_array().tolist() == [data['params'][k] for k in sorted(data['params'])]
     assert out.read_text().startswith('#') and 'RMSE' in out.read_text()

@@ -1,10 +1,14 @@
 """
 ``ehservo identify``: fit the seed's friction model (eq. 8) to constant-speed friction points.
 
-Input is a CSV of ``(speed [deg/s], torque [N*m])`` pairs; ``--bags DIR`` (points extracted
-from friction-experiment bags) is a later addition: :func:`load_points` is where a new source
-plugs in. Outputs: a summary (text or ``--json``), optionally a ROS parameter file with the
-identified ``k1..k6`` (``--out-yaml``) and a plot of data vs model (``--plot``).
+Input is a CSV of ``(speed [deg/s], torque [N*m])`` pairs, friction-experiment bags
+(``--bags DIR``: steady-speed points extracted by :mod:`ehservo_ros.core.friction_experiment`)
+or the same experiment run through the offline closed loop (``--simulate``);
+:func:`load_points` is where a source plugs in. Outputs: a summary (text or ``--json``),
+optionally a ROS parameter file with the identified ``k1..k6`` (``--out-yaml``, by default
+in the ``plant_node: friction`` form that ``controller_node``'s ``node.plant_file`` loads as
+its model), a plot of data vs model (``--plot``); with bags or ``--simulate`` the model is
+compared with the simulated plant's true friction, and ``--compare`` closes the loop with it.
 """
 
 import argparse
@@ -15,13 +19,20 @@ import sys
 import numpy as np
 
 from ..core.friction import friction_torque_deg
+from ..core.friction_experiment import (compare_to_truth, DEFAULT_SPEEDS_DEG_S,
+                                        ExtractionSettings, feedforward_comparison,
+                                        run_offline_experiment)
 from ..core.identification import (GASettings, identify, load_friction_csv, METHODS,
                                    PARAM_NAMES)
 from ..core.paramspec import ParameterError, validate
+from ..core.plant_params import load_plant_params
 
-__all__ = ['add_parser', 'load_points', 'render_yaml', 'torque_at', 'write_plot', 'run']
+__all__ = ['add_parser', 'compare_table', 'load_points', 'render_yaml', 'torque_at',
+           'write_plot', 'run']
 
-DEFAULT_NODE = 'controller_node'
+# controller_node builds its model from node.plant_file (plant_node section): this form of
+# the file is what it loads as-is (the rest of the model stays the reference plant)
+DEFAULT_NODE = 'plant_node'
 DEFAULT_KEY = 'friction'
 
 
@@ -41,6 +52,31 @@ def add_parser(subparsers):
     src.add_argument('--csv', metavar='FILE',
                      help='CSV with header velocity_deg_s,torque_nm (speed in deg/s, torque '
                           'in N*m); lines starting with # are comments')
+    src.add_argument('--bags', metavar='DIR',
+                     help='friction-experiment bag folder, or a folder holding bags (e.g. '
+                          'the runs of `ehservo run config/experiments/friction_*.yaml`): '
+                          'steady-speed points from /joint_states (velocity, effort = D_m '
+                          'p_L, seed eq. 9), plateaus detected in the speed')
+    src.add_argument('--simulate', action='store_true',
+                     help='run the friction experiment through the offline closed loop '
+                          '(one plant per speed of --speeds, both directions) and use its '
+                          'points')
+    p.add_argument('--speeds', metavar='SPEEDS', type=_speeds, default=DEFAULT_SPEEDS_DEG_S,
+                   help='--simulate: comma-separated speeds [deg/s], each run both ways')
+    p.add_argument('--dwell', type=float, default=1.0,
+                   help='--simulate: time at each speed [s] (the second half is averaged)')
+    p.add_argument('--experiment-controller', default='smc_plus',
+                   help='--simulate: controller holding the speeds')
+    p.add_argument('--subtract-viscous', action='store_true',
+                   help='bags/--simulate: subtract B_m omega of the truth plant from the '
+                        'measured torque (default: the seed\'s T_f = dP D_m, eq. 9, which '
+                        'keeps the viscous term in the identified model)')
+    p.add_argument('--truth-plant', metavar='FILE',
+                   help='plant parameter file (plant_node section) of the simulated plant '
+                        'the model is compared with (default: the reference plant)')
+    p.add_argument('--compare', action='store_true',
+                   help='close the loop: smc_plus and smc_paper with the identified / true '
+                        '/ no friction model, 0.001 deg/s ramp and 1 deg 15 Hz sine')
     p.add_argument('--method', choices=METHODS, default='ga+lsq',
                    help="ga: the seed's GA, parameters averaged over the runs; lsq: least "
                         'squares from a data-scale guess; ga+lsq: least squares started from '
@@ -96,12 +132,46 @@ def torque_at(result, speeds):
             for a, b, c in zip(q, mine, paper)]
 
 
+def _truth(args):
+    return load_plant_params(getattr(args, 'truth_plant', None) or None, 'plant_node',
+                             extra_keys=('node',))
+
+
 def load_points(args):
-    """Return ``(speed [deg/s], torque [N*m], source text)`` from the chosen input."""
-    if args.csv is not None:
+    """
+    Return ``(speed [deg/s], torque [N*m], source text)`` from the chosen input.
+
+    For ``--bags`` and ``--simulate`` the :class:`ExtractionResult` (every window, kept or
+    rejected) is left in ``args.extraction``.
+    """
+    args.extraction = None
+    if getattr(args, 'csv', None) is not None:
         speed, torque = load_friction_csv(args.csv)
         return speed, torque, str(args.csv)
-    raise ParameterError('no input: give --csv FILE')
+    visc = _truth(args).hydraulics.viscous_damping if args.subtract_viscous else 0.0
+    if getattr(args, 'bags', None) is not None:
+        from .friction_points import points_from_bags
+        ext, bags = points_from_bags(args.bags, settings=ExtractionSettings(),
+                                     viscous_damping=visc)
+        source = f'{len(bags)} bag(s) under {args.bags}'
+    elif getattr(args, 'simulate', False):
+        if not (np.isfinite(args.dwell) and args.dwell > 0.0):
+            raise ParameterError(f"parameter 'dwell' = {args.dwell!r} is out of range: "
+                                 'allowed 0 < value [s]')
+        ext = run_offline_experiment(args.speeds, dwell=args.dwell,
+                                     controller=args.experiment_controller,
+                                     plant_params=_truth(args), viscous_damping=visc)
+        source = (f'offline experiment, {args.experiment_controller}, '
+                  f'{len(ext.points)} speeds, dwell {args.dwell:g} s')
+    else:
+        raise ParameterError('no input: give --csv FILE, --bags DIR or --simulate')
+    args.extraction = ext
+    speed, torque = ext.arrays()
+    if speed.size == 0:
+        reasons = '; '.join(sorted({p.reason for p in ext.rejected}))[:300]
+        raise ParameterError(f'{source}: no steady constant-speed window '
+                             f'({len(ext.points)} found, all rejected: {reasons})')
+    return speed, torque, source
 
 
 def _fmt_params(params):
@@ -208,6 +278,41 @@ def _summary(result, source):
     return '\n'.join(out)
 
 
+def _points_text(ext):
+    out = [f'{"speed [deg/s]":>14s} {"std":>9s} {"torque [N*m]":>13s} {"std":>9s} {"n":>6s}  '
+           'verdict']
+    for p in ext.points:
+        out.append(f'{p.speed_deg_s:14.6g} {p.speed_std * 57.29577951308232:9.2g} '
+                   f'{p.torque:13.6f} {p.torque_std:9.2g} {p.n:6d}  '
+                   + ('steady' if p.steady else f'rejected: {p.reason}'))
+    return '\n'.join(out)
+
+
+def _truth_text(c, subtracted):
+    what = 'T_f (B_m omega subtracted)' if subtracted else 'T_f + B_m omega (seed eq. 9)'
+    return '\n'.join([
+        f'model vs the simulated plant over {c.q_min:g}..{c.q_max:g} deg/s ({c.n_grid} '
+        f'speeds); measured torque = {what}:',
+        f'  vs true T_f:            RMSE {c.rmse_tf:.3g} N*m, max |error| {c.max_tf:.3g} N*m',
+        f'  vs true T_f + B_m omega: RMSE {c.rmse_tf_b:.3g} N*m, max |error| '
+        f'{c.max_tf_b:.3g} N*m',
+        f'  at {c.q_slow:g} deg/s: model {c.model_slow:.4f} N*m, true T_f '
+        f'{c.truth_slow_tf:.4f} N*m (error {c.model_slow - c.truth_slow_tf:+.4f})'])
+
+
+def compare_table(rows):
+    """Return the closed-loop comparison rows as a Markdown table."""
+    out = ['| controller | friction model | ramp RMSE [deg] | ramp max error [deg] | creep | '
+           'speed / reference min..max | 15 Hz amplitude error % | 15 Hz phase error deg |',
+           '| --- | --- | --- | --- | --- | --- | --- | --- |']
+    for r in rows:
+        out.append(f'| {r["controller"]} | {r["friction_model"]} | {r["ramp_rmse_deg"]:.3g} | '
+                   f'{r["ramp_max_error_deg"]:.3g} | {"yes" if r["creep"] else "no"} | '
+                   f'{r["min_speed_ratio"]:.3f}..{r["max_speed_ratio"]:.3f} | '
+                   f'{r["sine_amplitude_error_pct"]:+.2f} | {r["sine_phase_error_deg"]:+.2f} |')
+    return '\n'.join(out)
+
+
 def run(args):
     """Run the subcommand; return the exit code (2 on bad input, nothing written)."""
     try:
@@ -225,6 +330,14 @@ def run(args):
                           settings=settings, include_zero=args.include_zero,
                           ga_pick=args.ga_pick)
         yaml_text = render_yaml(result, args.node, args.key, source) if args.out_yaml else None
+        truth = None
+        if args.extraction is not None:
+            q = np.abs(speed)
+            truth = compare_to_truth(result.params, _truth(args).friction,
+                                     _truth(args).hydraulics.viscous_damping,
+                                     q_min=float(q.min()), q_max=float(q.max()))
+        rows = feedforward_comparison(result.params, plant_params=_truth(args)) \
+            if args.compare else None
     except ParameterError as exc:
         print(f'ehservo identify: error: {exc}', file=sys.stderr)
         return 2
@@ -241,9 +354,21 @@ def run(args):
         data['source'] = source
         if args.at:
             data['at'] = torque_at(result, args.at)
+        if args.extraction is not None:
+            data['points'] = [p.as_dict() for p in args.extraction.points]
+            data['viscous_subtracted'] = bool(args.subtract_viscous)
+            data['truth'] = truth.as_dict()
+        if rows is not None:
+            data['compare'] = rows
         print(json.dumps(data, indent=2))
     else:
+        if args.extraction is not None:
+            print(_points_text(args.extraction))
         print(_summary(result, source))
+        if truth is not None:
+            print(_truth_text(truth, args.subtract_viscous))
+        if rows is not None:
+            print(compare_table(rows))
         for row in torque_at(result, args.at):
             print(f'T_f at {row["speed_deg_s"]:g} deg/s: identified {row["identified_nm"]:.4f} '
                   f'N*m, seed Table 1 {row["table1_nm"]:.4f} N*m')
