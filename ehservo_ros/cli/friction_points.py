@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.friction_experiment import ExtractionResult, ExtractionSettings, extract_points
+from ..core.friction_experiment import extract_points, ExtractionResult, ExtractionSettings
 from ..core.paramspec import ParameterError
 
 __all__ = ['find_bags', 'load_joint_series', 'points_from_bags', 'STATE_TOPIC']

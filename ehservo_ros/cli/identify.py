@@ -69,7 +69,7 @@ def add_parser(subparsers):
                    help='--simulate: controller holding the speeds')
     p.add_argument('--subtract-viscous', action='store_true',
                    help='bags/--simulate: subtract B_m omega of the truth plant from the '
-                        'measured torque (default: the seed\'s T_f = dP D_m, eq. 9, which '
+                        'measured torque (default: the seed T_f = dP D_m, eq. 9, which '
                         'keeps the viscous term in the identified model)')
     p.add_argument('--truth-plant', metavar='FILE',
                    help='plant parameter file (plant_node section) of the simulated plant '

@@ -306,9 +306,9 @@ def extract_points(t, speed, torque, windows=None, *, settings=ExtractionSetting
     points = []
     for t0, t1, sched in windows:
         if not t1 > t0:
-            raise ParameterError(f"window ({t0!r}, {t1!r}): allowed t0 < t1")
+            raise ParameterError(f'window ({t0!r}, {t1!r}): allowed t0 < t1')
         ts = t0 + settings.settle_fraction * (t1 - t0)
-        m = (t >= ts) & (t <= t1)
+        m = (t >= ts) & (t < t1)
         ws = w[m]
         # seed eq. 9: T_f = dP * D_m (the hydraulic torque at steady speed)
         tf = tq[m] - viscous_damping * ws
@@ -434,8 +434,8 @@ def run_offline_experiment(speeds_deg_s=DEFAULT_SPEEDS_DEG_S, *, both_directions
     return ExtractionResult(points, settings)
 
 
-def feedforward_comparison(identified, *, plant_params=None, controllers=('smc_plus',
-                                                                        'smc_paper'),
+def feedforward_comparison(identified, *, plant_params=None,
+                           controllers=('smc_plus', 'smc_paper'),
                            ramp_rate_deg_s=0.001, ramp_duration=5.0, ramp_skip=1.0,
                            sine_frequency=15.0, amplitude_deg=1.0, settle_time=0.5,
                            periods=3.0, window=0.2):
