@@ -198,3 +198,41 @@ def test_experiment_configs_load(name):
     except ImportError:
         return
     assert load_experiment(path).name == name
+
+
+def _write_state_bag(path, t, speed, torque):
+    """Write /joint_states as the recorder does (header stamp = plant time)."""
+    bag = pytest.importorskip('ehservo_ros.bag')
+    pytest.importorskip('rclpy')
+    from builtin_interfaces.msg import Time
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    with bag.BagWriter(path) as writer:
+        writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
+        msg = JointState()
+        msg.name = ['axis']
+        for tk, wk, tqk in zip(t, speed, torque):
+            ns = int(round(tk * 1e9))
+            msg.header.stamp = Time(sec=ns // 10 ** 9, nanosec=ns % 10 ** 9)
+            msg.position = [0.0]
+            msg.velocity = [float(wk)]
+            msg.effort = [float(tqk)]
+            writer.write('/joint_states', serialize_message(msg), log_time_ns=ns)
+
+
+def test_cli_bags_end_to_end(tmp_path, capsys):
+    """One stair sequence through the offline loop, written as a bag, read back and fitted."""
+    from ehservo_ros.core.closed_loop import simulate
+    from ehservo_ros.core.plant_params import PlantParams
+    speeds = [v * DEG for v in (0.03, 0.06, 0.11, 0.2, 0.4, 0.7, 1.0)]
+    speeds = speeds + [-v for v in speeds]
+    sig = SpeedStairs(speeds=tuple(speeds), dwell=0.8, transition=0.2)
+    res = simulate(PlantParams(), 'smc_plus', sig, len(speeds) * 1.0 + 0.4)
+    _write_state_bag(tmp_path / 'run' / 'bag', res.t, res.speed[0], res.torque[0])
+    assert main(['identify', '--bags', str(tmp_path), '--runs', '4', '--json']) == 0
+    data = json.loads(capsys.readouterr().out)
+    steady = [p for p in data['points'] if p['steady']]
+    assert len(steady) == 14, [p['reason'] for p in data['points']]
+    assert sorted(round(p['speed'] / DEG, 3) for p in steady) == \
+        sorted(round(v / DEG, 3) for v in speeds)
+    assert data['truth']['rmse_tf_b'] < 2e-3
