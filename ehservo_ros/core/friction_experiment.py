@@ -446,8 +446,9 @@ def feedforward_comparison(identified, *, plant_params=None,
     the sine (seed Table 4: amplitude and phase error) on the plant ``plant_params``.
     ``identified``: the controller's model is the plant with ``friction = identified``
     (feed-forward and acceleration estimate); ``true``: the plant itself; ``none``: no
-    friction model in the controller (feed-forward off, estimate without ``T_f``). All
-    ``2 x 3 x len(controllers)`` runs are one batch per experiment.
+    friction model in the controller (feed-forward off, estimate without ``T_f``).
+    ``identified`` may also be a mapping ``{label: FrictionParams}`` (several identified
+    models, one row each). All runs of one experiment (ramp, sine) are one batch.
 
     Returns
     -------
@@ -466,15 +467,17 @@ def feedforward_comparison(identified, *, plant_params=None,
     from .sweep import ColumnGroups, config_for, trajectory_state
     plant_params = PlantParams() if plant_params is None else plant_params
     if isinstance(identified, FrictionParams):
-        validate(identified)
-    else:
+        identified = {'identified': identified}
+    if not (isinstance(identified, dict) and identified
+            and all(isinstance(v, FrictionParams) for v in identified.values())):
         raise ParameterError(f"parameter 'identified' = {identified!r}: allowed a "
-                             'FrictionParams')
-    model_id = replace(plant_params, friction=identified)
+                             'FrictionParams or a non-empty {label: FrictionParams}')
+    models = [(label, replace(plant_params, friction=validate(fp)), True)
+              for label, fp in identified.items()]
+    models += [('true', plant_params, True), ('none', plant_params, False)]
     cases = []
     for kind in controllers:
-        for label, model, ff in (('identified', model_id, True), ('true', plant_params, True),
-                                 ('none', plant_params, False)):
+        for label, model, ff in models:
             cfg = config_for(kind, None, **{f'{kind}.friction_feedforward': ff,
                                             'estimator.friction_model': ff})
             cases.append((kind, label, model, cfg))
