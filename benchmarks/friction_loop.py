@@ -4,9 +4,10 @@ The friction pipeline closed: experiment -> points -> identification -> SMC feed
 Two friction experiments run through the offline closed loop (smc_plus holding each speed,
 both directions): the ten speeds of ``config/experiments/friction_table2.yaml`` (Table 2's
 range, 0.03..1 deg/s) and those of ``friction_lowspeed.yaml`` (0.001..1 deg/s). Each set of
-points is identified (``ga+lsq``, 10 runs, seed 0), compared with the plant's true friction,
-and then smc_plus and smc_paper run with each identified model, the true model and none,
-on the 0.001 deg/s ramp and the 1 deg 15 Hz sine: ONE table.
+points is identified (``ga+lsq``, 10 runs, seed 0; the low-speed points also with the GA's
+``rate_coding='log'``), compared with the plant's true friction, and then smc_plus and
+smc_paper run with each identified model, the true model and none, on the 0.001 deg/s ramp
+and the 1 deg 15 Hz sine: ONE table.
 
 Run: ``PYTHONPATH=. python benchmarks/friction_loop.py [--json] [--subtract-viscous]``
 """
@@ -18,7 +19,7 @@ from pathlib import Path
 from ehservo_ros.cli.identify import compare_table
 from ehservo_ros.core.friction_experiment import (compare_to_truth, feedforward_comparison,
                                                   run_offline_experiment)
-from ehservo_ros.core.identification import identify
+from ehservo_ros.core.identification import GASettings, identify
 from ehservo_ros.core.plant_params import PlantParams
 from ehservo_ros.core.signals import DEG
 import numpy as np
@@ -27,8 +28,9 @@ import yaml
 __all__ = ['main', 'experiment_speeds']
 
 ROOT = Path(__file__).resolve().parents[1]
-EXPERIMENTS = {'identified, Table 2 range': 'friction_table2',
-               'identified, with low speeds': 'friction_lowspeed'}
+EXPERIMENTS = (('identified, Table 2 range', 'friction_table2', 'linear'),
+               ('identified, low speeds', 'friction_lowspeed', 'linear'),
+               ('identified, low speeds, log rates', 'friction_lowspeed', 'log'))
 
 
 def experiment_speeds(name):
@@ -49,15 +51,19 @@ def main(argv=None):
     plant = PlantParams()
     visc = plant.hydraulics.viscous_damping if args.subtract_viscous else 0.0
     models, fits = {}, {}
-    for label, name in EXPERIMENTS.items():
+    points = {}
+    for label, name, coding in EXPERIMENTS:
         speeds, dwell = experiment_speeds(name)
-        ext = run_offline_experiment(speeds, dwell=dwell, viscous_damping=visc)
+        if name not in points:
+            points[name] = run_offline_experiment(speeds, dwell=dwell, viscous_damping=visc)
+        ext = points[name]
         q, tq = ext.arrays()
-        res = identify(q, tq, method='ga+lsq', runs=args.runs, seed=0)
+        res = identify(q, tq, method='ga+lsq', runs=args.runs, seed=0,
+                       settings=GASettings(rate_coding=coding))
         truth = compare_to_truth(res.params, plant.friction, plant.hydraulics.viscous_damping,
                                  q_min=min(speeds), q_max=max(speeds))
         models[label] = res.params
-        fits[label] = {'experiment': name, 'points': len(ext.steady),
+        fits[label] = {'experiment': name, 'rate_coding': coding, 'points': len(ext.steady),
                        'rejected': len(ext.rejected), 'fit_rmse_nm': res.rmse_nm,
                        'fit_max_nm': res.max_abs_error_nm, 'params': res.to_dict()['params'],
                        'truth': truth.as_dict()}
