@@ -8,7 +8,7 @@
 experiment:
   name: friction_quick
   mode: lockstep
-  duration: 5.3                       # plant time [s]: 6 stairs of 0.6 + 0.2 s, back to rest
+  duration: 6.5                       # plant time [s]: 6 stairs of 0.8 + 0.2 s, back to rest
   step: 0.001
   controller: smc_plus                 # strongest feedback: holds each speed within 1e-5 (offline)
   profile: speed_stairs
@@ -20,6 +20,6 @@ experiment:
       - -0.0005235987755982988  # -0.03 deg/s
       - -0.003490658503988659  # -0.2 deg/s
       - -0.017453292519943295  # -1 deg/s
-    dwell: 0.6                         # [s] at each speed (the second half is averaged)
+    dwell: 0.8                         # [s] at each speed (the second half is averaged)
     transition: 0.2                    # [s] per speed change (C3 smooth step)
   record: true

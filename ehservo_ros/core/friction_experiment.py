@@ -193,7 +193,7 @@ def _check_series(t, speed, torque):
 
 
 def detect_plateaus(t, speed, *, window=0.2, tolerance=0.02, min_speed=1e-5,
-                    min_duration=0.5):
+                    min_duration=0.3):
     """
     Find the constant-speed windows of a run from the measured speed alone.
 
