@@ -236,3 +236,37 @@ def test_cli_bags_end_to_end(tmp_path, capsys):
     assert sorted(round(p['speed'] / DEG, 3) for p in steady) == \
         sorted(round(v / DEG, 3) for v in speeds)
     assert data['truth']['rmse_tf_b'] < 2e-3
+
+
+def _stack_available():
+    import importlib.util
+    return all(importlib.util.find_spec(m) is not None for m in
+               ('ehservo_ros.cli.run', 'ehservo_ros.nodes.plant_node',
+                'ehservo_ros.nodes.recorder_node'))
+
+
+@pytest.mark.timeout(180)
+@pytest.mark.skipif(not _stack_available(), reason='ehservo run / nodes not on this branch')
+def test_stack_friction_quick_to_points(tmp_path):
+    """`ehservo run friction_quick.yaml` records a bag; `identify --bags` finds T_f + B omega."""
+    import subprocess
+    import sys
+    from ehservo_ros.rosenv import child_env
+    out = tmp_path / 'run'
+    proc = subprocess.run(
+        [sys.executable, '-m', 'ehservo_ros.cli', 'run',
+         str(ROOT / 'config' / 'experiments' / 'friction_quick.yaml'), '--out', str(out)],
+        env=child_env({'PYTHONPATH': str(ROOT)}), capture_output=True, text=True,
+        timeout=170, cwd=ROOT)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    from ehservo_ros.cli.friction_points import points_from_bags
+    ext, bags = points_from_bags(out)
+    assert len(bags) == 1
+    steady = ext.steady
+    assert len(steady) == 6, [p.reason for p in ext.points]
+    fp = FrictionParams()
+    for p, v in zip(steady, (0.03, 0.2, 1.0, -0.03, -0.2, -1.0)):
+        assert p.speed_deg_s == pytest.approx(v, rel=1e-3)
+        # at steady speed the recorded effort is T_f + B omega (seed eq. 3, 9)
+        assert p.torque == pytest.approx(float(friction_torque(p.speed, fp)) + p.speed,
+                                         abs=2e-3)
