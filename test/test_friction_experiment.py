@@ -165,9 +165,10 @@ def test_cli_simulate_json_and_yaml(tmp_path, capsys):
     assert model.friction.k1 == pytest.approx(data['params']['k1'])
     assert model.hydraulics == load_plant_params().hydraulics
     assert main(['identify', '--simulate', '--dwell', '0.8', '--runs', '3', '--json',
-                 '--subtract-viscous']) == 0
+                 '--subtract-viscous', '--extract', 'settle_fraction=0.25']) == 0
     sub = json.loads(capsys.readouterr().out)
     assert sub['viscous_subtracted'] is True
+    assert all(abs(p['n'] - 600) <= 1 for p in sub['points'])  # 0.75 of 0.8 s at 1 kHz
     assert sub['truth']['rmse_tf'] < 2e-3 and sub['truth']['rmse_tf_b'] > 5e-3
 
 
@@ -178,6 +179,10 @@ def test_cli_bags_errors(tmp_path, capsys):
     assert 'holds no bag' in capsys.readouterr().err
     assert main(['identify', '--simulate', '--dwell', '-1']) == 2
     assert "'dwell'" in capsys.readouterr().err
+    assert main(['identify', '--simulate', '--extract', 'max_speed_cv=-1']) == 2
+    assert "'extract.max_speed_cv' = -1" in capsys.readouterr().err
+    assert main(['identify', '--simulate', '--extract', 'max_speedcv=1']) == 2
+    assert 'max_speedcv' in capsys.readouterr().err
 
 
 @pytest.mark.parametrize('name', ['friction_table2', 'friction_lowspeed', 'friction_quick'])

@@ -24,7 +24,7 @@ from ..core.friction_experiment import (compare_to_truth, DEFAULT_SPEEDS_DEG_S,
                                         run_offline_experiment)
 from ..core.identification import (GASettings, identify, load_friction_csv, METHODS,
                                    PARAM_NAMES)
-from ..core.paramspec import ParameterError, validate
+from ..core.paramspec import from_mapping, ParameterError, validate
 from ..core.plant_params import load_plant_params
 
 __all__ = ['add_parser', 'compare_table', 'load_points', 'render_yaml', 'torque_at',
@@ -71,6 +71,9 @@ def add_parser(subparsers):
                    help='bags/--simulate: subtract B_m omega of the truth plant from the '
                         'measured torque (default: the seed T_f = dP D_m, eq. 9, which '
                         'keeps the viscous term in the identified model)')
+    p.add_argument('--extract', metavar='NAME=VALUE', action='append', default=[],
+                   help='bags/--simulate: an ExtractionSettings threshold (repeatable), e.g. '
+                        'max_speed_cv=0.5, settle_fraction=0.3; see docs/friction_experiment.md')
     p.add_argument('--truth-plant', metavar='FILE',
                    help='plant parameter file (plant_node section) of the simulated plant '
                         'the model is compared with (default: the reference plant)')
@@ -149,10 +152,11 @@ def load_points(args):
         speed, torque = load_friction_csv(args.csv)
         return speed, torque, str(args.csv)
     visc = _truth(args).hydraulics.viscous_damping if args.subtract_viscous else 0.0
+    from .sweep import _overrides
+    settings = from_mapping(ExtractionSettings, _overrides(args.extract), prefix='extract.')
     if getattr(args, 'bags', None) is not None:
         from .friction_points import points_from_bags
-        ext, bags = points_from_bags(args.bags, settings=ExtractionSettings(),
-                                     viscous_damping=visc)
+        ext, bags = points_from_bags(args.bags, settings=settings, viscous_damping=visc)
         source = f'{len(bags)} bag(s) under {args.bags}'
     elif getattr(args, 'simulate', False):
         if not (np.isfinite(args.dwell) and args.dwell > 0.0):
@@ -160,7 +164,8 @@ def load_points(args):
                                  'allowed 0 < value [s]')
         ext = run_offline_experiment(args.speeds, dwell=args.dwell,
                                      controller=args.experiment_controller,
-                                     plant_params=_truth(args), viscous_damping=visc)
+                                     plant_params=_truth(args), settings=settings,
+                                     viscous_damping=visc)
         source = (f'offline experiment, {args.experiment_controller}, '
                   f'{len(ext.points)} speeds, dwell {args.dwell:g} s')
     else:
