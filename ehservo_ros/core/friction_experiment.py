@@ -57,9 +57,10 @@ class ExtractionSettings:
     * the speed's coefficient of variation ``std / |mean|`` exceeds ``max_speed_cv``
       (stick-slip, a limit cycle);
     * the speed drifts: the means of the two halves differ by more than ``max_speed_drift``
-      of the mean speed (not settled; an acceleration puts ``J_t omega'`` into the torque);
+      of the mean speed plus three standard errors of that difference (not settled; an
+      acceleration puts ``J_t omega'`` into the torque);
     * the torque drifts: the halves' means differ by more than ``max_torque_drift`` plus
-      three standard errors of that difference (so white sensor noise alone does not reject);
+      three standard errors (the standard errors: white sensor noise alone does not reject);
     * with a scheduled speed: ``|mean - scheduled| > max_speed_error * |scheduled|``
       (the controller did not hold the commanded speed).
     """
@@ -254,11 +255,17 @@ def _judge(w, tq, scheduled, s):
     if cv > s.max_speed_cv:
         return f'speed std/|mean| {cv:.3g} > max_speed_cv {s.max_speed_cv:g} (not steady)'
     h = n // 2
-    drift = abs(float(np.mean(w[h:]) - np.mean(w[:h]))) / abs(m)
-    if drift > s.max_speed_drift:
-        return f'speed drift {drift:.3g} > max_speed_drift {s.max_speed_drift:g}'
-    dtq = abs(float(np.mean(tq[h:]) - np.mean(tq[:h])))
-    se = math.sqrt(float(np.var(tq[:h])) / h + float(np.var(tq[h:])) / (n - h))
+
+    def halves(x):
+        # change of the mean between the halves, and the standard error of that change
+        d = abs(float(np.mean(x[h:]) - np.mean(x[:h])))
+        return d, math.sqrt(float(np.var(x[:h])) / h + float(np.var(x[h:])) / (n - h))
+
+    dw, se_w = halves(w)
+    if dw > s.max_speed_drift * abs(m) + 3.0 * se_w:
+        return (f'speed drift {dw / abs(m):.3g} of the mean > max_speed_drift '
+                f'{s.max_speed_drift:g} + 3 standard errors ({3 * se_w / abs(m):.2g})')
+    dtq, se = halves(tq)
     if dtq > s.max_torque_drift + 3.0 * se:
         return (f'torque drift {dtq:.3g} N*m > max_torque_drift {s.max_torque_drift:g} '
                 f'+ 3 standard errors ({3 * se:.2g})')
