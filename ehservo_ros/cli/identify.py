@@ -18,6 +18,7 @@ import sys
 
 import numpy as np
 
+from ..core.controllers import CONTROLLERS
 from ..core.friction import friction_torque_deg
 from ..core.friction_experiment import (compare_to_truth, DEFAULT_SPEEDS_DEG_S,
                                         ExtractionSettings, feedforward_comparison,
@@ -65,7 +66,7 @@ def add_parser(subparsers):
                    help='--simulate: comma-separated speeds [deg/s], each run both ways')
     p.add_argument('--dwell', type=float, default=1.0,
                    help='--simulate: time at each speed [s] (the second half is averaged)')
-    p.add_argument('--experiment-controller', default='smc_plus',
+    p.add_argument('--experiment-controller', default='smc_plus', choices=CONTROLLERS,
                    help='--simulate: controller holding the speeds')
     p.add_argument('--subtract-viscous', action='store_true',
                    help='bags/--simulate: subtract B_m omega of the truth plant from the '
