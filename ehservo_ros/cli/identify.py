@@ -222,10 +222,19 @@ def render_yaml(result, node=DEFAULT_NODE, key=DEFAULT_KEY, source=''):
 
 
 def write_plot(result, speed, torque, path, source=''):
-    """Write a PNG of the points, the identified model and the seed's Table 1 model."""
+    """
+    Write a PNG of the points, the identified model and the seed's Table 1 model.
+
+    Points at negative speed are folded onto the positive axis (``(-q, -T) -> (q, T)``:
+    the model is odd, so the fold loses nothing and both directions share one curve).
+    """
     import matplotlib
     matplotlib.use('Agg')
     from matplotlib import pyplot as plt
+
+    sgn = np.where(np.asarray(speed, dtype=float) < 0.0, -1.0, 1.0)
+    speed = sgn * np.asarray(speed, dtype=float)
+    torque = sgn * np.asarray(torque, dtype=float)
 
     q_hi = float(np.max(np.abs(speed))) * 1.05
     grid = np.linspace(0.0, q_hi, 2001)[1:]
