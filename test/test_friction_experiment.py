@@ -236,11 +236,26 @@ def test_cli_bags_end_to_end(tmp_path, capsys):
     _write_state_bag(tmp_path / 'run' / 'bag', res.t, res.speed[0], res.torque[0])
     assert main(['identify', '--bags', str(tmp_path), '--runs', '4', '--json']) == 0
     data = json.loads(capsys.readouterr().out)
+    assert 'windows: detect' in data['source']
     steady = [p for p in data['points'] if p['steady']]
     assert len(steady) == 14, [p['reason'] for p in data['points']]
     assert sorted(round(p['speed'] / DEG, 3) for p in steady) == \
         sorted(round(v / DEG, 3) for v in speeds)
     assert data['truth']['rmse_tf_b'] < 2e-3
+    assert main(['identify', '--bags', str(tmp_path), '--windows', 'schedule']) == 2
+    assert 'no speed_stairs schedule' in capsys.readouterr().err
+    # the run's summary.json (as `ehservo run` writes it) gives the schedule
+    (tmp_path / 'run' / 'summary.json').write_text(json.dumps(
+        {'profile': 'speed_stairs', 'signal': {'speeds': speeds, 'dwell': 0.8,
+                                               'transition': 0.2}}))
+    assert main(['identify', '--bags', str(tmp_path), '--runs', '4', '--json']) == 0
+    sched = json.loads(capsys.readouterr().out)
+    assert 'windows: schedule' in sched['source']
+    assert [p['scheduled_speed'] for p in sched['points']] == speeds
+    assert all(p['steady'] and abs(p['n'] - 400) <= 1 for p in sched['points'])
+    for a, b in zip(sorted(sched['points'], key=lambda p: p['speed']),
+                    sorted(steady, key=lambda p: p['speed'])):
+        assert a['torque'] == pytest.approx(b['torque'], abs=1e-4)
 
 
 def _stack_available():

@@ -6,20 +6,46 @@ A bag recorded by ``ehservo run config/experiments/friction_*.yaml`` holds ``/jo
 :func:`load_joint_series` reads the time series of one joint from a bag through the project's
 reader (:class:`ehservo_ros.bag.BagReader`, ROS-free); :func:`points_from_bags` finds every bag
 under a folder and hands each series to
-:func:`ehservo_ros.core.friction_experiment.extract_points` (plateaus detected in the measured
-speed, so no schedule is needed).
+:func:`ehservo_ros.core.friction_experiment.extract_points`. The windows are the stair schedule
+when the run's ``summary.json`` (written by ``ehservo run`` beside ``bag/``) says
+``profile: speed_stairs`` (:func:`run_schedule`), otherwise plateaus detected in the measured
+speed (``windows='detect'`` forces detection).
 """
 
+import json
 from pathlib import Path
 
 import numpy as np
 
-from ..core.friction_experiment import extract_points, ExtractionResult, ExtractionSettings
+from ..core.friction_experiment import (extract_points, ExtractionResult, ExtractionSettings,
+                                        stair_windows)
 from ..core.paramspec import ParameterError
 
-__all__ = ['find_bags', 'load_joint_series', 'points_from_bags', 'STATE_TOPIC']
+__all__ = ['find_bags', 'load_joint_series', 'points_from_bags', 'run_schedule',
+           'STATE_TOPIC', 'WINDOWS']
 
 STATE_TOPIC = '/joint_states'
+WINDOWS = ('auto', 'schedule', 'detect')
+
+
+def run_schedule(bag):
+    """
+    Return the stair windows of the run a bag belongs to, or None.
+
+    Read from ``summary.json`` beside the bag folder (``ehservo run`` writes ``profile`` and
+    ``signal`` there); None when there is none or its profile is not ``speed_stairs``.
+    """
+    from ..core.signals import make_signal
+    summary = Path(bag).parent / 'summary.json'
+    if not summary.is_file():
+        return None
+    try:
+        data = json.loads(summary.read_text())
+    except (OSError, ValueError) as exc:
+        raise ParameterError(f'{summary}: not readable as JSON: {exc}') from None
+    if not isinstance(data, dict) or data.get('profile') != 'speed_stairs':
+        return None
+    return stair_windows(make_signal('speed_stairs', data.get('signal') or {}))
 
 
 def find_bags(path):
@@ -80,20 +106,32 @@ def load_joint_series(bag, joint=None, topic=STATE_TOPIC):
 
 
 def points_from_bags(path, *, settings=ExtractionSettings(), viscous_damping=0.0, joint=None,
-                     detect=None):
+                     detect=None, windows='auto'):
     """
     Extract the friction points of every bag at or under ``path``.
+
+    ``windows``: ``'auto'`` (the run's stair schedule if :func:`run_schedule` finds one, else
+    detection), ``'schedule'`` (refuse a bag without one) or ``'detect'``.
 
     Returns
     -------
     tuple
-        ``(ExtractionResult, [bag paths])``.
+        ``(ExtractionResult, [(bag path, 'schedule' or 'detect')])``.
 
     """
+    if windows not in WINDOWS:
+        raise ParameterError(f"parameter 'windows' = {windows!r} is not allowed: one of "
+                             + ', '.join(repr(w) for w in WINDOWS))
     bags = find_bags(path)
     result = ExtractionResult((), settings)
+    used = []
     for bag in bags:
+        sched = None if windows == 'detect' else run_schedule(bag)
+        if sched is None and windows == 'schedule':
+            raise ParameterError(f'{bag}: no speed_stairs schedule (summary.json beside the '
+                                 "bag): allowed windows 'auto' or 'detect' for this bag")
         t, w, tq = load_joint_series(bag, joint)
-        result = result + extract_points(t, w, tq, settings=settings,
+        result = result + extract_points(t, w, tq, sched, settings=settings,
                                          viscous_damping=viscous_damping, detect=detect)
-    return result, [str(b) for b in bags]
+        used.append((str(bag), 'detect' if sched is None else 'schedule'))
+    return result, used

@@ -72,6 +72,10 @@ def add_parser(subparsers):
                    help='bags/--simulate: subtract B_m omega of the truth plant from the '
                         'measured torque (default: the seed T_f = dP D_m, eq. 9, which '
                         'keeps the viscous term in the identified model)')
+    p.add_argument('--windows', choices=('auto', 'schedule', 'detect'), default='auto',
+                   help='--bags: constant-speed windows from the stair schedule of the run '
+                        '(summary.json beside the bag), detected in the speed, or auto '
+                        '(the schedule when there is one)')
     p.add_argument('--extract', metavar='NAME=VALUE', action='append', default=[],
                    help='bags/--simulate: an ExtractionSettings threshold (repeatable), e.g. '
                         'max_speed_cv=0.5, settle_fraction=0.3; see docs/friction_experiment.md')
@@ -157,8 +161,10 @@ def load_points(args):
     settings = from_mapping(ExtractionSettings, _overrides(args.extract), prefix='extract.')
     if getattr(args, 'bags', None) is not None:
         from .friction_points import points_from_bags
-        ext, bags = points_from_bags(args.bags, settings=settings, viscous_damping=visc)
-        source = f'{len(bags)} bag(s) under {args.bags}'
+        ext, bags = points_from_bags(args.bags, settings=settings, viscous_damping=visc,
+                                     windows=args.windows)
+        kinds = sorted({k for _, k in bags})
+        source = f'{len(bags)} bag(s) under {args.bags}, windows: {"+".join(kinds)}'
     elif getattr(args, 'simulate', False):
         if not (np.isfinite(args.dwell) and args.dwell > 0.0):
             raise ParameterError(f"parameter 'dwell' = {args.dwell!r} is out of range: "
