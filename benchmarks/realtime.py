@@ -96,10 +96,11 @@ def main(argv=None):
     parser.add_argument('--pingpong', type=int, default=3000, help='round trips')
     parser.add_argument('--controller', default='pid', help='controller kind')
     parser.add_argument('--executor', choices=('single', 'events', 'both'), default='both')
+    parser.add_argument('--out', help='keep the runs (logs, bags) in this folder')
     args = parser.parse_args(argv)
     kinds = ['single', 'events'] if args.executor == 'both' else [args.executor]
     with tempfile.TemporaryDirectory() as tmp:
-        results = {k: measure(k, args, tmp) for k in kinds}
+        results = {k: measure(k, args, args.out or tmp) for k in kinds}
     if len(kinds) == 1:
         result = results[kinds[0]]
     else:
