@@ -85,6 +85,9 @@ def measure(executor, args, tmp):
         'period_mean_us': st.get('period_mean_us'),
         'plant_compute_mean_us': st.get('compute_mean_us'),
         'steps': steps,
+        # a loop this late can destabilise the axis: a trip ends the meaningful part
+        'plant_fault': st.get('fault'),
+        'commands_received': st.get('input_ok'),
     }
 
 

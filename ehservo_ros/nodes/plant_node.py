@@ -90,6 +90,9 @@ class PlantNodeParams:
     diagnostics_period: float = param(1.0, 'wall-clock period of /diagnostics', 's',
                                       low=0.01, high=3600.0)
     executor: str = param('single', 'rclpy executor', '-', choices=EXECUTORS)
+    realtime_take: str = param('poll', 'real time: take the waiting commands at each tick '
+                               '(poll, no executor cost per command) or in callbacks',
+                               choices=('poll', 'callback'))
     lockstep: LockstepParams = nested(LockstepParams, 'lockstep start-up gate')
 
 
@@ -132,8 +135,12 @@ class PlantNode(Node):
                                                data_qos(cfg.qos_depth, transient_local=True))
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)
-        self.cmd_sub = self.create_subscription(Float64, cfg.command_topic, self._on_command,
-                                                qos)
+        self._take_node = None
+        if cfg.mode == 'realtime' and cfg.realtime_take == 'poll':
+            # a subscription on a node no executor spins: each tick takes what has arrived
+            self._take_node = rclpy.create_node('plant_node_take', context=self.context)
+        self.cmd_sub = (self._take_node or self).create_subscription(
+            Float64, cfg.command_topic, self._on_command, qos)
         self.state_msg = JointState()
         self.state_msg.name = [cfg.joint_name]
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -304,9 +311,31 @@ class PlantNode(Node):
         self.unanswered.clear()
         self._publish_step()
 
-    def _on_command(self, msg):
+    def destroy_node(self):
+        """Destroy the take node too."""
+        if self._take_node is not None:
+            self._take_node.destroy_node()
+            self._take_node = None
+        super().destroy_node()
+
+    def _drain(self):
+        """Real time, poll: handle every command that arrived since the last tick."""
+        handle = self.cmd_sub.handle
+        while True:
+            taken = handle.take_message(Float64, False)
+            if taken is None:
+                return
+            msg, info = taken
+            received = info.get('received_timestamp', 0) if isinstance(info, dict) else 0
+            now = time.perf_counter()
+            if received:
+                # arrival time on the perf_counter scale (the middleware stamps system time)
+                now -= max(0.0, (time.time_ns() - received) * 1e-9)
+            self._on_command(msg, now)
+
+    def _on_command(self, msg, now=None):
         cfg = self.node_params.value
-        now = time.perf_counter()
+        now = time.perf_counter() if now is None else now
         verdict = self.inputs.add(check_command(
             msg.data, limit=self.plant_params.value.hydraulics.command_limit))
         if verdict.accepted:
@@ -370,6 +399,8 @@ class PlantNode(Node):
         if self.finished:
             return
         now = self.stats.tick()
+        if self._take_node is not None:
+            self._drain()
         if self.unanswered and self.started:
             # the command for the previous state is late: hold the last one (a miss)
             self.stats.missed_deadlines += 1
