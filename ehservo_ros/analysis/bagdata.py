@@ -1,0 +1,423 @@
+"""
+Read a bag into numpy arrays: the joint states, the valve command, the reference, diagnostics.
+
+A bag is a rosbag2 folder (``metadata.yaml`` and one or more ``.mcap`` files) or a bare
+``.mcap`` file. Messages are read with the ``mcap`` library and decoded with the ``rosbags``
+typestore of ROS 2 Jazzy (types unknown to it are registered from the schema text stored in the
+bag). A bag cut short (e.g. a recorder killed with ``kill -9``) is read up to its last complete
+record; :attr:`BagData.truncated` says so.
+
+Times are seconds: the message's ``header.stamp`` when it has a non-zero one (the plant's time
+for joint states), else the log time. Nothing here imports rclpy.
+"""
+
+from dataclasses import dataclass, field
+import json
+from pathlib import Path
+import re
+import struct
+
+from mcap.exceptions import McapError
+from mcap.records import Attachment, Channel, DataEnd, Footer, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+import numpy as np
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+import yaml
+
+__all__ = [
+    'DEFAULT_TOPICS',
+    'BagError',
+    'Series',
+    'BagData',
+    'read_bag',
+    'bag_files',
+]
+
+# Role -> topic name; the stack's conventions (issue 4). A topic of a known role missing under
+# this name is looked up by message type instead (see ``_ROLE_TYPES``).
+DEFAULT_TOPICS = {
+    'joint_states': '/joint_states',
+    'valve_command': '/valve_command',
+    'reference': '/reference',
+    'diagnostics': '/diagnostics',
+    'friction': '/plant/friction_torque',
+}
+
+_ROLE_TYPES = {
+    'joint_states': ('sensor_msgs/msg/JointState',),
+    'diagnostics': ('diagnostic_msgs/msg/DiagnosticArray',),
+}
+
+_SEPARATOR = re.compile(r'^={80}\s*$', re.MULTILINE)
+
+
+class BagError(ValueError):
+    """A path is not a readable bag, or holds none of the topics the analysis needs."""
+
+
+@dataclass
+class Series:
+    """
+    One topic as arrays.
+
+    Attributes
+    ----------
+    topic, msgtype : str
+        Topic name and ROS type (``pkg/msg/Type``).
+    t : numpy.ndarray
+        Sample times [s] (header stamp if set, else log time).
+    log_t : numpy.ndarray
+        Log times [s].
+    fields : dict
+        Field name -> float array, e.g. ``position``, ``velocity``, ``effort`` for joint
+        states, ``data`` for a scalar, ``r``, ``rd``, ``rdd``, ``rddd`` for a reference.
+
+    """
+
+    topic: str
+    msgtype: str
+    t: np.ndarray
+    log_t: np.ndarray
+    fields: dict
+
+    def __len__(self):
+        """Return the number of samples."""
+        return len(self.t)
+
+
+@dataclass
+class BagData:
+    """
+    What the analysis knows about one bag.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The bag (folder or ``.mcap`` file).
+    name : str
+        The bag's name (folder name or file stem).
+    series : dict
+        Role (``joint_states``, ``valve_command``, ``reference``, ``friction``) -> Series.
+    diagnostics : list
+        ``(t, name, message, {key: value})`` for every diagnostic status recorded.
+    topics : dict
+        Every topic in the bag -> (type, message count).
+    metadata : dict
+        MCAP metadata records (name -> dict) and rosbag2 ``custom_data`` (under
+        ``'rosbag2.custom_data'``).
+    attachments : dict
+        Attachment name -> bytes.
+    truncated : bool
+        The bag ended before its footer (read up to the last complete record).
+    undecoded : int
+        Messages of the analysed topics that could not be decoded (skipped).
+
+    """
+
+    path: Path
+    name: str
+    series: dict = field(default_factory=dict)
+    diagnostics: list = field(default_factory=list)
+    topics: dict = field(default_factory=dict)
+    metadata: dict = field(default_factory=dict)
+    attachments: dict = field(default_factory=dict)
+    truncated: bool = False
+    undecoded: int = 0
+
+
+def bag_files(path):
+    """Return the ``.mcap`` files of a bag (folder or file) in order; raise BagError if none."""
+    path = Path(path)
+    if path.is_file():
+        if path.suffix != '.mcap':
+            raise BagError(f'{path}: not an .mcap file or a rosbag2 folder')
+        return [path]
+    if not path.is_dir():
+        raise BagError(f'{path}: no such bag (expected a rosbag2 folder or an .mcap file)')
+    meta = path / 'metadata.yaml'
+    files = []
+    if meta.is_file():
+        info = _read_metadata_yaml(meta)
+        files = [path / p for p in info.get('relative_file_paths', []) or []]
+        files = [f for f in files if f.suffix == '.mcap' and f.is_file()]
+    if not files:
+        files = sorted(path.glob('*.mcap'))
+    if not files:
+        raise BagError(f'{path}: no .mcap file in this folder')
+    return files
+
+
+def _read_metadata_yaml(meta):
+    try:
+        doc = yaml.safe_load(meta.read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise BagError(f'{meta}: unreadable rosbag2 metadata ({exc})') from None
+    return doc.get('rosbag2_bagfile_information', {}) or {}
+
+
+class _Decoder:
+    """CDR decoding with the Jazzy typestore, learning unknown types from their schema text."""
+
+    def __init__(self):
+        self.store = get_typestore(Stores.ROS2_JAZZY)
+        self.failed = set()
+
+    def ensure(self, schema):
+        name = schema.name
+        if name in self.store.fielddefs or name in self.failed:
+            return name not in self.failed
+        try:
+            text = schema.data.decode()
+            blocks = _SEPARATOR.split(text)
+            types = dict(get_types_from_msg(blocks[0], name))
+            for block in blocks[1:]:
+                block = block.strip()
+                if block.startswith('MSG:'):
+                    head, _, body = block.partition('\n')
+                    sub = head[4:].strip()
+                    if '/msg/' not in sub:
+                        sub = sub.replace('/', '/msg/', 1)
+                    types.update(get_types_from_msg(body, sub))
+            self.store.register(types)
+        except Exception:  # noqa: B902 - any schema we cannot parse is skipped, and counted
+            self.failed.add(name)
+            return False
+        return True
+
+    def decode(self, data, name):
+        return self.store.deserialize_cdr(data, name)
+
+
+def _stamp(msg, log_ns):
+    header = getattr(msg, 'header', None)
+    if header is not None:
+        ns = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+        if ns:
+            return ns
+    return log_ns
+
+
+def _first(seq):
+    return float(seq[0]) if len(seq) else float('nan')
+
+
+def _extract(msg, msgtype, joint):
+    """Return ``{field: float}`` for one message of a supported type (None if unsupported)."""
+    if msgtype == 'sensor_msgs/msg/JointState':
+        idx = 0
+        if joint is not None and joint in list(msg.name):
+            idx = list(msg.name).index(joint)
+
+        def pick(seq):
+            return float(seq[idx]) if len(seq) > idx else float('nan')
+        return {'position': pick(msg.position), 'velocity': pick(msg.velocity),
+                'effort': pick(msg.effort)}
+    if msgtype == 'trajectory_msgs/msg/JointTrajectory':
+        if not msg.points:
+            return None
+        msg, msgtype = msg.points[0], 'trajectory_msgs/msg/JointTrajectoryPoint'
+    if msgtype == 'trajectory_msgs/msg/JointTrajectoryPoint':
+        return {'r': _first(msg.positions), 'rd': _first(msg.velocities),
+                'rdd': _first(msg.accelerations)}
+    if msgtype.endswith('MultiArray'):
+        labels = [d.label for d in msg.layout.dim]
+        data = [float(v) for v in msg.data]
+        if len(labels) == len(data) and labels:
+            return dict(zip(labels, data))
+        return {'data': data[0] if data else float('nan')}
+    for attr in ('data', 'point', 'vector'):
+        value = getattr(msg, attr, None)
+        if value is None:
+            continue
+        if attr == 'data':
+            try:
+                return {'data': float(value)}
+            except (TypeError, ValueError):
+                return None
+        return {'data': float(value.x)}
+    return None
+
+
+def _assign(topic, msgtype, wanted, roles, by_topic, raw, diag_rows):
+    """
+    Return the role of a newly seen topic (None if it plays none).
+
+    A topic named as the role wants takes the role even from one that had it by type only.
+    """
+    for role, name in wanted.items():
+        if topic == name:
+            old = roles.get(role)
+            if old is not None:
+                by_topic[old[0]] = None
+                raw.pop(role, None)
+                if role == 'diagnostics':
+                    diag_rows.clear()
+            roles[role] = (topic, 'name')
+            return role
+    for role, types in _ROLE_TYPES.items():
+        if msgtype in types and role not in roles:
+            roles[role] = (topic, 'type')
+            return role
+    return None
+
+
+def read_bag(path, topics=None, joint=None):
+    """
+    Read the analysed topics of a bag into arrays.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        A rosbag2 folder or a bare ``.mcap`` file.
+    topics : dict, optional
+        Role -> topic name, overriding :data:`DEFAULT_TOPICS` for the roles given.
+    joint : str, optional
+        Joint name to take from multi-joint ``JointState`` messages (default: the first).
+
+    Returns
+    -------
+    BagData
+
+    Raises
+    ------
+    BagError
+        The path is not a bag, or no joint states were found.
+
+    """
+    path = Path(path)
+    files = bag_files(path)
+    wanted = dict(DEFAULT_TOPICS)
+    wanted.update(topics or {})
+    data = BagData(path=path, name=path.stem if path.is_file() else path.name)
+    meta = path / 'metadata.yaml'
+    if path.is_dir() and meta.is_file():
+        custom = _read_metadata_yaml(meta).get('custom_data') or {}
+        if custom:
+            data.metadata['rosbag2.custom_data'] = dict(custom)
+    decoder = _Decoder()
+    raw = {}
+    diag_rows = []
+    for file in files:
+        _read_file(file, data, decoder, wanted, joint, raw, diag_rows)
+    data.diagnostics = diag_rows
+    data.topics = {t: tuple(v) for t, v in data.topics.items()}
+    for role, (topic, msgtype, ts, logs, rows) in raw.items():
+        keys = sorted({k for row in rows for k in row})
+        arrays = {k: np.array([row.get(k, np.nan) for row in rows], dtype=float)
+                  for k in keys}
+        order = np.argsort(np.asarray(ts, dtype=np.int64), kind='stable')
+        t = np.asarray(ts, dtype=np.int64)[order] * 1e-9
+        log_t = np.asarray(logs, dtype=np.int64)[order] * 1e-9
+        data.series[role] = Series(topic, msgtype, t, log_t,
+                                   {k: v[order] for k, v in arrays.items()})
+        if role == 'reference' and 'r' not in data.series[role].fields:
+            fields = data.series[role].fields
+            for alias in ('data', 'position', 'positions'):
+                if alias in fields:
+                    fields['r'] = fields[alias]
+                    break
+    if 'joint_states' not in data.series:
+        found = ', '.join(sorted(data.topics)) or 'none'
+        raise BagError(f'{path}: no joint states (sensor_msgs/msg/JointState on '
+                       f'{wanted["joint_states"]}); topics in the bag: {found}')
+    return data
+
+
+def _read_file(file, data, decoder, wanted, joint, raw, diag_rows):
+    """
+    Read one ``.mcap`` file in a single linear pass over its records.
+
+    A linear pass needs no summary or index, so a file cut short is read up to its last
+    complete record (the stream reader expands chunks as it meets them).
+    """
+    schemas, channels = {}, {}
+    by_topic, roles = {}, {}
+    finished = False
+    with open(file, 'rb') as stream:
+        reader = StreamReader(stream, skip_magic=False)
+        try:
+            for record in reader.records:
+                if isinstance(record, Message):
+                    channel = channels.get(record.channel_id)
+                    if channel is None:
+                        continue
+                    _message(record, channel, schemas.get(channel.schema_id), data, decoder,
+                             wanted, joint, raw, diag_rows, by_topic, roles)
+                elif isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                    name = schemas[record.schema_id].name if record.schema_id in schemas \
+                        else ''
+                    data.topics.setdefault(record.topic, [name, 0])
+                elif isinstance(record, Metadata):
+                    data.metadata[record.name] = dict(record.metadata)
+                elif isinstance(record, Attachment):
+                    data.attachments[record.name] = bytes(record.data)
+                elif isinstance(record, (DataEnd, Footer)):
+                    finished = True
+        except (McapError, ValueError, EOFError, struct.error):
+            finished = False
+    if not finished:
+        data.truncated = True
+
+
+def _message(record, channel, schema, data, decoder, wanted, joint, raw, diag_rows,
+             by_topic, roles):
+    topic = channel.topic
+    name = schema.name if schema is not None else ''
+    entry = data.topics.setdefault(topic, [name, 0])
+    entry[1] += 1
+    if topic not in by_topic:
+        by_topic[topic] = _assign(topic, name, wanted, roles, by_topic, raw, diag_rows)
+    role = by_topic[topic]
+    if role is None:
+        return
+    if schema is None or channel.message_encoding != 'cdr' or not decoder.ensure(schema):
+        data.undecoded += 1
+        return
+    try:
+        msg = decoder.decode(record.data, name)
+    except Exception:  # noqa: B902 - a corrupt message is skipped and counted
+        data.undecoded += 1
+        return
+    stamp = _stamp(msg, record.log_time)
+    if role == 'diagnostics':
+        for st in getattr(msg, 'status', []):
+            values = {kv.key: kv.value for kv in st.values}
+            diag_rows.append((stamp * 1e-9, st.name, st.message, values))
+        return
+    row = _extract(msg, name, joint)
+    if row is None:
+        data.undecoded += 1
+        return
+    entry = raw.setdefault(role, (topic, name, [], [], []))
+    entry[2].append(stamp)
+    entry[3].append(record.log_time)
+    entry[4].append(row)
+
+
+def metadata_texts(data):
+    """Return every stored configuration text of a bag: ``[(source, text)]``."""
+    out = []
+    for name, blob in data.attachments.items():
+        try:
+            out.append((f'attachment {name}', blob.decode()))
+        except UnicodeDecodeError:
+            continue
+    for name, mapping in data.metadata.items():
+        for key, value in mapping.items():
+            out.append((f'metadata {name}.{key}', str(value)))
+    return out
+
+
+def parse_text(text):
+    """Parse a YAML or JSON configuration text; return the object or None."""
+    try:
+        return json.loads(text)
+    except ValueError:
+        pass
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return None
