@@ -1,0 +1,320 @@
+"""
+Detect the experiment of a bag: profile and its parameters, controller kind, plant.
+
+First from the configuration the recorder stored in the bag (rosbag2 ``custom_data``, MCAP
+metadata records, attachments: any YAML or JSON text holding a ``profile`` and a controller
+``kind``), else from the topics: the reference signal is classified as constant, step, ramp
+(linear fit), sine (FFT peak refined by a least-squares sine fit) or chirp (instantaneous
+frequency from zero crossings), and the controller kind is looked for in the diagnostics and
+in the bag's name. Every result says where it came from.
+"""
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+from .bagdata import metadata_texts, parse_text
+from ..core.metrics import sine_fit
+from ..core.paramspec import from_mapping, ParameterError
+from ..core.plant_params import PlantParams
+from ..core.signals import SIGNALS
+
+__all__ = [
+    'CONTROLLER_KINDS',
+    'Experiment',
+    'detect_experiment',
+    'classify_reference',
+]
+
+CONTROLLER_KINDS = ('pid_ff', 'pid', 'smc_paper', 'smc_plus')
+
+_NOT_PARAMS = {'profile', 'controller', 'kind', 'mode', 'duration', 'rate', 'name',
+               'controller_kind', 'params', 'parameters'}
+
+
+@dataclass
+class Experiment:
+    """
+    What was run, and how each part was found out.
+
+    Attributes
+    ----------
+    profile : str
+        A :data:`core.signals.SIGNALS` name, or ``'unknown'``.
+    params : dict
+        The profile's parameters (rad, Hz, s); from the topics, times are relative to the
+        first joint state.
+    controller : str
+        Controller kind, or ``'unknown'``.
+    plant : PlantParams
+        Plant parameters (stored configuration, else the reference plant's defaults).
+    sources : dict
+        ``profile``, ``controller``, ``plant`` -> where the value came from.
+    notes : list of str
+        Anything the reader should know (e.g. a configuration that could not be parsed).
+
+    """
+
+    profile: str = 'unknown'
+    params: dict = field(default_factory=dict)
+    controller: str = 'unknown'
+    plant: PlantParams = field(default_factory=PlantParams)
+    sources: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
+
+
+def _mappings(data):
+    """Yield ``(source, mapping)`` for every configuration mapping stored in the bag."""
+    texts = list(metadata_texts(data))
+    rosbag2 = data.metadata.get('rosbag2', {}).get('serialized_metadata')
+    if rosbag2 and 'rosbag2.custom_data' not in data.metadata:
+        info = parse_text(rosbag2)
+        if isinstance(info, dict):
+            for key, value in (info.get('custom_data') or {}).items():
+                texts.append((f'custom_data {key}', str(value)))
+    for name, mapping in data.metadata.items():
+        if name not in ('rosbag2', 'rosbag2.custom_data'):
+            yield f'metadata {name}', mapping
+    for source, text in texts:
+        if source.startswith('metadata rosbag2.serialized'):
+            continue
+        obj = parse_text(text)
+        if isinstance(obj, dict):
+            yield source, obj
+
+
+def _walk(obj, path=()):
+    """Yield ``(path, mapping)`` for every mapping inside ``obj``."""
+    if isinstance(obj, dict):
+        yield path, obj
+        for key, value in obj.items():
+            yield from _walk(value, path + (str(key),))
+    elif isinstance(obj, list):
+        for i, value in enumerate(obj):
+            yield from _walk(value, path + (str(i),))
+
+
+def _unflatten(mapping):
+    out = {}
+    for key, value in mapping.items():
+        parts = str(key).split('.')
+        node = out
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                break
+        else:
+            node[parts[-1]] = value
+    return out
+
+
+def _profile_params(mapping, profile):
+    """Return the parameters of ``profile`` found beside a ``profile`` key."""
+    flat = _unflatten(mapping)
+    for key in (profile, 'params', 'parameters', 'signal'):
+        value = flat.get(key)
+        if isinstance(value, dict):
+            return {k: v for k, v in value.items() if isinstance(v, (int, float, str))
+                    and not isinstance(v, bool)}
+    return {k: v for k, v in flat.items() if k not in _NOT_PARAMS
+            and isinstance(v, (int, float)) and not isinstance(v, bool)}
+
+
+def _controller_in(path, mapping):
+    """Return a controller kind named by ``mapping`` (None if it names none)."""
+    for key in ('controller', 'controller_kind', 'kind'):
+        value = mapping.get(key)
+        if isinstance(value, dict):
+            value = value.get('kind') or value.get('type')
+        if isinstance(value, str) and value:
+            if key == 'kind' and not any('controller' in p for p in path) \
+                    and value not in CONTROLLER_KINDS:
+                continue
+            return value
+    return None
+
+
+def _plant_in(mapping):
+    node = mapping.get('plant_node')
+    if isinstance(node, dict):
+        params = node.get('ros__parameters', node)
+        if isinstance(params, dict):
+            return params
+    return None
+
+
+def _from_config(data, exp):
+    for source, root in _mappings(data):
+        for path, mapping in _walk(root):
+            profile = mapping.get('profile')
+            if 'profile' not in exp.sources and isinstance(profile, str) \
+                    and profile in SIGNALS:
+                exp.profile = profile
+                exp.params = _profile_params(mapping, profile)
+                exp.sources['profile'] = f'configuration ({source})'
+            if 'controller' not in exp.sources:
+                kind = _controller_in(path, mapping)
+                if kind:
+                    exp.controller = kind
+                    exp.sources['controller'] = f'configuration ({source})'
+            if 'plant' not in exp.sources:
+                raw = _plant_in(mapping)
+                if raw is not None:
+                    try:
+                        exp.plant = from_mapping(PlantParams, raw, strict=False)
+                        exp.sources['plant'] = f'configuration ({source})'
+                    except ParameterError as exc:
+                        exp.notes.append(f'stored plant configuration refused: {exc}; '
+                                         'using the reference plant')
+
+
+def _zero_crossing_freq(t, x):
+    """Return (times, instantaneous frequency [Hz]) from the zero crossings of ``x``."""
+    s = np.signbit(x)
+    idx = np.flatnonzero(s[1:] != s[:-1])
+    if idx.size < 4:
+        return np.array([]), np.array([])
+    x0, x1 = x[idx], x[idx + 1]
+    tc = t[idx] + (t[idx + 1] - t[idx]) * x0 / (x0 - x1)
+    half = np.diff(tc)
+    return 0.5 * (tc[1:] + tc[:-1]), 0.5 / half
+
+
+def classify_reference(t, r):
+    """
+    Classify a reference signal from its samples alone.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample times [s], relative to the start of the run.
+    r : numpy.ndarray
+        Reference angle [rad].
+
+    Returns
+    -------
+    (str, dict, str)
+        Profile name, its parameters (rad, Hz, s) and how it was recognised.
+
+    """
+    t = np.asarray(t, dtype=float)
+    r = np.asarray(r, dtype=float)
+    ok = np.isfinite(r)
+    t, r = t[ok], r[ok]
+    if r.size < 8:
+        return 'unknown', {}, 'fewer than 8 reference samples'
+    span = float(np.ptp(r))
+    scale = max(span, 1e-300)
+    if span <= 1e-12 * max(1.0, abs(float(r[0]))):
+        return 'constant', {'value': float(r[0])}, 'reference constant'
+    d = np.diff(r)
+    jumps = np.flatnonzero(np.abs(d) > 0.5 * span)
+    moving = np.flatnonzero(np.abs(d) > 1e-9 * scale)
+    if jumps.size == 1 and moving.size == 1:
+        k = int(jumps[0])
+        return 'step', {'amplitude': float(r[k + 1] - r[k]), 'time': float(t[k + 1]),
+                        'offset': float(r[k])}, 'one jump in the reference'
+    # ramp: a line after the reference starts moving
+    first = int(moving[0]) if moving.size else 0
+    tt, rr = t[first:], r[first:]
+    if tt.size >= 4:
+        coef = np.polyfit(tt - tt[0], rr, 1)
+        resid = rr - np.polyval(coef, tt - tt[0])
+        if np.sqrt(np.mean(resid ** 2)) < 1e-4 * scale:
+            rate = float(coef[0])
+            start = float(tt[0] - (coef[1] - r[0]) / rate) if first > 0 else float(t[0])
+            return 'ramp', {'rate': rate, 'start': start, 'offset': float(r[0])}, \
+                'linear fit of the reference (residual < 1e-4 of its range)'
+    dt = float(np.median(np.diff(t)))
+    x = r - np.mean(r)
+    nfft = 1 << int(math.ceil(math.log2(max(16, 8 * x.size))))
+    spec = np.abs(np.fft.rfft(x * np.hanning(x.size), nfft))
+    freqs = np.fft.rfftfreq(nfft, dt)
+    spec[0] = 0.0
+    fp = float(freqs[int(np.argmax(spec))])
+    if fp > 0.0 and fp * (t[-1] - t[0]) >= 2.0:
+        best = None
+        df = 1.0 / (t[-1] - t[0])
+        for f in np.linspace(max(fp - df, 0.5 * fp), fp + df, 81):
+            try:
+                fit = sine_fit(t, r, float(f))
+            except ValueError:
+                continue
+            if best is None or fit.residual_rms < best[1].residual_rms:
+                best = (float(f), fit)
+        if best is not None:
+            f, fit = best
+            lo, hi = f - 2.0 * df / 80.0, f + 2.0 * df / 80.0
+            for _ in range(30):
+                m1, m2 = lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0
+                if sine_fit(t, r, m1).residual_rms < sine_fit(t, r, m2).residual_rms:
+                    hi = m2
+                else:
+                    lo = m1
+            f = 0.5 * (lo + hi)
+            fit = sine_fit(t, r, f)
+            if fit.residual_rms < 0.02 * fit.amplitude:
+                return 'sine', {'amplitude': float(fit.amplitude), 'frequency': f,
+                                'offset': float(fit.offset)}, \
+                    'FFT peak refined by a least-squares sine fit (residual < 2 %)'
+    tc, fi = _zero_crossing_freq(t, x)
+    if fi.size >= 8 and fi.max() > 1.3 * fi.min():
+        coef = np.polyfit(tc - t[0], fi, 1)
+        rel = np.sqrt(np.mean((fi - np.polyval(coef, tc - t[0])) ** 2)) / np.mean(fi)
+        if rel < 0.05:
+            duration = float(t[-1] - t[0])
+            f0 = float(np.polyval(coef, 0.0))
+            f1 = float(np.polyval(coef, duration))
+            return 'chirp', {'amplitude': float(0.5 * span), 'f0': max(f0, 0.0),
+                             'f1': max(f1, 0.0), 'duration': duration, 'method': 'linear',
+                             'offset': float(np.mean(r))}, \
+                'instantaneous frequency from zero crossings, linear sweep'
+    return 'unknown', {}, 'reference is not a constant, step, ramp, sine or linear chirp'
+
+
+def _controller_from_topics(data):
+    for _, name, message, values in data.diagnostics:
+        for key in ('controller', 'controller_kind', 'kind'):
+            value = values.get(key)
+            if value and value != 'None':
+                return value, f'topics (/diagnostics key {key!r})'
+    for _, name, message, values in data.diagnostics:
+        for kind in CONTROLLER_KINDS:
+            if kind in name:
+                return kind, f'topics (/diagnostics status {name!r})'
+    tokens = data.name.lower().replace('-', '_')
+    for kind in CONTROLLER_KINDS:
+        if kind in tokens:
+            return kind, 'bag name'
+    if 'smc' in tokens:
+        return 'smc', 'bag name'
+    return 'unknown', 'not found (no configuration, diagnostics or bag name)'
+
+
+def detect_experiment(data, t=None, r=None):
+    """
+    Return the :class:`Experiment` of a bag.
+
+    Parameters
+    ----------
+    data : BagData
+        The bag as read by :func:`bagdata.read_bag`.
+    t, r : numpy.ndarray, optional
+        Reference samples on the analysis time base (relative times) for detection from
+        the topics when no configuration names the profile.
+
+    """
+    exp = Experiment()
+    _from_config(data, exp)
+    if 'profile' not in exp.sources:
+        if r is None:
+            exp.sources['profile'] = 'not found (no configuration, no reference topic)'
+        else:
+            profile, params, how = classify_reference(t, r)
+            exp.profile, exp.params = profile, params
+            exp.sources['profile'] = f'topics ({how})'
+    if 'controller' not in exp.sources:
+        exp.controller, exp.sources['controller'] = _controller_from_topics(data)
+    exp.sources.setdefault('plant', 'default (reference plant; no stored plant configuration)')
+    return exp

@@ -1,0 +1,257 @@
+"""
+Synthetic bags with known answers, for tests, benchmarks and documentation examples.
+
+The bags are standard rosbag2 MCAP bags written with ``rosbags.rosbag2.Writer`` and the
+``rosbags`` ROS 2 Jazzy typestore: an independent, known-good writer, so a test that reads
+them back checks this package's reader against someone else's writer. Nothing here imports
+rclpy.
+
+:func:`synthetic_run` makes the signals of a run whose metrics are known in closed form (a
+sine output with a given amplitude ratio and phase lag, a ramp followed with a given error, a
+second-order step response with a given damping); :func:`write_bag` writes any such arrays.
+"""
+
+import json
+import math
+from pathlib import Path
+import shutil
+import tempfile
+
+import numpy as np
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import get_typestore, Stores
+
+from ..core.friction import friction_torque
+from ..core.plant_params import PlantParams
+from ..core.signals import make_signal
+
+__all__ = [
+    'REFERENCE_LABELS',
+    'CONFIG_KEY',
+    'SyntheticRun',
+    'synthetic_run',
+    'write_bag',
+]
+
+# Labels of the reference stream written by default (std_msgs/Float64MultiArray, one
+# dimension per derivative).
+REFERENCE_LABELS = ('r', 'rd', 'rdd', 'rddd')
+
+# rosbag2 custom_data key under which a synthetic bag stores its experiment description.
+CONFIG_KEY = 'ehservo.experiment'
+
+
+class SyntheticRun:
+    """
+    The arrays of one synthetic run (SI units) and the answer it was built to have.
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        Sample times [s].
+    r, rd, rdd, rddd : numpy.ndarray
+        Reference and its derivatives.
+    position, velocity, effort : numpy.ndarray
+        Joint states: angle [rad], speed [rad/s], hydraulic torque D_m p_L [N*m].
+    command : numpy.ndarray
+        Valve command [V].
+    friction : numpy.ndarray
+        The true friction torque inside ``effort`` [N*m].
+    profile : str
+        Profile name; ``params`` its parameters (rad, Hz, s).
+    expected : dict
+        The metrics the run was built to have.
+
+    """
+
+    def __init__(self, **kw):
+        """Store the keyword arguments as attributes."""
+        self.__dict__.update(kw)
+
+
+def _second_order_step(t, t0, step, zeta, wn):
+    """Unit-damped-oscillator step response, its speed and acceleration (zeta < 1)."""
+    tau = np.clip(t - t0, 0.0, None)
+    wd = wn * math.sqrt(1.0 - zeta * zeta)
+    phi = math.acos(zeta)
+    env = np.exp(-zeta * wn * tau)
+    k = 1.0 / math.sqrt(1.0 - zeta * zeta)
+    y = 1.0 - k * env * np.sin(wd * tau + phi)
+    yd = k * wn * env * np.sin(wd * tau)
+    ydd = k * wn * env * (wd * np.cos(wd * tau) - zeta * wn * np.sin(wd * tau))
+    on = t >= t0
+    return step * y * on, step * yd * on, step * ydd * on
+
+
+def synthetic_run(profile, params, *, duration, rate=1000.0, gain=1.0, lag_deg=0.0,
+                  ramp_error=0.0, zeta=0.5, wn=60.0, plant=None, start=0.0):
+    """
+    Build a run with known metrics.
+
+    Parameters
+    ----------
+    profile : str
+        ``'sine'``, ``'ramp'``, ``'step'`` or ``'chirp'`` (as :func:`core.signals.make_signal`).
+    params : dict
+        The profile's parameters (rad, Hz, s).
+    duration : float
+        Length of the run [s].
+    rate : float
+        Sample rate [Hz].
+    gain, lag_deg : float
+        Sine and chirp: the output is ``gain`` times the reference, ``lag_deg`` later in phase
+        at every frequency (a chirp output is built from the reference's phase, so the lag is
+        exact at the instantaneous frequency).
+    ramp_error : float
+        Ramp: the output lags the reference by this constant angle [rad].
+    zeta, wn : float
+        Step: damping ratio and natural frequency [rad/s] of the output's response.
+    plant : PlantParams, optional
+        Plant whose inertia, damping, displacement and friction make the effort (default:
+        the reference plant).
+    start : float
+        Time of the first sample [s] (e.g. a wall-clock epoch for a "real rig" bag).
+
+    """
+    plant = plant or PlantParams()
+    n = int(round(duration * rate))
+    t = np.arange(n) / rate
+    sig = make_signal(profile, params)
+    ref = sig.evaluate(t)
+    r, rd, rdd, rddd = (np.broadcast_to(np.asarray(v, dtype=float), t.shape).copy()
+                        for v in (ref.r, ref.rd, ref.rdd, ref.rddd))
+    expected = {}
+    if profile in ('sine', 'chirp'):
+        lag = math.radians(lag_deg)
+        offset = float(params.get('offset', 0.0))
+        if profile == 'sine':
+            w = 2.0 * math.pi * float(params['frequency'])
+            a = float(params['amplitude'])
+            arg = w * t + float(params.get('phase', 0.0)) - lag
+            pos = offset + gain * a * np.sin(arg)
+            vel = gain * a * w * np.cos(arg)
+            acc = -gain * a * w * w * np.sin(arg)
+            expected.update(amplitude_error_pct=100.0 * (gain - 1.0),
+                            phase_error_deg=-lag_deg, frequency_hz=float(params['frequency']))
+        else:
+            psi, dpsi, ddpsi, _ = sig._psi(t)
+            a = float(params['amplitude'])
+            pos = offset + gain * a * np.sin(psi - lag)
+            vel = gain * a * np.cos(psi - lag) * dpsi
+            acc = gain * a * (-np.sin(psi - lag) * dpsi ** 2 + np.cos(psi - lag) * ddpsi)
+            expected.update(gain=gain, phase_deg=-lag_deg)
+    elif profile == 'ramp':
+        pos, vel, acc = r - ramp_error, rd.copy(), np.zeros_like(t)
+        expected.update(mae=abs(ramp_error), rmse=abs(ramp_error), mse=ramp_error ** 2)
+    elif profile == 'step':
+        t0 = float(params.get('time', 0.0))
+        y, yd, ydd = _second_order_step(t, t0, float(params['amplitude']), zeta, wn)
+        pos, vel, acc = float(params.get('offset', 0.0)) + y, yd, ydd
+        expected.update(overshoot_pct=100.0 * math.exp(-zeta * math.pi
+                                                        / math.sqrt(1.0 - zeta * zeta)))
+    else:
+        raise ValueError(f'synthetic_run: profile {profile!r} is not one of sine, ramp, '
+                         'step, chirp')
+    hyd = plant.hydraulics
+    tf = friction_torque(vel, plant.friction)
+    effort = hyd.inertia * acc + hyd.viscous_damping * vel + tf
+    # a plausible valve command: proportional to the flow the motion needs
+    kq = hyd.rated_flow * math.sqrt(hyd.supply_pressure / hyd.rated_pressure_drop) \
+        * hyd.amplifier_gain / hyd.rated_current
+    command = np.clip(hyd.displacement * vel / kq, -hyd.command_limit, hyd.command_limit)
+    return SyntheticRun(t=t + start, r=r, rd=rd, rdd=rdd, rddd=rddd, position=pos,
+                        velocity=vel, effort=effort, command=command, friction=tf,
+                        profile=profile, params=dict(params), expected=expected)
+
+
+def _time(store, ns):
+    return store.types['builtin_interfaces/msg/Time'](sec=int(ns // 1_000_000_000),
+                                                      nanosec=int(ns % 1_000_000_000))
+
+
+def write_bag(path, run, *, controller=None, config=True, reference='multiarray',
+              command=True, diagnostics=True, friction_topic=False, bare_mcap=False,
+              extra_config=None):
+    """
+    Write ``run`` as a rosbag2 MCAP bag at ``path``; return the path written.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The bag folder to create (or, with ``bare_mcap``, the ``.mcap`` file).
+    run : SyntheticRun
+        The arrays to write.
+    controller : str, optional
+        Controller kind stored in the configuration and in the diagnostics.
+    config : bool
+        Store the experiment description (profile, parameters, controller) in the bag.
+    reference : {'multiarray', 'float64', None}
+        Reference stream: labelled ``Float64MultiArray`` with r and its derivatives,
+        position-only ``Float64``, or none.
+    command, diagnostics, friction_topic : bool
+        Write ``/valve_command``, ``/diagnostics`` (1 Hz) and ``/plant/friction_torque``.
+    bare_mcap : bool
+        Write a single ``.mcap`` file (the folder is written, then its file moved out).
+    extra_config : dict, optional
+        Extra entries for the stored configuration (e.g. a ``plant_node`` parameter set).
+
+    """
+    path = Path(path)
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = store.types
+    js_t, f64_t = 'sensor_msgs/msg/JointState', 'std_msgs/msg/Float64'
+    arr_t, diag_t = 'std_msgs/msg/Float64MultiArray', 'diagnostic_msgs/msg/DiagnosticArray'
+    folder = Path(tempfile.mkdtemp(dir=path.parent)) / 'bag' if bare_mcap else path
+    ns = np.round(np.asarray(run.t) * 1e9).astype(np.int64)
+    with Writer(folder, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        if config:
+            doc = {'profile': run.profile, 'params': run.params, 'controller': controller}
+            doc.update(extra_config or {})
+            writer.set_custom_data(CONFIG_KEY, json.dumps(doc))
+        c_js = writer.add_connection('/joint_states', js_t, typestore=store)
+        c_cmd = writer.add_connection('/valve_command', f64_t, typestore=store) \
+            if command else None
+        ref_t = {'multiarray': arr_t, 'float64': f64_t}.get(reference)
+        c_ref = writer.add_connection('/reference', ref_t, typestore=store) if ref_t else None
+        c_fr = writer.add_connection('/plant/friction_torque', f64_t, typestore=store) \
+            if friction_topic else None
+        c_diag = writer.add_connection('/diagnostics', diag_t, typestore=store) \
+            if diagnostics else None
+        header, js, f64 = types['std_msgs/msg/Header'], types[js_t], types[f64_t]
+        layout = types['std_msgs/msg/MultiArrayLayout'](
+            dim=[types['std_msgs/msg/MultiArrayDimension'](label=lab, size=1, stride=1)
+                 for lab in REFERENCE_LABELS], data_offset=0)
+        last_diag = None
+        for k in range(ns.size):
+            stamp = _time(store, ns[k])
+            if c_ref is not None:
+                if ref_t == arr_t:
+                    msg = types[arr_t](layout=layout, data=np.array(
+                        [run.r[k], run.rd[k], run.rdd[k], run.rddd[k]]))
+                else:
+                    msg = f64(data=float(run.r[k]))
+                writer.write(c_ref, int(ns[k]), store.serialize_cdr(msg, ref_t))
+            msg = js(header=header(stamp=stamp, frame_id=''), name=['shaft'],
+                     position=np.array([run.position[k]]),
+                     velocity=np.array([run.velocity[k]]), effort=np.array([run.effort[k]]))
+            writer.write(c_js, int(ns[k]), store.serialize_cdr(msg, js_t))
+            if c_cmd is not None:
+                writer.write(c_cmd, int(ns[k]),
+                             store.serialize_cdr(f64(data=float(run.command[k])), f64_t))
+            if c_fr is not None:
+                writer.write(c_fr, int(ns[k]),
+                             store.serialize_cdr(f64(data=float(run.friction[k])), f64_t))
+            if c_diag is not None and (last_diag is None or ns[k] - last_diag >= 10 ** 9):
+                last_diag = ns[k]
+                kv = types['diagnostic_msgs/msg/KeyValue']
+                status = types['diagnostic_msgs/msg/DiagnosticStatus'](
+                    level=0, name='controller_node: loop', message='ok',
+                    hardware_id='sim', values=[kv(key='controller', value=str(controller)),
+                                               kv(key='missed_deadlines', value='0')])
+                msg = types[diag_t](header=header(stamp=stamp, frame_id=''), status=[status])
+                writer.write(c_diag, int(ns[k]), store.serialize_cdr(msg, diag_t))
+    if bare_mcap:
+        mcap = next(folder.glob('*.mcap'))
+        shutil.move(str(mcap), str(path))
+        shutil.rmtree(folder.parent)
+    return path
