@@ -129,9 +129,20 @@ def bode_estimate(t, r, y, *, f_min, f_max, resolution=0.25):
     fs = 1.0 / dt
     nper = min(r.size, int(2 ** math.ceil(math.log2(fs / resolution))))
     rr, yy = r - np.mean(r), y - np.mean(y)
-    f, prr = sps.welch(rr, fs, nperseg=nper)
-    _, pry = sps.csd(rr, yy, fs, nperseg=nper)
-    _, coh = sps.coherence(rr, yy, fs, nperseg=nper)
+    # Welch drops an incomplete last segment, i.e. the end of the sweep: average the spectra
+    # of segments laid from the start and of segments laid from the end (H1 stays a ratio of
+    # averaged spectra, so counting middle segments twice only weights them).
+    step = nper // 2
+    tail = rr.size - ((rr.size - nper) // step) * step - nper if rr.size > nper else 0
+    prr = pry = pyy = 0.0
+    for sl in (slice(0, rr.size), slice(tail, rr.size)):
+        f, a = sps.welch(rr[sl], fs, nperseg=nper)
+        _, b = sps.csd(rr[sl], yy[sl], fs, nperseg=nper)
+        _, c = sps.welch(yy[sl], fs, nperseg=nper)
+        prr, pry, pyy = prr + a, pry + b, pyy + c
+        if tail == 0:
+            break
+    coh = np.abs(pry) ** 2 / np.maximum(prr * pyy, 1e-300)
     band = (f >= f_min) & (f <= f_max) & (prr > 1e-6 * np.max(prr))
     h = pry[band] / prr[band]
     mag = np.abs(h)

@@ -13,6 +13,7 @@ __all__ = [
     'PAPER_TABLE4',
     'PAPER_TABLE5',
     'PAPER_DOUBLE_TEN_HZ',
+    'PAPER_RAMP_CREEP',
     'ENVELOPE_HZ',
     'paper_family',
 ]
@@ -34,6 +35,9 @@ PAPER_TABLE5 = {
     'PID': {'mse': 6.8143e-7, 'mae': 2.1814e-5, 'rmse': 2.2028e-5, 'mape': 0.0074},
     'SMC': {'mse': 2.9915e-7, 'mae': 8.0668e-6, 'rmse': 9.4552e-6, 'mape': 0.0078},
 }
+
+# Sec. 5.3: neither controller shows creep on the ramp.
+PAPER_RAMP_CREEP = {'PID': False, 'SMC': False}
 
 # The headline: double ten met up to 15 Hz by the SMC and up to 13 Hz by the PID.
 PAPER_DOUBLE_TEN_HZ = {'PID': 13.0, 'SMC': 15.0}

@@ -14,6 +14,7 @@ from ..rosenv import ensure_loopback
 __all__ = ['SUBCOMMANDS', 'build_parser', 'main']
 
 SUBCOMMANDS = [
+    'analyze',
 ]
 
 

@@ -1,0 +1,221 @@
+"""
+Markdown tables of analysed bags: Table 4 (sines), Table 5 (ramps), bandwidths, comparison.
+
+The paper's numbers (``paper.py``) are printed beside the project's, in columns labelled
+``paper``; the paper gives one PID and one SMC column, so every project controller whose
+kind starts with ``pid`` is set beside the paper's PID and every ``smc*`` beside its SMC.
+"""
+
+import math
+
+from .paper import (ENVELOPE_HZ, PAPER, PAPER_DOUBLE_TEN_HZ, PAPER_RAMP_CREEP, PAPER_TABLE4,
+                    PAPER_TABLE5, paper_family)
+from ..core.metrics import double_ten
+
+__all__ = [
+    'format_table4',
+    'format_table5',
+    'format_bandwidth',
+    'format_steps',
+    'format_chirps',
+    'format_comparison',
+    'double_ten_bandwidths',
+]
+
+
+def _num(value, fmt='{:.3f}'):
+    if value is None:
+        return '-'
+    if isinstance(value, bool):
+        return 'yes' if value else 'no'
+    if isinstance(value, float) and not math.isfinite(value):
+        return '-'
+    if isinstance(value, (int, float)):
+        return fmt.format(value)
+    return str(value)
+
+
+def _table(header, rows):
+    lines = ['| ' + ' | '.join(header) + ' |', '|' + '|'.join(' --- ' for _ in header) + '|']
+    lines += ['| ' + ' | '.join(str(c) for c in row) + ' |' for row in rows]
+    return '\n'.join(lines)
+
+
+def _paper_row(frequency):
+    for f, row in PAPER_TABLE4.items():
+        if abs(f - frequency) < 0.05:
+            return f, row
+    return None, None
+
+
+def _sines(analyses):
+    return [a for a in analyses if a.profile == 'sine' and 'amplitude_error_pct' in a.metrics]
+
+
+def format_table4(analyses):
+    """
+    Return the Table-4 style markdown table of the sine runs among ``analyses``.
+
+    One row per run (sorted by frequency, then controller): frequency, controller, amplitude
+    error %, phase error deg, double ten, and the paper's values for the same frequency and
+    controller family (its phase errors are magnitudes).
+    """
+    rows = []
+    for a in sorted(_sines(analyses), key=lambda a: (a.metrics['frequency_hz'], a.controller)):
+        m = a.metrics
+        fam = paper_family(a.controller)
+        f_paper, prow = _paper_row(m['frequency_hz'])
+        p_amp = p_ph = p_dt = '-'
+        if prow is not None and fam in prow:
+            amp, ph = prow[fam]
+            p_amp, p_ph = f'{amp:.1f}', f'{ph:.3f}'
+            p_dt = 'yes' if double_ten(amp, ph) else 'no'
+        rows.append([f'{m["frequency_hz"]:.2f}', a.controller, _num(m.get('amplitude_deg')),
+                     _num(m['amplitude_error_pct'], '{:+.2f}'), p_amp,
+                     _num(m['phase_error_deg'], '{:+.3f}'), p_ph,
+                     _num(m['double_ten']), p_dt, a.name])
+    if not rows:
+        return ''
+    header = ['f [Hz]', 'controller', 'A [deg]', 'amplitude error %', 'paper %',
+              'phase error deg', 'paper |deg|', 'double ten', 'paper', 'bag']
+    return (f'Table 4 style: sine tracking (paper: {PAPER}, Table 4, 1 deg; its PID column '
+            'beside pid*, its SMC column beside smc*; a phase lag is negative here)\n\n'
+            + _table(header, rows))
+
+
+def double_ten_bandwidths(analyses):
+    """
+    Return ``{(controller, amplitude_deg): (bandwidth_hz, tested_frequencies)}`` from sine runs.
+
+    The double-ten bandwidth at an amplitude is the highest tested frequency such that every
+    tested frequency up to it passes (reference-plant.md sec. 6); 0.0 when the lowest fails.
+    """
+    groups = {}
+    for a in _sines(analyses):
+        key = (a.controller, round(a.metrics.get('amplitude_deg', float('nan')), 3))
+        groups.setdefault(key, []).append((a.metrics['frequency_hz'], a.metrics['double_ten']))
+    out = {}
+    for key, runs in groups.items():
+        runs.sort()
+        bw = 0.0
+        for f, ok in runs:
+            if not ok:
+                break
+            bw = f
+        out[key] = (bw, [f for f, _ in runs])
+    return out
+
+
+def format_bandwidth(analyses):
+    """Return the double-ten bandwidth per controller, beside the paper's and the envelope."""
+    bws = double_ten_bandwidths(analyses)
+    if not bws:
+        return ''
+    rows = []
+    for (ctrl, amp), (bw, freqs) in sorted(bws.items()):
+        fam = paper_family(ctrl)
+        paper = PAPER_DOUBLE_TEN_HZ.get(fam) if fam else None
+        env = ENVELOPE_HZ.get(round(amp, 1)) if amp == amp else None
+        tested = ', '.join(f'{f:g}' for f in freqs)
+        rows.append([ctrl, _num(amp), _num(bw, '{:g}'), tested,
+                     _num(paper, '{:g}') if amp == amp and abs(amp - 1.0) < 1e-3 else '-',
+                     _num(env, '~{:g}')])
+    header = ['controller', 'A [deg]', 'double-ten bandwidth [Hz]', 'tested [Hz]',
+              'paper [Hz]', 'plant envelope [Hz]']
+    return ('Double-ten bandwidth (highest tested f with every tested f up to it passing; '
+            'paper: its headline; envelope: reference-plant.md sec. 3, not the paper\'s)\n\n'
+            + _table(header, rows))
+
+
+def format_table5(analyses):
+    """
+    Return the Table-5 style markdown table of the ramp runs among ``analyses``.
+
+    Metrics in rad and in deg (the paper does not state its unit), creep, and the paper's PID
+    and SMC columns.
+    """
+    ramps = sorted([a for a in analyses if a.profile == 'ramp' and 'mse' in a.metrics],
+                   key=lambda a: a.controller)
+    if not ramps:
+        return ''
+    header = ['metric', 'unit'] + [f'{a.controller} ({a.name})' for a in ramps] \
+        + ['paper PID', 'paper SMC']
+    rows = []
+    for key, label in (('mse', 'MSE'), ('mae', 'MAE'), ('rmse', 'RMSE'), ('mape', 'MAPE')):
+        for unit in ('rad', 'deg'):
+            u = {'rad': 'rad', 'deg': 'deg'}[unit]
+            if key == 'mse':
+                u += '^2'
+            if key == 'mape':
+                u = '-'
+                if unit == 'deg':
+                    continue
+            vals = [a.metrics[key] if unit == 'rad' else a.metrics['deg'][key] for a in ramps]
+            rows.append([label, u] + [_num(v, '{:.4e}') for v in vals]
+                        + [_num(PAPER_TABLE5['PID'][key], '{:.4e}'),
+                           _num(PAPER_TABLE5['SMC'][key], '{:.4e}')])
+    rows.append(['creep', '-'] + [_num(a.metrics.get('creep')) for a in ramps]
+                + [_num(PAPER_RAMP_CREEP['PID']), _num(PAPER_RAMP_CREEP['SMC'])])
+    rows.append(['ramp speed', 'deg/s'] + [_num(a.metrics.get('rate_deg_s'), '{:.4g}')
+                                           for a in ramps] + ['0.001', '0.001'])
+    return (f'Table 5 style: ramp tracking (paper: {PAPER}, Table 5, unit not stated; '
+            'MAPE over |r| > 10 % of its peak, a fraction)\n\n' + _table(header, rows))
+
+
+def format_steps(analyses):
+    """Return a table of the step runs (rise, overshoot, settling)."""
+    steps = [a for a in analyses if a.profile == 'step' and 'overshoot_pct' in a.metrics]
+    if not steps:
+        return ''
+    rows = [[a.name, a.controller, _num(a.metrics['step_rad'] * 180.0 / math.pi),
+             _num(a.metrics['rise_time_s'] * 1e3, '{:.1f}'),
+             _num(a.metrics['overshoot_pct'], '{:.2f}'),
+             _num(a.metrics['settling_time_s'] * 1e3, '{:.1f}')] for a in steps]
+    return 'Step response\n\n' + _table(
+        ['bag', 'controller', 'step [deg]', 'rise 10-90 % [ms]', 'overshoot %',
+         'settling 2 % [ms]'], rows)
+
+
+def format_chirps(analyses):
+    """Return a table of the chirp runs (-3 dB bandwidth, double-ten edge from the Bode)."""
+    chirps = [a for a in analyses if a.profile == 'chirp' and 'f1_hz' in a.metrics]
+    if not chirps:
+        return ''
+    rows = []
+    for a in chirps:
+        m = a.metrics
+        env = ENVELOPE_HZ.get(round(m.get('amplitude_deg', float('nan')), 1))
+        rows.append([a.name, a.controller, _num(m.get('amplitude_deg')),
+                     f'{m["f0_hz"]:.3g}-{m["f1_hz"]:.3g}',
+                     _num(m.get('bandwidth_3db_hz'), '{:.2f}') if m.get('bandwidth_3db_hz')
+                     is not None else f'> {m["f1_hz"]:.3g}',
+                     _num(m.get('double_ten_edge_hz'), '{:.2f}'), _num(env, '~{:g}')])
+    return 'Chirp runs: Bode estimate\n\n' + _table(
+        ['bag', 'controller', 'A [deg]', 'band [Hz]', '-3 dB [Hz]', 'double-ten edge [Hz]',
+         'plant envelope [Hz]'], rows)
+
+
+_COMPARE = (
+    ('profile', None), ('frequency_hz', '{:g}'), ('amplitude_error_pct', '{:+.3f}'),
+    ('phase_error_deg', '{:+.3f}'), ('double_ten', None), ('rate_deg_s', '{:.4g}'),
+    ('mse', '{:.4e}'), ('mae', '{:.4e}'), ('rmse', '{:.4e}'), ('mape', '{:.4e}'),
+    ('unit', None), ('creep', None), ('rise_time_s', '{:.4f}'), ('overshoot_pct', '{:.2f}'),
+    ('settling_time_s', '{:.4f}'), ('bandwidth_3db_hz', '{:.2f}'),
+    ('double_ten_edge_hz', '{:.2f}'), ('max_abs_error_deg', '{:.4e}'),
+    ('peak_command_v', '{:.3f}'), ('command_saturation_pct', '{:.2f}'),
+    ('peak_load_pressure_mpa', '{:.3f}'), ('duration_s', '{:.3f}'), ('samples', '{:d}'),
+)
+
+
+def format_comparison(analyses):
+    """Return the bags side by side: one column per bag, one row per metric any of them has."""
+    if not analyses:
+        return ''
+    header = ['metric'] + [a.name for a in analyses]
+    rows = [['controller'] + [a.controller for a in analyses]]
+    for key, fmt in _COMPARE:
+        vals = [a.profile if key == 'profile' else a.metrics.get(key) for a in analyses]
+        if all(v is None for v in vals):
+            continue
+        rows.append([key] + [_num(v, fmt) if fmt else _num(v) for v in vals])
+    return _table(header, rows)
