@@ -219,8 +219,8 @@ def _load_torque(plant, t):
     load = plant.load
     if load.constant == 0.0 and load.sine_amplitude == 0.0:
         return None
-    return load.constant + load.sine_amplitude * np.sin(2.0 * math.pi * load.sine_frequency
-                                                         * t)
+    w = 2.0 * math.pi * load.sine_frequency
+    return load.constant + load.sine_amplitude * np.sin(w * t)
 
 
 def analyze_bag(path, *, topics=None, joint=None, settle_periods=5.0):

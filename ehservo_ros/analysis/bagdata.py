@@ -318,6 +318,9 @@ def read_bag(path, topics=None, joint=None):
                     break
     if 'joint_states' not in data.series:
         found = ', '.join(sorted(data.topics)) or 'none'
+        if data.truncated and not data.topics:
+            raise BagError(f'{path}: the bag ends before its first complete chunk: no '
+                           'message can be read')
         raise BagError(f'{path}: no joint states (sensor_msgs/msg/JointState on '
                        f'{wanted["joint_states"]}); topics in the bag: {found}')
     return data

@@ -147,8 +147,8 @@ def synthetic_run(profile, params, *, duration, rate=1000.0, gain=1.0, lag_deg=0
         t0 = float(params.get('time', 0.0))
         y, yd, ydd = _second_order_step(t, t0, float(params['amplitude']), zeta, wn)
         pos, vel, acc = float(params.get('offset', 0.0)) + y, yd, ydd
-        expected.update(overshoot_pct=100.0 * math.exp(-zeta * math.pi
-                                                        / math.sqrt(1.0 - zeta * zeta)))
+        decay = zeta * math.pi / math.sqrt(1.0 - zeta * zeta)
+        expected.update(overshoot_pct=100.0 * math.exp(-decay))
     else:
         raise ValueError(f'synthetic_run: profile {profile!r} is not one of sine, ramp, '
                          'step, chirp')

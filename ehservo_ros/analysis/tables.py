@@ -8,8 +8,8 @@ kind starts with ``pid`` is set beside the paper's PID and every ``smc*`` beside
 
 import math
 
-from .paper import (ENVELOPE_HZ, PAPER, PAPER_DOUBLE_TEN_HZ, PAPER_RAMP_CREEP, PAPER_TABLE4,
-                    PAPER_TABLE5, paper_family)
+from .paper import (ENVELOPE_HZ, PAPER, PAPER_DOUBLE_TEN_HZ, paper_family, PAPER_RAMP_CREEP,
+                    PAPER_TABLE4, PAPER_TABLE5)
 from ..core.metrics import double_ten
 
 __all__ = [
@@ -123,7 +123,7 @@ def format_bandwidth(analyses):
     header = ['controller', 'A [deg]', 'double-ten bandwidth [Hz]', 'tested [Hz]',
               'paper [Hz]', 'plant envelope [Hz]']
     return ('Double-ten bandwidth (highest tested f with every tested f up to it passing; '
-            'paper: its headline; envelope: reference-plant.md sec. 3, not the paper\'s)\n\n'
+            "paper: its headline; envelope: reference-plant.md sec. 3, not the paper's)\n\n"
             + _table(header, rows))
 
 

@@ -1,0 +1,338 @@
+"""Bag analysis: synthetic bags with known answers, written by rosbags, read back and analysed."""
+
+import json
+import math
+from pathlib import Path
+
+from ehservo_ros.analysis import (analyze_bag, analyze_bags, BagError, format_comparison,
+                                  format_table4, format_table5, read_bag, write_report)
+from ehservo_ros.analysis.analyze import bode_estimate
+from ehservo_ros.analysis.detect import classify_reference
+from ehservo_ros.analysis.synth import synthetic_run, write_bag
+from ehservo_ros.cli import main
+from ehservo_ros.core.friction import RAD_TO_DEG
+import numpy as np
+import pytest
+
+DEG = math.pi / 180.0
+PNG = b'\x89PNG\r\n\x1a\n'
+
+
+@pytest.fixture(scope='module')
+def bags(tmp_path_factory):
+    """Write the synthetic bags once for the module; return name -> path."""
+    root = tmp_path_factory.mktemp('bags')
+    out = {}
+
+    def make(name, profile, params, controller='pid', write_kw=None, **run_kw):
+        run = synthetic_run(profile, params, **run_kw)
+        out[name] = write_bag(root / name, run, controller=controller, **(write_kw or {}))
+        return run
+
+    make('sine_smc', 'sine', {'amplitude': DEG, 'frequency': 13.0}, controller='smc_plus',
+         duration=1.0, gain=0.95, lag_deg=3.0)
+    make('sine_fail', 'sine', {'amplitude': DEG, 'frequency': 16.0}, duration=1.0,
+         gain=0.85, lag_deg=12.0)
+    # a "real rig" bag: bare .mcap, wall-clock stamps, position-only reference, no stored
+    # configuration, no diagnostics: everything detected from the topics and the name
+    make('rig_pid.mcap', 'sine', {'amplitude': 0.5 * DEG, 'frequency': 14.0}, duration=1.0,
+         gain=1.04, lag_deg=7.5, start=1.7e9,
+         write_kw={'config': False, 'reference': 'float64', 'diagnostics': False,
+                   'bare_mcap': True})
+    make('ramp_pid', 'ramp', {'rate': 0.001 * DEG}, duration=1.0, ramp_error=2e-6)
+    make('ramp_topics', 'ramp', {'rate': 0.001 * DEG}, duration=1.0, ramp_error=-3e-6,
+         controller='smc_paper', write_kw={'config': False, 'friction_topic': True})
+    run = synthetic_run('ramp', {'rate': 0.001 * DEG}, duration=1.0)
+    run.velocity[300:400] = 0.0
+    out['ramp_creep'] = write_bag(root / 'ramp_creep', run, controller='pid')
+    make('step_pid', 'step', {'amplitude': DEG, 'time': 0.1}, duration=1.0, zeta=0.5, wn=60.0)
+    make('chirp_pid', 'chirp', {'amplitude': DEG, 'f0': 2.0, 'f1': 20.0, 'duration': 4.0},
+         duration=4.0, gain=0.95, lag_deg=4.0, write_kw={'config': False})
+    make('plant_cfg', 'sine', {'amplitude': DEG, 'frequency': 13.0}, duration=1.0,
+         write_kw={'extra_config': {'plant_node': {'ros__parameters': {
+             'hydraulics': {'displacement': 1.0e-4}, 'node_only_topic': '/x'}}}})
+    make('plant_bad', 'sine', {'amplitude': DEG, 'frequency': 13.0}, duration=1.0,
+         write_kw={'extra_config': {'plant_node': {'ros__parameters': {
+             'hydraulics': {'displacement': -1.0}}}}})
+    return out
+
+
+def test_reader_reads_what_rosbags_wrote(bags):
+    data = read_bag(bags['sine_smc'])
+    assert data.topics['/joint_states'] == ('sensor_msgs/msg/JointState', 1000)
+    assert data.topics['/reference'][0] == 'std_msgs/msg/Float64MultiArray'
+    js, ref = data.series['joint_states'], data.series['reference']
+    assert len(js) == len(ref) == len(data.series['valve_command']) == 1000
+    assert set(ref.fields) >= {'r', 'rd', 'rdd', 'rddd'}
+    np.testing.assert_allclose(np.diff(js.t), 1e-3, atol=1e-12)
+    run = synthetic_run('sine', {'amplitude': DEG, 'frequency': 13.0}, duration=1.0,
+                        gain=0.95, lag_deg=3.0)
+    np.testing.assert_array_equal(js.fields['position'], run.position)
+    np.testing.assert_array_equal(ref.fields['rddd'], run.rddd)
+    assert not data.truncated and data.undecoded == 0
+
+
+def test_sine_known_errors_from_stored_configuration(bags):
+    a = analyze_bag(bags['sine_smc'])
+    assert (a.profile, a.controller) == ('sine', 'smc_plus')
+    assert a.sources['profile'].startswith('configuration')
+    assert a.sources['controller'].startswith('configuration')
+    m = a.metrics
+    assert m['frequency_hz'] == 13.0
+    assert m['amplitude_error_pct'] == pytest.approx(-5.0, abs=1e-9)
+    assert m['phase_error_deg'] == pytest.approx(-3.0, abs=1e-9)
+    assert m['double_ten'] is True
+    assert m['amplitude_deg'] == pytest.approx(1.0, abs=1e-12)
+
+
+def test_sine_failing_double_ten(bags):
+    m = analyze_bag(bags['sine_fail']).metrics
+    assert m['amplitude_error_pct'] == pytest.approx(-15.0, abs=1e-9)
+    assert m['phase_error_deg'] == pytest.approx(-12.0, abs=1e-9)
+    assert m['double_ten'] is False
+
+
+def test_rig_bag_detected_from_topics(bags):
+    a = analyze_bag(bags['rig_pid.mcap'])
+    assert a.profile == 'sine' and a.sources['profile'].startswith('topics')
+    assert (a.controller, a.sources['controller']) == ('pid', 'bag name')
+    assert a.params['frequency'] == pytest.approx(14.0, rel=1e-6)
+    assert a.params['amplitude'] == pytest.approx(0.5 * DEG, rel=1e-6)
+    assert a.metrics['amplitude_error_pct'] == pytest.approx(4.0, abs=1e-4)
+    # a lag of 7.5 deg with the frequency estimated from 1 s of data
+    assert a.metrics['phase_error_deg'] == pytest.approx(-7.5, abs=1e-3)
+    assert a.series['t'][0] == 0.0 and a.metrics['duration_s'] == pytest.approx(0.999)
+
+
+def test_ramp_known_error_in_rad_and_deg(bags):
+    a = analyze_bag(bags['ramp_pid'])
+    m = a.metrics
+    assert (a.profile, m['unit']) == ('ramp', 'rad')
+    assert m['mae'] == pytest.approx(2e-6, rel=1e-9)
+    assert m['rmse'] == pytest.approx(2e-6, rel=1e-9)
+    assert m['mse'] == pytest.approx(4e-12, rel=1e-9)
+    assert m['deg']['unit'] == 'deg'
+    assert m['deg']['mae'] == pytest.approx(2e-6 * RAD_TO_DEG, rel=1e-9)
+    assert m['deg']['mse'] == pytest.approx((2e-6 * RAD_TO_DEG) ** 2, rel=1e-9)
+    assert m['rate_deg_s'] == pytest.approx(0.001)
+    assert m['creep'] is False
+    # steady speed: the torque balance gives back the model friction the effort was built with
+    assert m['friction_vs_model_rmse_nm'] < 1e-9
+
+
+def test_ramp_from_topics_and_true_friction_topic(bags):
+    a = analyze_bag(bags['ramp_topics'])
+    assert a.profile == 'ramp' and a.sources['profile'].startswith('topics')
+    assert a.controller == 'smc_paper' and 'diagnostics' in a.sources['controller']
+    assert a.params['rate'] == pytest.approx(0.001 * DEG, rel=1e-9)
+    assert a.metrics['mae'] == pytest.approx(3e-6, rel=1e-9)
+    assert 'true friction' in a.sources['friction']
+    assert a.metrics['friction_vs_model_rmse_nm'] < 1e-9
+
+
+def test_ramp_creep_detected(bags):
+    m = analyze_bag(bags['ramp_creep']).metrics
+    assert m['creep'] is True and m['creep_stalls'] == 1 and m['creep_reversals'] == 0
+
+
+def test_step_known_overshoot(bags):
+    a = analyze_bag(bags['step_pid'])
+    assert a.profile == 'step'
+    expected = 100.0 * math.exp(-0.5 * math.pi / math.sqrt(0.75))
+    # sampled at 1 kHz: the peak sample is within (wn dt)^2 of the true peak
+    assert a.metrics['overshoot_pct'] == pytest.approx(expected, abs=0.05)
+    assert a.metrics['step_time_s'] == pytest.approx(0.1)
+    assert a.metrics['settling_time_s'] > a.metrics['rise_time_s'] > 0.0
+
+
+def test_chirp_bode_and_detection(bags):
+    a = analyze_bag(bags['chirp_pid'])
+    assert a.profile == 'chirp' and a.sources['profile'].startswith('topics')
+    assert a.params['f0'] == pytest.approx(2.0, abs=0.05)
+    assert a.params['f1'] == pytest.approx(20.0, abs=0.1)
+    b = a.metrics['bode']
+    f = np.asarray(b['frequency_hz'])
+    inner = (f > 3.0) & (f < 19.0)
+    assert np.count_nonzero(inner) > 20
+    np.testing.assert_allclose(np.asarray(b['magnitude'])[inner], 0.95, atol=2e-3)
+    np.testing.assert_allclose(np.asarray(b['phase_deg'])[inner], -4.0, atol=0.1)
+    assert a.metrics['bandwidth_3db_hz'] is None
+    assert a.metrics['double_ten_edge_hz'] >= 19.0
+
+
+def test_bode_of_a_known_first_order_lag():
+    fs, n = 1000.0, 8000
+    t = np.arange(n) / fs
+    rng = np.random.default_rng(1)
+    r = rng.standard_normal(n)
+    # discrete first-order lag y[k] = a y[k-1] + (1 - a) r[k]
+    a = math.exp(-2.0 * math.pi * 10.0 / fs)
+    y = np.zeros(n)
+    for k in range(1, n):
+        y[k] = a * y[k - 1] + (1.0 - a) * r[k]
+    b = bode_estimate(t, r, y, f_min=1.0, f_max=40.0)
+    f = np.asarray(b['frequency_hz'])
+    z = np.exp(-2j * math.pi * f / fs)
+    h = (1.0 - a) / (1.0 - a * z)
+    np.testing.assert_allclose(b['magnitude'], np.abs(h), rtol=0.05)
+    np.testing.assert_allclose(b['phase_deg'], np.degrees(np.angle(h)), atol=3.0)
+
+
+def test_classify_reference_shapes():
+    t = np.arange(2000) / 1000.0
+    assert classify_reference(t, np.full(t.shape, 0.3))[0] == 'constant'
+    prof, p, _ = classify_reference(t, np.where(t >= 0.5, 0.02, 0.0))
+    assert prof == 'step' and p['time'] == pytest.approx(0.5) and p['amplitude'] == 0.02
+    prof, p, _ = classify_reference(t, 0.1 + 0.3 * t)
+    assert prof == 'ramp' and p['rate'] == pytest.approx(0.3)
+    prof, p, _ = classify_reference(t, 0.01 * np.sin(2 * math.pi * 7.3 * t + 0.4))
+    assert prof == 'sine' and p['frequency'] == pytest.approx(7.3, rel=1e-6)
+    noise = np.random.default_rng(0).standard_normal(t.size)
+    assert classify_reference(t, noise)[0] == 'unknown'
+
+
+def test_stored_plant_configuration_sets_displacement(bags):
+    a = analyze_bag(bags['plant_cfg'])
+    assert a.sources['plant'].startswith('configuration')
+    assert a.experiment.plant.hydraulics.displacement == 1.0e-4
+    np.testing.assert_allclose(a.series['p_load'], a.series['effort'] / 1.0e-4)
+
+
+def test_bad_stored_plant_configuration_is_refused_with_reason(bags):
+    a = analyze_bag(bags['plant_bad'])
+    assert a.sources['plant'].startswith('default')
+    assert any('displacement' in n and '-1' in n for n in a.notes)
+    assert a.metrics['amplitude_error_pct'] == pytest.approx(0.0, abs=1e-9)
+
+
+def _rechunk(src, dst, chunk_size):
+    """Copy an MCAP file record by record with small chunks (as a long recording has)."""
+    from mcap.records import Channel, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+    from mcap.writer import Writer
+    with open(src, 'rb') as fin, open(dst, 'wb') as fout:
+        writer = Writer(fout, chunk_size=chunk_size)
+        writer.start(profile='ros2', library='test')
+        for rec in StreamReader(fin).records:
+            if isinstance(rec, Schema):
+                writer.register_schema(rec.name, rec.encoding, rec.data)
+            elif isinstance(rec, Channel):
+                writer.register_channel(rec.topic, rec.message_encoding, rec.schema_id,
+                                        rec.metadata)
+            elif isinstance(rec, Message):
+                writer.add_message(rec.channel_id, rec.log_time, rec.data, rec.publish_time)
+            elif isinstance(rec, Metadata):
+                writer.add_metadata(rec.name, rec.metadata)
+        writer.finish()
+
+
+def test_truncated_bag_is_read_up_to_last_record(bags, tmp_path):
+    whole = tmp_path / 'whole.mcap'
+    _rechunk(next(Path(bags['sine_smc']).glob('*.mcap')), whole, 16384)
+    assert analyze_bag(whole).metrics['truncated'] is False
+    src = whole.read_bytes()
+    cut = tmp_path / 'cut_smc_plus.mcap'
+    cut.write_bytes(src[:int(len(src) * 0.8)])
+    a = analyze_bag(cut)
+    assert a.metrics['truncated'] is True and any('footer' in n for n in a.notes)
+    assert 300 < a.metrics['samples'] < 1000
+    # rosbags writes the configuration (rosbag2 metadata record) at close: cut off with the
+    # footer, so the experiment and the controller come from the topics
+    assert a.sources['profile'].startswith('topics')
+    assert a.controller == 'smc_plus' and a.sources['controller'].startswith('topics')
+    assert a.metrics['frequency_hz'] == pytest.approx(13.0, rel=1e-7)
+    assert a.metrics['amplitude_error_pct'] == pytest.approx(-5.0, abs=1e-6)
+    assert a.metrics['phase_error_deg'] == pytest.approx(-3.0, abs=1e-5)
+
+
+def test_not_a_bag(tmp_path):
+    with pytest.raises(BagError, match='no such bag'):
+        read_bag(tmp_path / 'missing')
+    with pytest.raises(BagError, match='no .mcap file'):
+        read_bag(tmp_path)
+    other = tmp_path / 'x.db3'
+    other.write_bytes(b'')
+    with pytest.raises(BagError, match='not an .mcap file'):
+        read_bag(other)
+
+
+def test_bag_without_joint_states(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Writer(tmp_path / 'b', version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c = w.add_connection('/valve_command', 'std_msgs/msg/Float64', typestore=store)
+        w.write(c, 1, store.serialize_cdr(store.types['std_msgs/msg/Float64'](data=1.0),
+                                          'std_msgs/msg/Float64'))
+    with pytest.raises(BagError, match='no joint states.*/valve_command'):
+        read_bag(tmp_path / 'b')
+
+
+def test_tables_beside_the_paper(bags):
+    analyses = analyze_bags([bags['sine_smc'], bags['sine_fail'], bags['ramp_pid']])
+    t4 = format_table4(analyses)
+    # 13 Hz SMC: the paper's 3.5 % / 1.872 deg; 16 Hz PID: 20 % / 5.937 deg
+    row13 = next(line for line in t4.splitlines() if line.startswith('| 13.00'))
+    assert '| smc_plus |' in row13 and '| 3.5 |' in row13 and '| 1.872 |' in row13
+    assert '| -5.00 |' in row13 and '| -3.000 |' in row13
+    row16 = next(line for line in t4.splitlines() if line.startswith('| 16.00'))
+    assert '| 20.0 |' in row16 and '| 5.937 |' in row16 and '| no |' in row16
+    t5 = format_table5(analyses)
+    assert '6.8143e-07' in t5 and '2.9915e-07' in t5
+    assert '| MAE | rad | 2.0000e-06 |' in t5
+    assert format_table5(analyses[:2]) == ''
+    cmp = format_comparison(analyses)
+    assert cmp.splitlines()[0] == '| metric | sine_smc | sine_fail | ramp_pid |'
+
+
+def test_report_files_and_pngs(bags, tmp_path):
+    analyses = analyze_bags([bags['sine_smc'], bags['chirp_pid']])
+    report = write_report(analyses, tmp_path / 'rep')
+    text = report.read_text()
+    assert 'Table 4 style' in text and 'Bode' in text
+    for name in ('reference', 'error', 'command', 'pressure', 'friction'):
+        png = tmp_path / 'rep' / 'sine_smc' / f'{name}.png'
+        assert png.read_bytes()[:8] == PNG, name
+        assert f'](sine_smc/{name}.png)' in text
+    bode = tmp_path / 'rep' / 'chirp_pid' / 'bode.png'
+    assert bode.read_bytes()[:8] == PNG
+    import matplotlib.image
+    img = matplotlib.image.imread(bode)
+    assert img.shape[0] > 200 and img.shape[1] > 400
+    stored = json.loads((tmp_path / 'rep' / 'metrics.json').read_text())
+    assert [s['name'] for s in stored] == ['sine_smc', 'chirp_pid']
+
+
+def test_cli_json_and_comparison(bags, tmp_path, capsys):
+    code = main(['analyze', str(bags['sine_smc']), str(bags['ramp_pid']), '--json',
+                 '--out', str(tmp_path / 'out'), '--no-plots'])
+    assert code == 0
+    objs = json.loads(capsys.readouterr().out)
+    assert [o['profile'] for o in objs] == ['sine', 'ramp']
+    for key in ('bag', 'controller', 'profile', 'frequency_hz', 'amplitude_error_pct',
+                'phase_error_deg', 'double_ten'):
+        assert key in objs[0]
+    for key in ('mse', 'mae', 'rmse', 'mape', 'unit', 'creep'):
+        assert key in objs[1]
+    assert objs[0]['amplitude_error_pct'] == pytest.approx(-5.0, abs=1e-9)
+    assert (tmp_path / 'out' / 'report.md').is_file()
+    code = main(['analyze', str(bags['sine_smc']), str(bags['sine_fail']), '--no-report'])
+    out = capsys.readouterr().out
+    assert code == 0 and '| metric | sine_smc | sine_fail |' in out and 'Table 4' in out
+
+
+def test_cli_default_report_beside_the_bag(bags, capsys):
+    assert main(['analyze', str(bags['step_pid']), '--no-plots']) == 0
+    out = capsys.readouterr().out
+    assert (Path(bags['step_pid']).parent / 'step_pid_analysis' / 'report.md').is_file()
+    assert 'Step response' in out
+
+
+def test_cli_bad_input_keeps_going(bags, tmp_path, capsys):
+    code = main(['analyze', str(tmp_path / 'nope'), str(bags['sine_smc']), '--json',
+                 '--no-report'])
+    captured = capsys.readouterr()
+    assert code == 1 and 'no such bag' in captured.err
+    assert [o['name'] for o in json.loads(captured.out)] == ['sine_smc']
+    assert main(['analyze', str(bags['sine_smc']), '--topic', 'nonsense']) == 2
+    assert 'ROLE=/topic' in capsys.readouterr().err
