@@ -205,14 +205,17 @@ def test_bad_stored_plant_configuration_is_refused_with_reason(bags):
     assert a.metrics['amplitude_error_pct'] == pytest.approx(0.0, abs=1e-9)
 
 
-def _rechunk(src, dst, chunk_size):
-    """Copy an MCAP file record by record with small chunks (as a long recording has)."""
+def _rechunk(src, dst, chunk_size, attachments=(), metadata=True):
+    """Copy an MCAP file record by record with small chunks, adding attachments."""
     from mcap.records import Channel, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
     from mcap.writer import Writer
     with open(src, 'rb') as fin, open(dst, 'wb') as fout:
         writer = Writer(fout, chunk_size=chunk_size)
         writer.start(profile='ros2', library='test')
+        for name, text in attachments:
+            writer.add_attachment(create_time=0, log_time=0, name=name,
+                                  media_type='application/yaml', data=text.encode())
         for rec in StreamReader(fin).records:
             if isinstance(rec, Schema):
                 writer.register_schema(rec.name, rec.encoding, rec.data)
@@ -221,9 +224,64 @@ def _rechunk(src, dst, chunk_size):
                                         rec.metadata)
             elif isinstance(rec, Message):
                 writer.add_message(rec.channel_id, rec.log_time, rec.data, rec.publish_time)
-            elif isinstance(rec, Metadata):
+            elif isinstance(rec, Metadata) and metadata:
                 writer.add_metadata(rec.name, rec.metadata)
         writer.finish()
+
+
+COMMAND_YAML = """
+command_node:
+  ros__parameters:
+    profile: sine
+    sine: {amplitude: 0.017453292519943295, frequency: 13.0}
+    ramp: {rate: 1.0e-3}
+"""
+OVERRIDE_YAML = """
+command_node:
+  ros__parameters:
+    profile: ramp
+    ramp.rate: 1.7453292519943296e-05
+controller_node:
+  ros__parameters:
+    kind: smc_paper
+plant_node:
+  ros__parameters:
+    hydraulics: {displacement: 6.0e-5}
+"""
+EXPERIMENT_YAML = """
+experiment:
+  name: sine_14hz_pid
+  controller: pid
+  profile: sine
+  signal: {amplitude: 0.017453292519943295, frequency: 14.0}
+"""
+
+
+def test_node_parameter_files_override_in_order(bags, tmp_path):
+    # a ramp bag whose stored files say sine first, then ramp (the later file wins, as ROS)
+    src = next(Path(bags['ramp_topics']).glob('*.mcap'))
+    bag = tmp_path / 'stored.mcap'
+    _rechunk(src, bag, 1 << 20, attachments=[('/cfg/command.yaml', COMMAND_YAML),
+                                             ('/run/params/command_node.yaml',
+                                              OVERRIDE_YAML)])
+    a = analyze_bag(bag)
+    assert a.profile == 'ramp' and 'command_node parameters' in a.sources['profile']
+    assert a.params['rate'] == pytest.approx(0.001 * DEG)
+    assert a.params['start'] == 0.0  # filled in from the signal's defaults
+    assert (a.controller, a.experiment.plant.hydraulics.displacement) == ('smc_paper', 6e-5)
+    assert a.sources['plant'].startswith('configuration')
+    assert a.metrics['mae'] == pytest.approx(3e-6, rel=1e-9)
+
+
+def test_experiment_file_attachment(bags, tmp_path):
+    src = next(Path(bags['rig_pid.mcap']).parent.glob('rig_pid.mcap'))
+    bag = tmp_path / 'exp.mcap'
+    _rechunk(src, bag, 1 << 20, attachments=[('sine_14hz_pid.yaml', EXPERIMENT_YAML)])
+    a = analyze_bag(bag)
+    assert a.sources['profile'] == 'configuration (attachment sine_14hz_pid.yaml)'
+    assert (a.profile, a.params['frequency'], a.controller) == ('sine', 14.0, 'pid')
+    assert a.metrics['amplitude_error_pct'] == pytest.approx(4.0, abs=1e-9)
+    assert a.metrics['phase_error_deg'] == pytest.approx(-7.5, abs=1e-9)
 
 
 def test_truncated_bag_is_read_up_to_last_record(bags, tmp_path):

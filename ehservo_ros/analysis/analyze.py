@@ -207,12 +207,11 @@ def friction_estimate(t, omega, effort, plant, *, load=None, accel_max=None):
     return omega[keep], tf[keep]
 
 
-def _series(data, exp_t0):
+def _series(data):
+    """Return the joint states' times [ns] and fields, repeated stamps dropped."""
     js = data.series['joint_states']
-    t_abs = js.t
-    keep = np.concatenate([[True], np.diff(t_abs) > 0])
-    t_abs = t_abs[keep]
-    return t_abs, {k: v[keep] for k, v in js.fields.items()}
+    keep = np.concatenate([[True], np.diff(js.t_ns) > 0])
+    return js.t_ns[keep], {k: v[keep] for k, v in js.fields.items()}
 
 
 def _load_torque(plant, t):
@@ -255,25 +254,27 @@ def analyze_bag(path, *, topics=None, joint=None, settle_periods=5.0):
                      'the last complete record')
     if data.undecoded:
         notes.append(f'{data.undecoded} messages could not be decoded and were skipped')
-    t_abs, js = _series(data, None)
+    t_ns, js = _series(data)
+    t_abs = t_ns * 1e-9
     theta = js.get('position', np.full(t_abs.shape, np.nan))
     omega = js.get('velocity', np.full(t_abs.shape, np.nan))
     effort = js.get('effort', np.full(t_abs.shape, np.nan))
-    t0 = float(t_abs[0])
-    t = t_abs - t0
+    t0_ns = int(t_ns[0])
+    # relative times from integer ns: a wall-clock epoch in float seconds has 0.2 us ulp
+    t = (t_ns - t0_ns) * 1e-9
     sources = {}
     ref = data.series.get('reference')
     r = None
     if ref is not None and 'r' in ref.fields and np.any(np.isfinite(ref.fields['r'])):
-        rt, rv = ref.t, ref.fields['r']
+        rt, rv = ref.t_ns, ref.fields['r']
         good = np.isfinite(rv)
         rt, rv = rt[good], rv[good]
-        if rt.size == t_abs.size and np.array_equal(rt, t_abs):
+        if rt.size == t_ns.size and np.array_equal(rt, t_ns):
             r = rv
             sources['reference'] = f'{ref.topic} (same stamps as the joint states)'
         else:
             _, first = np.unique(rt, return_index=True)
-            r = np.interp(t_abs, rt[first], rv[first])
+            r = np.interp((t_ns - t0_ns) * 1e-9, (rt[first] - t0_ns) * 1e-9, rv[first])
             sources['reference'] = f'{ref.topic} (interpolated onto the joint-state stamps)'
     exp = detect_experiment(data, t, r)
     if r is None and exp.profile in ('sine', 'ramp', 'step', 'chirp'):
@@ -299,7 +300,7 @@ def analyze_bag(path, *, topics=None, joint=None, settle_periods=5.0):
     cmd = data.series.get('valve_command')
     if cmd is not None:
         u = cmd.fields.get('data', np.array([]))
-        series['t_u'], series['u'] = cmd.t - t0, u
+        series['t_u'], series['u'] = (cmd.t_ns - t0_ns) * 1e-9, u
         if u.size:
             metrics['peak_command_v'] = float(np.nanmax(np.abs(u)))
             metrics['command_saturation_pct'] = float(
@@ -318,7 +319,7 @@ def analyze_bag(path, *, topics=None, joint=None, settle_periods=5.0):
                      'metrics not computed')
     fr = data.series.get('friction')
     if fr is not None and 'data' in fr.fields:
-        series['friction_speed'] = np.interp(fr.t, t_abs, omega)
+        series['friction_speed'] = np.interp((fr.t_ns - t0_ns) * 1e-9, t, omega)
         series['friction_torque'] = fr.fields['data']
         sources['friction'] = f'{fr.topic} (true friction published by the plant)'
     elif np.any(np.isfinite(effort)) and np.any(np.isfinite(omega)) and t.size > 2:

@@ -66,6 +66,9 @@ class Series:
         Topic name and ROS type (``pkg/msg/Type``).
     t : numpy.ndarray
         Sample times [s] (header stamp if set, else log time).
+    t_ns : numpy.ndarray
+        The same as int64 nanoseconds (exact: subtract these before converting a
+        wall-clock epoch to float seconds).
     log_t : numpy.ndarray
         Log times [s].
     fields : dict
@@ -79,6 +82,7 @@ class Series:
     t: np.ndarray
     log_t: np.ndarray
     fields: dict
+    t_ns: np.ndarray = None
 
     def __len__(self):
         """Return the number of samples."""
@@ -305,11 +309,12 @@ def read_bag(path, topics=None, joint=None):
         keys = sorted({k for row in rows for k in row})
         arrays = {k: np.array([row.get(k, np.nan) for row in rows], dtype=float)
                   for k in keys}
-        order = np.argsort(np.asarray(ts, dtype=np.int64), kind='stable')
-        t = np.asarray(ts, dtype=np.int64)[order] * 1e-9
+        t_ns = np.asarray(ts, dtype=np.int64)
+        order = np.argsort(t_ns, kind='stable')
+        t_ns = t_ns[order]
         log_t = np.asarray(logs, dtype=np.int64)[order] * 1e-9
-        data.series[role] = Series(topic, msgtype, t, log_t,
-                                   {k: v[order] for k, v in arrays.items()})
+        data.series[role] = Series(topic, msgtype, t_ns * 1e-9, log_t,
+                                   {k: v[order] for k, v in arrays.items()}, t_ns)
         if role == 'reference' and 'r' not in data.series[role].fields:
             fields = data.series[role].fields
             for alias in ('data', 'position', 'positions'):

@@ -9,7 +9,7 @@ frequency from zero crossings), and the controller kind is looked for in the dia
 in the bag's name. Every result says where it came from.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 import math
 
 import numpy as np
@@ -18,7 +18,7 @@ from .bagdata import metadata_texts, parse_text
 from ..core.metrics import sine_fit
 from ..core.paramspec import from_mapping, ParameterError
 from ..core.plant_params import PlantParams
-from ..core.signals import SIGNALS
+from ..core.signals import make_signal, SIGNALS
 
 __all__ = [
     'CONTROLLER_KINDS',
@@ -135,38 +135,87 @@ def _controller_in(path, mapping):
     return None
 
 
-def _plant_in(mapping):
-    node = mapping.get('plant_node')
-    if isinstance(node, dict):
-        params = node.get('ros__parameters', node)
+def _node_parameters(roots, node):
+    """
+    Merge the ``ros__parameters`` of ``node`` over every stored file, in stored order.
+
+    As ROS loads several ``--params-file`` arguments: a later file overrides an earlier one.
+    """
+    merged, sources = {}, []
+    for source, root in roots:
+        group = root.get(node) if isinstance(root, dict) else None
+        if not isinstance(group, dict):
+            continue
+        params = group.get('ros__parameters', group)
         if isinstance(params, dict):
-            return params
-    return None
+            _deep_update(merged, _unflatten(params))
+            sources.append(source)
+    return merged, sources
+
+
+def _deep_update(dst, src):
+    for key, value in src.items():
+        if isinstance(value, dict) and isinstance(dst.get(key), dict):
+            _deep_update(dst[key], value)
+        else:
+            dst[key] = value
+
+
+def _set_profile(exp, profile, params, source):
+    """Record a stored profile if the core's signal factory accepts it (defaults filled in)."""
+    try:
+        sig = make_signal(profile, params)
+    except ParameterError as exc:
+        exp.notes.append(f'stored profile {profile!r} ({source}) refused: {exc}')
+        return False
+    exp.profile = profile
+    exp.params = {f.name: getattr(sig, f.name) for f in fields(sig)}
+    exp.sources['profile'] = f'configuration ({source})'
+    return True
 
 
 def _from_config(data, exp):
-    for source, root in _mappings(data):
+    """
+    Fill ``exp`` from the stored configuration.
+
+    Priority: the parameters the nodes ran with (``command_node``/``controller_node``/
+    ``plant_node`` groups of the stored parameter files, merged in order), then an
+    ``experiment:`` file of ``ehservo run``, then any mapping with a ``profile`` key.
+    """
+    roots = list(_mappings(data))
+    command, c_src = _node_parameters(roots, 'command_node')
+    profile = command.get('profile')
+    if isinstance(profile, str) and profile in SIGNALS:
+        _set_profile(exp, profile, _profile_params(command, profile),
+                     'command_node parameters: ' + ', '.join(c_src))
+    controller, k_src = _node_parameters(roots, 'controller_node')
+    kind = controller.get('kind') or controller.get('controller')
+    if isinstance(kind, str) and kind:
+        exp.controller = kind
+        exp.sources['controller'] = 'configuration (controller_node parameters: ' \
+            + ', '.join(k_src) + ')'
+    plant, p_src = _node_parameters(roots, 'plant_node')
+    if p_src:
+        try:
+            exp.plant = from_mapping(PlantParams, plant, strict=False)
+            exp.sources['plant'] = 'configuration (plant_node parameters: ' \
+                + ', '.join(p_src) + ')'
+        except ParameterError as exc:
+            exp.notes.append(f'stored plant configuration refused: {exc}; using the '
+                             'reference plant')
+    for source, root in roots:
         for path, mapping in _walk(root):
+            if 'ros__parameters' in path:
+                continue
             profile = mapping.get('profile')
             if 'profile' not in exp.sources and isinstance(profile, str) \
                     and profile in SIGNALS:
-                exp.profile = profile
-                exp.params = _profile_params(mapping, profile)
-                exp.sources['profile'] = f'configuration ({source})'
+                _set_profile(exp, profile, _profile_params(mapping, profile), source)
             if 'controller' not in exp.sources:
                 kind = _controller_in(path, mapping)
                 if kind:
                     exp.controller = kind
                     exp.sources['controller'] = f'configuration ({source})'
-            if 'plant' not in exp.sources:
-                raw = _plant_in(mapping)
-                if raw is not None:
-                    try:
-                        exp.plant = from_mapping(PlantParams, raw, strict=False)
-                        exp.sources['plant'] = f'configuration ({source})'
-                    except ParameterError as exc:
-                        exp.notes.append(f'stored plant configuration refused: {exc}; '
-                                         'using the reference plant')
 
 
 def _zero_crossing_freq(t, x):

@@ -48,7 +48,9 @@ class SyntheticRun:
     Attributes
     ----------
     t : numpy.ndarray
-        Sample times [s].
+        Sample times [s] (``start`` added).
+    t_ns : numpy.ndarray
+        Sample times as int64 ns, exact (what the bag stores).
     r, rd, rdd, rddd : numpy.ndarray
         Reference and its derivatives.
     position, velocity, effort : numpy.ndarray
@@ -159,7 +161,8 @@ def synthetic_run(profile, params, *, duration, rate=1000.0, gain=1.0, lag_deg=0
     kq = hyd.rated_flow * math.sqrt(hyd.supply_pressure / hyd.rated_pressure_drop) \
         * hyd.amplifier_gain / hyd.rated_current
     command = np.clip(hyd.displacement * vel / kq, -hyd.command_limit, hyd.command_limit)
-    return SyntheticRun(t=t + start, r=r, rd=rd, rdd=rdd, rddd=rddd, position=pos,
+    t_ns = int(round(start * 1e9)) + np.round(t * 1e9).astype(np.int64)
+    return SyntheticRun(t=t + start, t_ns=t_ns, r=r, rd=rd, rdd=rdd, rddd=rddd, position=pos,
                         velocity=vel, effort=effort, command=command, friction=tf,
                         profile=profile, params=dict(params), expected=expected)
 
@@ -202,7 +205,7 @@ def write_bag(path, run, *, controller=None, config=True, reference='multiarray'
     js_t, f64_t = 'sensor_msgs/msg/JointState', 'std_msgs/msg/Float64'
     arr_t, diag_t = 'std_msgs/msg/Float64MultiArray', 'diagnostic_msgs/msg/DiagnosticArray'
     folder = Path(tempfile.mkdtemp(dir=path.parent)) / 'bag' if bare_mcap else path
-    ns = np.round(np.asarray(run.t) * 1e9).astype(np.int64)
+    ns = np.asarray(run.t_ns, dtype=np.int64)
     with Writer(folder, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         if config:
             doc = {'profile': run.profile, 'params': run.params, 'controller': controller}
