@@ -32,7 +32,7 @@ def bags(tmp_path_factory):
     make('sine_smc', 'sine', {'amplitude': DEG, 'frequency': 13.0}, controller='smc_plus',
          duration=1.0, gain=0.95, lag_deg=3.0)
     make('sine_fail', 'sine', {'amplitude': DEG, 'frequency': 16.0}, duration=1.0,
-         gain=0.85, lag_deg=12.0)
+         gain=0.85, lag_deg=12.0, write_kw={'reference': 'multiarray'})
     # a "real rig" bag: bare .mcap, wall-clock stamps, position-only reference, no stored
     # configuration, no diagnostics: everything detected from the topics and the name
     make('rig_pid.mcap', 'sine', {'amplitude': 0.5 * DEG, 'frequency': 14.0}, duration=1.0,
@@ -60,16 +60,25 @@ def bags(tmp_path_factory):
 def test_reader_reads_what_rosbags_wrote(bags):
     data = read_bag(bags['sine_smc'])
     assert data.topics['/joint_states'] == ('sensor_msgs/msg/JointState', 1000)
-    assert data.topics['/reference'][0] == 'std_msgs/msg/Float64MultiArray'
+    # the stack's reference convention: JointTrajectory, points[0] = r, r', r''
+    assert data.topics['/reference'][0] == 'trajectory_msgs/msg/JointTrajectory'
     js, ref = data.series['joint_states'], data.series['reference']
     assert len(js) == len(ref) == len(data.series['valve_command']) == 1000
-    assert set(ref.fields) >= {'r', 'rd', 'rdd', 'rddd'}
-    np.testing.assert_allclose(np.diff(js.t), 1e-3, atol=1e-12)
+    assert set(ref.fields) >= {'r', 'rd', 'rdd'}
+    np.testing.assert_array_equal(np.diff(js.t_ns), 1_000_000)
+    np.testing.assert_array_equal(ref.t_ns, js.t_ns)
     run = synthetic_run('sine', {'amplitude': DEG, 'frequency': 13.0}, duration=1.0,
                         gain=0.95, lag_deg=3.0)
     np.testing.assert_array_equal(js.fields['position'], run.position)
-    np.testing.assert_array_equal(ref.fields['rddd'], run.rddd)
+    np.testing.assert_array_equal(js.fields['effort'], run.effort)
+    np.testing.assert_array_equal(ref.fields['r'], run.r)
+    np.testing.assert_array_equal(ref.fields['rdd'], run.rdd)
     assert not data.truncated and data.undecoded == 0
+    # a labelled Float64MultiArray reference: every label becomes a field
+    ref = read_bag(bags['sine_fail']).series['reference']
+    assert ref.msgtype == 'std_msgs/msg/Float64MultiArray'
+    run = synthetic_run('sine', {'amplitude': DEG, 'frequency': 16.0}, duration=1.0)
+    np.testing.assert_array_equal(ref.fields['rddd'], run.rddd)
 
 
 def test_sine_known_errors_from_stored_configuration(bags):

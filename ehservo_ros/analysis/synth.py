@@ -172,7 +172,25 @@ def _time(store, ns):
                                                       nanosec=int(ns % 1_000_000_000))
 
 
-def write_bag(path, run, *, controller=None, config=True, reference='multiarray',
+def _trajectory(types, header, run, k, h):
+    """Return the stack's reference message for sample ``k`` (preview ``h`` ahead)."""
+    point = types['trajectory_msgs/msg/JointTrajectoryPoint']
+    dur = types['builtin_interfaces/msg/Duration']
+    r, rd, rdd, rddd = run.r[k], run.rd[k], run.rdd[k], run.rddd[k]
+    preview = (r + h * (rd + h * (rdd / 2.0 + h * rddd / 6.0)), rd + h * (rdd + h * rddd / 2.0),
+               rdd + h * rddd)
+    empty = np.zeros(0)
+    p0 = point(positions=np.array([r]), velocities=np.array([rd]),
+               accelerations=np.array([rdd]), effort=empty,
+               time_from_start=dur(sec=0, nanosec=0))
+    p1 = point(positions=np.array([preview[0]]), velocities=np.array([preview[1]]),
+               accelerations=np.array([preview[2]]), effort=empty,
+               time_from_start=dur(sec=0, nanosec=int(round(h * 1e9))))
+    traj = types['trajectory_msgs/msg/JointTrajectory']
+    return traj(header=header, joint_names=['axis'], points=[p0, p1])
+
+
+def write_bag(path, run, *, controller=None, config=True, reference='trajectory',
               command=True, diagnostics=True, friction_topic=False, bare_mcap=False,
               extra_config=None):
     """
@@ -188,9 +206,11 @@ def write_bag(path, run, *, controller=None, config=True, reference='multiarray'
         Controller kind stored in the configuration and in the diagnostics.
     config : bool
         Store the experiment description (profile, parameters, controller) in the bag.
-    reference : {'multiarray', 'float64', None}
-        Reference stream: labelled ``Float64MultiArray`` with r and its derivatives,
-        position-only ``Float64``, or none.
+    reference : {'trajectory', 'multiarray', 'float64', None}
+        Reference stream on ``/reference``: the stack's ``JointTrajectory`` convention
+        (``points[0]`` = r, r', r'' at the stamp; ``points[1]`` the Taylor preview one step
+        ahead), a labelled ``Float64MultiArray`` of r and its derivatives, position-only
+        ``Float64``, or none.
     command, diagnostics, friction_topic : bool
         Write ``/valve_command``, ``/diagnostics`` (1 Hz) and ``/plant/friction_torque``.
     bare_mcap : bool
@@ -214,7 +234,8 @@ def write_bag(path, run, *, controller=None, config=True, reference='multiarray'
         c_js = writer.add_connection('/joint_states', js_t, typestore=store)
         c_cmd = writer.add_connection('/valve_command', f64_t, typestore=store) \
             if command else None
-        ref_t = {'multiarray': arr_t, 'float64': f64_t}.get(reference)
+        traj_t = 'trajectory_msgs/msg/JointTrajectory'
+        ref_t = {'multiarray': arr_t, 'float64': f64_t, 'trajectory': traj_t}.get(reference)
         c_ref = writer.add_connection('/reference', ref_t, typestore=store) if ref_t else None
         c_fr = writer.add_connection('/plant/friction_torque', f64_t, typestore=store) \
             if friction_topic else None
@@ -225,12 +246,15 @@ def write_bag(path, run, *, controller=None, config=True, reference='multiarray'
             dim=[types['std_msgs/msg/MultiArrayDimension'](label=lab, size=1, stride=1)
                  for lab in REFERENCE_LABELS], data_offset=0)
         last_diag = None
+        h = float(np.median(np.diff(run.t))) if len(run.t) > 1 else 1e-3
         for k in range(ns.size):
             stamp = _time(store, ns[k])
             if c_ref is not None:
                 if ref_t == arr_t:
                     msg = types[arr_t](layout=layout, data=np.array(
                         [run.r[k], run.rd[k], run.rdd[k], run.rddd[k]]))
+                elif ref_t == traj_t:
+                    msg = _trajectory(types, header(stamp=stamp, frame_id=''), run, k, h)
                 else:
                     msg = f64(data=float(run.r[k]))
                 writer.write(c_ref, int(ns[k]), store.serialize_cdr(msg, ref_t))
