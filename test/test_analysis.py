@@ -113,6 +113,15 @@ def test_rig_bag_detected_from_topics(bags):
     assert a.series['t'][0] == 0.0 and a.metrics['duration_s'] == pytest.approx(0.999)
 
 
+def test_controller_from_the_run_folder_name(tmp_path):
+    run = synthetic_run('sine', {'amplitude': DEG, 'frequency': 13.0}, duration=1.0)
+    folder = tmp_path / '20261213T0800-sine_13hz_smc_paper'
+    folder.mkdir()
+    bag = write_bag(folder / 'bag', run, config=False, diagnostics=False)
+    a = analyze_bag(bag)
+    assert (a.controller, a.sources['controller']) == ('smc_paper', "name of the bag's folder")
+
+
 def test_ramp_known_error_in_rad_and_deg(bags):
     a = analyze_bag(bags['ramp_pid'])
     m = a.metrics

@@ -11,6 +11,7 @@ in the bag's name. Every result says where it came from.
 
 from dataclasses import dataclass, field, fields
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -332,12 +333,15 @@ def _controller_from_topics(data):
         for kind in CONTROLLER_KINDS:
             if kind in name:
                 return kind, f'topics (/diagnostics status {name!r})'
-    tokens = data.name.lower().replace('-', '_')
-    for kind in CONTROLLER_KINDS:
-        if kind in tokens:
-            return kind, 'bag name'
-    if 'smc' in tokens:
-        return 'smc', 'bag name'
+    # the bag's name, then its folder's (`ehservo run` writes runs/<time>-<experiment>/bag)
+    for where, name in (('bag name', data.name),
+                        ("name of the bag's folder", Path(data.path).resolve().parent.name)):
+        tokens = name.lower().replace('-', '_')
+        for kind in CONTROLLER_KINDS:
+            if kind in tokens:
+                return kind, where
+        if 'smc' in tokens:
+            return 'smc', where
     return 'unknown', 'not found (no configuration, diagnostics or bag name)'
 
 
