@@ -412,3 +412,24 @@ def test_cli_bad_input_keeps_going(bags, tmp_path, capsys):
     assert [o['name'] for o in json.loads(captured.out)] == ['sine_smc']
     assert main(['analyze', str(bags['sine_smc']), '--topic', 'nonsense']) == 2
     assert 'ROLE=/topic' in capsys.readouterr().err
+
+
+def test_joint_states_only_still_reports(tmp_path):
+    run = synthetic_run('sine', {'amplitude': DEG, 'frequency': 13.0}, duration=0.5)
+    bag = write_bag(tmp_path / 'js_only', run, config=False, reference=None, command=False,
+                    diagnostics=False)
+    a = analyze_bag(bag)
+    assert a.profile == 'unknown' and a.controller == 'unknown'
+    assert any('no reference' in n for n in a.notes)
+    assert 'amplitude_error_pct' not in a.metrics and a.metrics['samples'] == 500
+    written = write_report([a], tmp_path / 'rep')
+    assert (tmp_path / 'rep' / 'js_only' / 'pressure.png').is_file()
+    assert not (tmp_path / 'rep' / 'js_only' / 'reference.png').exists()
+    assert 'no reference' in written.read_text()
+
+
+def test_too_short_for_a_sine_fit_is_a_note_not_a_crash(tmp_path):
+    run = synthetic_run('sine', {'amplitude': DEG, 'frequency': 13.0}, duration=0.05)
+    a = analyze_bag(write_bag(tmp_path / 'short', run, controller='pid'))
+    assert a.profile == 'sine' and 'amplitude_error_pct' not in a.metrics
+    assert any(n.startswith('sine metrics not computed') for n in a.notes)
