@@ -26,11 +26,16 @@ def default_out_dir(bag):
     return bag.parent / f'{stem}_analysis'
 
 
-def format_summary(analyses):
-    """Return the tables of ``analyses`` as markdown (empty tables left out)."""
+def format_summary(analyses, compare=True):
+    """
+    Return the tables of ``analyses`` as markdown (empty tables left out).
+
+    Table 4, the double-ten bandwidths, Table 5, steps, chirps and, when ``compare`` and
+    there are two bags or more, every bag side by side.
+    """
     parts = [format_table4(analyses), format_bandwidth(analyses), format_table5(analyses),
              format_steps(analyses), format_chirps(analyses)]
-    if len(analyses) > 1:
+    if compare and len(analyses) > 1:
         parts.append('Side by side\n\n' + format_comparison(analyses))
     return '\n\n'.join(p for p in parts if p)
 
@@ -98,7 +103,8 @@ def write_report(analyses, out_dir, *, plots=True):
         folder = out / (a.name if n == 0 else f'{a.name}_{n + 1}')
         written = write_plots(a, folder) if plots else {}
         sections.append(_section(a, written, out))
-    summary = format_summary(analyses)
+    # side by side stays readable up to a handful of bags
+    summary = format_summary(analyses, compare=len(analyses) <= 6)
     text = '\n\n'.join([f'# Analysis of {len(analyses)} bag(s)',
                         f'Paper columns quote {PAPER} (reference-plant.md sec. 5); every '
                         'other number is computed from the bags by `ehservo analyze`.',
