@@ -4,8 +4,9 @@ import json
 import math
 from pathlib import Path
 
-from ehservo_ros.analysis import (analyze_bag, analyze_bags, BagError, format_comparison,
-                                  format_table4, format_table5, read_bag, write_report)
+from ehservo_ros.analysis import (analyze_bag, analyze_bags, BagError, format_bandwidth,
+                                  format_comparison, format_table4, format_table5, read_bag,
+                                  write_report)
 from ehservo_ros.analysis.analyze import bode_estimate
 from ehservo_ros.analysis.detect import classify_reference
 from ehservo_ros.analysis.synth import synthetic_run, write_bag
@@ -92,6 +93,8 @@ def test_sine_known_errors_from_stored_configuration(bags):
     assert m['phase_error_deg'] == pytest.approx(-3.0, abs=1e-9)
     assert m['double_ten'] is True
     assert m['amplitude_deg'] == pytest.approx(1.0, abs=1e-12)
+    # the reference plant carries a 1 deg sine up to about 22 Hz (reference-plant.md sec. 3)
+    assert m['envelope_hz'] == pytest.approx(22.0, abs=0.5)
 
 
 def test_sine_failing_double_ten(bags):
@@ -357,6 +360,9 @@ def test_tables_beside_the_paper(bags):
     assert '6.8143e-07' in t5 and '2.9915e-07' in t5
     assert '| MAE | rad | 2.0000e-06 |' in t5
     assert format_table5(analyses[:2]) == ''
+    bw = format_bandwidth(analyses)
+    assert '| smc_plus | 1.000 | 13 | 13 | 15 | 22.2 |' in bw
+    assert '| pid | 1.000 | 0 | 16 | 13 | 22.2 |' in bw
     cmp = format_comparison(analyses)
     assert cmp.splitlines()[0] == '| metric | sine_smc | sine_fail | ramp_pid |'
 

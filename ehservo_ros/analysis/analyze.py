@@ -17,6 +17,7 @@ from scipy import signal as sps
 
 from .bagdata import read_bag
 from .detect import detect_experiment
+from ..core.envelope import frequency_limit
 from ..core.friction import friction_torque, RAD_TO_DEG
 from ..core.metrics import (creep_metrics, double_ten, ramp_metrics, step_metrics,
                             tracking_error_at)
@@ -341,6 +342,19 @@ def analyze_bag(path, *, topics=None, joint=None, settle_periods=5.0):
                        metrics=metrics, notes=notes, series=series, experiment=exp)
 
 
+_ENVELOPES = {}
+
+
+def _envelope(plant, amplitude):
+    """Return the plant's sine envelope at ``amplitude`` [rad] (reference-plant.md sec. 3)."""
+    if not (amplitude > 0.0 and math.isfinite(amplitude)):
+        return None
+    key = (plant, round(amplitude, 12))
+    if key not in _ENVELOPES:
+        _ENVELOPES[key] = float(frequency_limit(plant, amplitude))
+    return _ENVELOPES[key]
+
+
 def _profile_metrics(exp, t, r, theta, omega, metrics, notes, settle_periods):
     p = exp.params
     if exp.profile == 'sine':
@@ -354,7 +368,8 @@ def _profile_metrics(exp, t, r, theta, omega, metrics, notes, settle_periods):
                        fit_periods=int(tr.ref_fit.periods),
                        fit_window_s=[float(tr.ref_fit.t_start), float(tr.ref_fit.t_end)],
                        output_distortion_pct=float(100.0 * tr.out_fit.residual_rms
-                                                   / max(tr.out_fit.amplitude, 1e-300)))
+                                                   / max(tr.out_fit.amplitude, 1e-300)),
+                       envelope_hz=_envelope(exp.plant, float(tr.ref_fit.amplitude)))
     elif exp.profile == 'ramp':
         rm = ramp_metrics(t, r, theta, unit='rad')
         deg = rm.to_unit('deg')
@@ -393,6 +408,7 @@ def _profile_metrics(exp, t, r, theta, omega, metrics, notes, settle_periods):
         bw3, edge = _bode_edges(bode)
         metrics.update(f0_hz=f0, f1_hz=f1, amplitude_deg=float(p.get('amplitude', math.nan))
                        * RAD_TO_DEG, bandwidth_3db_hz=bw3, double_ten_edge_hz=edge,
+                       envelope_hz=_envelope(exp.plant, float(p.get('amplitude', 0.0))),
                        bode=bode)
 
 

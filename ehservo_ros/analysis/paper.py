@@ -2,9 +2,9 @@
 The seed paper's own numbers, in one place, for printing beside the project's results.
 
 Everything here is quoted from Wang, Bai, Feng, *Electronics* 2023, 12, 1447 as summarised in
-``shared/reference-plant.md`` sec. 5; nothing is computed from it. The only value that is not
-the paper's is :data:`ENVELOPE_HZ`, the actuator envelope of the project's reference plant
-(reference-plant.md sec. 3), which a bandwidth report prints beside the achieved one.
+``shared/reference-plant.md`` sec. 5; nothing is computed from it. (The actuator envelope
+printed beside the bandwidths is the project's, computed by ``core/envelope.py`` for the
+bag's plant.)
 """
 
 __all__ = [
@@ -14,7 +14,6 @@ __all__ = [
     'PAPER_TABLE5',
     'PAPER_DOUBLE_TEN_HZ',
     'PAPER_RAMP_CREEP',
-    'ENVELOPE_HZ',
     'paper_family',
 ]
 
@@ -47,10 +46,6 @@ PAPER_TABLE2 = (
     (0.0, 24.17), (0.027, 24.11), (0.058, 24.08), (0.092, 24.18), (0.11, 24.34),
     (0.2, 24.49), (0.415, 24.71), (0.562, 24.75), (0.854, 24.82), (1.0, 24.83),
 )
-
-# Not the paper's: the highest sine frequency the reference plant's valve can carry without
-# saturating, per amplitude [deg] (reference-plant.md sec. 3).
-ENVELOPE_HZ = {0.5: 31.0, 1.0: 22.0, 2.0: 16.0}
 
 
 def paper_family(controller):

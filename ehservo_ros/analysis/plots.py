@@ -12,7 +12,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 import numpy as np
 
-from .paper import ENVELOPE_HZ, PAPER_TABLE2
+from .paper import PAPER_TABLE2
 from ..core.friction import friction_torque, RAD_TO_DEG
 
 __all__ = ['MAX_POINTS', 'write_plots']
@@ -138,7 +138,7 @@ def _bode(a, out):
     ax2.axhline(-10.0, color='g', ls='--', lw=0.8, label='-10 deg')
     ax2.set_ylabel('phase [deg]')
     ax2.set_xlabel('frequency [Hz]')
-    env = ENVELOPE_HZ.get(round(a.metrics.get('amplitude_deg', float('nan')), 1))
+    env = a.metrics.get('envelope_hz')
     for ax in (ax1, ax2):
         if env and f.size and f[0] <= env <= f[-1]:
             ax.axvline(env, color='k', ls=':', lw=0.8, label=f'plant envelope ~{env:g} Hz')

@@ -8,8 +8,8 @@ kind starts with ``pid`` is set beside the paper's PID and every ``smc*`` beside
 
 import math
 
-from .paper import (ENVELOPE_HZ, PAPER, PAPER_DOUBLE_TEN_HZ, paper_family, PAPER_RAMP_CREEP,
-                    PAPER_TABLE4, PAPER_TABLE5)
+from .paper import (PAPER, PAPER_DOUBLE_TEN_HZ, paper_family, PAPER_RAMP_CREEP, PAPER_TABLE4,
+                    PAPER_TABLE5)
 from ..core.metrics import double_ten
 
 __all__ = [
@@ -90,10 +90,15 @@ def double_ten_bandwidths(analyses):
     The double-ten bandwidth at an amplitude is the highest tested frequency such that every
     tested frequency up to it passes (reference-plant.md sec. 6); 0.0 when the lowest fails.
     """
-    groups = {}
+    return {key: (bw, freqs) for key, (bw, freqs, _) in _bandwidths(analyses).items()}
+
+
+def _bandwidths(analyses):
+    groups, envelopes = {}, {}
     for a in _sines(analyses):
         key = (a.controller, round(a.metrics.get('amplitude_deg', float('nan')), 3))
         groups.setdefault(key, []).append((a.metrics['frequency_hz'], a.metrics['double_ten']))
+        envelopes.setdefault(key, a.metrics.get('envelope_hz'))
     out = {}
     for key, runs in groups.items():
         runs.sort()
@@ -102,28 +107,28 @@ def double_ten_bandwidths(analyses):
             if not ok:
                 break
             bw = f
-        out[key] = (bw, [f for f, _ in runs])
+        out[key] = (bw, [f for f, _ in runs], envelopes[key])
     return out
 
 
 def format_bandwidth(analyses):
     """Return the double-ten bandwidth per controller, beside the paper's and the envelope."""
-    bws = double_ten_bandwidths(analyses)
+    bws = _bandwidths(analyses)
     if not bws:
         return ''
     rows = []
-    for (ctrl, amp), (bw, freqs) in sorted(bws.items()):
+    for (ctrl, amp), (bw, freqs, env) in sorted(bws.items()):
         fam = paper_family(ctrl)
         paper = PAPER_DOUBLE_TEN_HZ.get(fam) if fam else None
-        env = ENVELOPE_HZ.get(round(amp, 1)) if amp == amp else None
         tested = ', '.join(f'{f:g}' for f in freqs)
         rows.append([ctrl, _num(amp), _num(bw, '{:g}'), tested,
                      _num(paper, '{:g}') if amp == amp and abs(amp - 1.0) < 1e-3 else '-',
-                     _num(env, '~{:g}')])
+                     _num(env, '{:.1f}')])
     header = ['controller', 'A [deg]', 'double-ten bandwidth [Hz]', 'tested [Hz]',
               'paper [Hz]', 'plant envelope [Hz]']
     return ('Double-ten bandwidth (highest tested f with every tested f up to it passing; '
-            "paper: its headline; envelope: reference-plant.md sec. 3, not the paper's)\n\n"
+            'paper: its headline; envelope: highest f the valve carries at that amplitude on '
+            "the bag's plant, core/envelope.py, not the paper's)\n\n"
             + _table(header, rows))
 
 
@@ -184,12 +189,12 @@ def format_chirps(analyses):
     rows = []
     for a in chirps:
         m = a.metrics
-        env = ENVELOPE_HZ.get(round(m.get('amplitude_deg', float('nan')), 1))
+        env = m.get('envelope_hz')
         rows.append([a.name, a.controller, _num(m.get('amplitude_deg')),
                      f'{m["f0_hz"]:.3g}-{m["f1_hz"]:.3g}',
                      _num(m.get('bandwidth_3db_hz'), '{:.2f}') if m.get('bandwidth_3db_hz')
                      is not None else f'> {m["f1_hz"]:.3g}',
-                     _num(m.get('double_ten_edge_hz'), '{:.2f}'), _num(env, '~{:g}')])
+                     _num(m.get('double_ten_edge_hz'), '{:.2f}'), _num(env, '{:.1f}')])
     return 'Chirp runs: Bode estimate\n\n' + _table(
         ['bag', 'controller', 'A [deg]', 'band [Hz]', '-3 dB [Hz]', 'double-ten edge [Hz]',
          'plant envelope [Hz]'], rows)
