@@ -16,6 +16,7 @@ __all__ = ['SUBCOMMANDS', 'build_parser', 'main']
 SUBCOMMANDS = [
     'identify',
     'plant_info',
+    'sweep',
     'analyze',
 ]
 
