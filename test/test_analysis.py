@@ -439,3 +439,24 @@ def test_too_short_for_a_sine_fit_is_a_note_not_a_crash(tmp_path):
     a = analyze_bag(write_bag(tmp_path / 'short', run, controller='pid'))
     assert a.profile == 'sine' and 'amplitude_error_pct' not in a.metrics
     assert any(n.startswith('sine metrics not computed') for n in a.notes)
+
+
+def test_closed_loop_bag_matches_the_core_on_the_arrays(tmp_path):
+    """A run of the offline closed loop, bagged and analysed, gives the core's own numbers."""
+    from ehservo_ros.analysis.synth import closed_loop_run
+    from ehservo_ros.core.metrics import tracking_error_at
+    for ctrl in ('smc_plus', 'pid'):
+        run = closed_loop_run(ctrl, 'sine', {'amplitude': DEG, 'frequency': 14.0},
+                              duration=1.0)
+        direct = tracking_error_at(run.t, run.r, run.position, 14.0, settle_periods=5.0)
+        m = analyze_bag(write_bag(tmp_path / f'cl_{ctrl}', run, controller=ctrl)).metrics
+        assert m['amplitude_error_pct'] == pytest.approx(direct.amplitude_error_pct,
+                                                         abs=1e-9)
+        assert m['phase_error_deg'] == pytest.approx(direct.phase_error_deg, abs=1e-9)
+        assert m['distortion_pct'] == pytest.approx(
+            100.0 * direct.out_fit.residual_rms / direct.ref_fit.amplitude, rel=1e-9)
+        if ctrl == 'smc_plus':
+            assert m['passes'] is True and m['saturated_pct'] == 0.0
+        else:
+            # the paper's PID gains on this plant: a limit cycle banging the valve
+            assert m['passes'] is False and m['saturated_pct'] > 50.0

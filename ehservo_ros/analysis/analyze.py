@@ -223,7 +223,12 @@ def _load_torque(plant, t):
     return load.constant + load.sine_amplitude * np.sin(w * t)
 
 
-def analyze_bag(path, *, topics=None, joint=None, settle_periods=5.0):
+MAX_DISTORTION_PCT = 10.0
+"""A sine run passes only if its output is a sine: fit residual RMS below this % of the
+reference amplitude (the rule of ``core/sweep.py``: a limit cycle is not tracking)."""
+
+
+def analyze_bag(path, *, topics=None, joint=None, settle_time=None, settle_periods=5.0):
     """
     Analyse one bag.
 
@@ -235,8 +240,10 @@ def analyze_bag(path, *, topics=None, joint=None, settle_periods=5.0):
         Role -> topic overrides (see :data:`bagdata.DEFAULT_TOPICS`).
     joint : str, optional
         Joint to analyse in multi-joint joint states.
+    settle_time : float, optional
+        Sines: time dropped at the start before fitting [s] (overrides ``settle_periods``).
     settle_periods : float
-        Sines: periods dropped at the start before fitting.
+        Sines: periods dropped at the start before fitting when ``settle_time`` is None.
 
     Returns
     -------
@@ -312,7 +319,8 @@ def analyze_bag(path, *, topics=None, joint=None, settle_periods=5.0):
         metrics['max_abs_error_rad'] = float(np.nanmax(np.abs(err)))
         metrics['max_abs_error_deg'] = float(np.nanmax(np.abs(err)) * RAD_TO_DEG)
         try:
-            _profile_metrics(exp, t, r, theta, omega, metrics, notes, settle_periods)
+            _profile_metrics(exp, t, r, theta, omega, series, metrics, notes,
+                             {'settle_time': settle_time, 'settle_periods': settle_periods})
         except ValueError as exc:
             notes.append(f'{exp.profile} metrics not computed: {exc}')
     else:
@@ -355,21 +363,28 @@ def _envelope(plant, amplitude):
     return _ENVELOPES[key]
 
 
-def _profile_metrics(exp, t, r, theta, omega, metrics, notes, settle_periods):
+def _profile_metrics(exp, t, r, theta, omega, series, metrics, notes, settle):
     p = exp.params
     if exp.profile == 'sine':
         f = float(p['frequency'])
-        tr = tracking_error_at(t, r, theta, f, settle_periods=settle_periods)
-        metrics.update(frequency_hz=f, amplitude_deg=float(tr.ref_fit.amplitude * RAD_TO_DEG),
+        tr = tracking_error_at(t, r, theta, f, **settle)
+        amp = float(tr.ref_fit.amplitude)
+        dt_ok = bool(double_ten(tr.amplitude_error_pct, tr.phase_error_deg))
+        dist = float(100.0 * tr.out_fit.residual_rms / max(amp, 1e-300))
+        metrics.update(frequency_hz=f, amplitude_deg=amp * RAD_TO_DEG,
                        amplitude_error_pct=float(tr.amplitude_error_pct),
-                       phase_error_deg=float(tr.phase_error_deg),
-                       double_ten=bool(double_ten(tr.amplitude_error_pct,
-                                                  tr.phase_error_deg)),
+                       phase_error_deg=float(tr.phase_error_deg), double_ten=dt_ok,
+                       distortion_pct=dist, passes=dt_ok and dist < MAX_DISTORTION_PCT,
                        fit_periods=int(tr.ref_fit.periods),
                        fit_window_s=[float(tr.ref_fit.t_start), float(tr.ref_fit.t_end)],
-                       output_distortion_pct=float(100.0 * tr.out_fit.residual_rms
-                                                   / max(tr.out_fit.amplitude, 1e-300)),
-                       envelope_hz=_envelope(exp.plant, float(tr.ref_fit.amplitude)))
+                       envelope_hz=_envelope(exp.plant, amp))
+        if 'u' in series and len(series['u']):
+            win = (series['t_u'] >= tr.ref_fit.t_start - 1e-9) \
+                & (series['t_u'] <= tr.ref_fit.t_end + 1e-9)
+            if np.any(win):
+                u_max = exp.plant.hydraulics.command_limit
+                metrics['saturated_pct'] = float(100.0 * np.mean(
+                    np.abs(series['u'][win]) >= u_max * (1.0 - 1e-9)))
     elif exp.profile == 'ramp':
         rm = ramp_metrics(t, r, theta, unit='rad')
         deg = rm.to_unit('deg')

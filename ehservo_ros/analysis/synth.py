@@ -30,7 +30,10 @@ __all__ = [
     'CONFIG_KEY',
     'SyntheticRun',
     'synthetic_run',
+    'closed_loop_run',
     'write_bag',
+    'write_offline_suite',
+    'main',
 ]
 
 # Labels of the reference stream written by default (std_msgs/Float64MultiArray, one
@@ -167,6 +170,27 @@ def synthetic_run(profile, params, *, duration, rate=1000.0, gain=1.0, lag_deg=0
                         profile=profile, params=dict(params), expected=expected)
 
 
+def closed_loop_run(controller, profile, params, *, duration, plant=None):
+    """
+    Run the offline closed loop (``core/closed_loop.py``) and return it as a SyntheticRun.
+
+    The joint states are what the controller saw (the plant's sensor model), the effort the
+    measured hydraulic torque, the friction the model's torque at the true speed;
+    ``expected`` is empty (the answer is whatever the controller achieves).
+    """
+    from ..core.closed_loop import simulate
+    plant = plant or PlantParams()
+    sig = make_signal(profile, params)
+    res = simulate(plant, controller, sig, duration)
+    t = np.asarray(res.t)
+    omega_true = np.asarray(res.x[0, 1])
+    return SyntheticRun(t=t, t_ns=np.round(t * 1e9).astype(np.int64), r=res.r[0],
+                        rd=res.rd[0], rdd=res.rdd[0], rddd=res.rddd[0],
+                        position=res.angle[0], velocity=res.speed[0], effort=res.torque[0],
+                        command=res.u[0], friction=friction_torque(omega_true, plant.friction),
+                        profile=profile, params=dict(params), expected={})
+
+
 def _time(store, ns):
     return store.types['builtin_interfaces/msg/Time'](sec=int(ns // 1_000_000_000),
                                                       nanosec=int(ns % 1_000_000_000))
@@ -282,3 +306,49 @@ def write_bag(path, run, *, controller=None, config=True, reference='trajectory'
         shutil.move(str(mcap), str(path))
         shutil.rmtree(folder.parent)
     return path
+
+
+SUITE_FREQUENCIES = (13.0, 14.0, 15.0, 16.0)
+
+
+def write_offline_suite(out_dir, controllers=('pid', 'smc_paper', 'smc_plus'), *,
+                        sine_duration=1.0, ramp_duration=2.0):
+    """
+    Write the seed's suite, run by the offline closed loop, as one bag per run.
+
+    1 deg sines at 13-16 Hz and the 0.001 deg/s ramp for each controller, named like the
+    experiment configurations (``sine_13hz_pid``, ``ramp_pid``, ...), with the experiment
+    stored in each bag. The plant starts at rest. Returns the bag paths.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    deg = math.pi / 180.0
+    paths = []
+    for ctrl in controllers:
+        for f in SUITE_FREQUENCIES:
+            run = closed_loop_run(ctrl, 'sine', {'amplitude': deg, 'frequency': f},
+                                  duration=sine_duration)
+            paths.append(write_bag(out / f'sine_{f:g}hz_{ctrl}', run, controller=ctrl))
+        run = closed_loop_run(ctrl, 'ramp', {'rate': 0.001 * deg}, duration=ramp_duration)
+        paths.append(write_bag(out / f'ramp_{ctrl}', run, controller=ctrl))
+    return paths
+
+
+def main(argv=None):
+    """``python -m ehservo_ros.analysis.synth OUT``: write the offline suite's bags into OUT."""
+    import argparse
+    parser = argparse.ArgumentParser(
+        prog='python -m ehservo_ros.analysis.synth',
+        description='Write the seed suite (1 deg sines at 13-16 Hz, 0.001 deg/s ramp) run by '
+                    'the offline closed loop as rosbag2 MCAP bags, one per run, for '
+                    '`ehservo analyze OUT/*`.')
+    parser.add_argument('out', help='folder to create the bags in (must not hold them yet)')
+    parser.add_argument('--controllers', nargs='+', default=['pid', 'smc_paper', 'smc_plus'])
+    args = parser.parse_args(argv)
+    for path in write_offline_suite(args.out, args.controllers):
+        print(path)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -73,14 +73,26 @@ def format_table4(analyses):
         rows.append([f'{m["frequency_hz"]:.2f}', a.controller, _num(m.get('amplitude_deg')),
                      _num(m['amplitude_error_pct'], '{:+.2f}'), p_amp,
                      _num(m['phase_error_deg'], '{:+.3f}'), p_ph,
-                     _num(m['double_ten']), p_dt, a.name])
+                     _pass_text(m), p_dt, _num(m.get('distortion_pct'), '{:.2f}'), a.name])
     if not rows:
         return ''
     header = ['f [Hz]', 'controller', 'A [deg]', 'amplitude error %', 'paper %',
-              'phase error deg', 'paper |deg|', 'double ten', 'paper', 'bag']
+              'phase error deg', 'paper |deg|', 'double ten', 'paper', 'distortion %', 'bag']
     return (f'Table 4 style: sine tracking (paper: {PAPER}, Table 4, 1 deg; its PID column '
-            'beside pid*, its SMC column beside smc*; a phase lag is negative here)\n\n'
+            'beside pid*, its SMC column beside smc*; a phase lag is negative here; a run '
+            'passes when |amplitude error| < 10 % and |phase error| < 10 deg and its output is '
+            'a sine, fit residual < 10 % of the amplitude, as core/sweep.py)\n\n'
             + _table(header, rows))
+
+
+def _passes(m):
+    return bool(m.get('passes', m['double_ten']))
+
+
+def _pass_text(m):
+    if m['double_ten'] and not _passes(m):
+        return 'no (distorted)'
+    return _num(_passes(m))
 
 
 def double_ten_bandwidths(analyses):
@@ -97,7 +109,7 @@ def _bandwidths(analyses):
     groups, envelopes = {}, {}
     for a in _sines(analyses):
         key = (a.controller, round(a.metrics.get('amplitude_deg', float('nan')), 3))
-        groups.setdefault(key, []).append((a.metrics['frequency_hz'], a.metrics['double_ten']))
+        groups.setdefault(key, []).append((a.metrics['frequency_hz'], _passes(a.metrics)))
         envelopes.setdefault(key, a.metrics.get('envelope_hz'))
     out = {}
     for key, runs in groups.items():
@@ -202,7 +214,8 @@ def format_chirps(analyses):
 
 _COMPARE = (
     ('profile', None), ('frequency_hz', '{:g}'), ('amplitude_error_pct', '{:+.3f}'),
-    ('phase_error_deg', '{:+.3f}'), ('double_ten', None), ('rate_deg_s', '{:.4g}'),
+    ('phase_error_deg', '{:+.3f}'), ('double_ten', None), ('distortion_pct', '{:.2f}'),
+    ('passes', None), ('saturated_pct', '{:.2f}'), ('rate_deg_s', '{:.4g}'),
     ('mse', '{:.4e}'), ('mae', '{:.4e}'), ('rmse', '{:.4e}'), ('mape', '{:.4e}'),
     ('unit', None), ('creep', None), ('rise_time_s', '{:.4f}'), ('overshoot_pct', '{:.2f}'),
     ('settling_time_s', '{:.4f}'), ('bandwidth_3db_hz', '{:.2f}'),

@@ -28,10 +28,14 @@ def add_parser(subparsers):
     p.add_argument('--out', metavar='DIR',
                    help='report folder for all bags (default: <bag>_analysis beside each bag)')
     p.add_argument('--no-report', action='store_true', help='print only, write no files')
+    p.add_argument('--compare', action='store_true',
+                   help='print the side-by-side table even for more than six bags')
     p.add_argument('--no-plots', action='store_true', help='write the report without PNGs')
     p.add_argument('--topic', action='append', default=[], metavar='ROLE=TOPIC',
                    help='topic of a role (' + ', '.join(_ROLES) + '), e.g. '
                         'reference=/rig/reference; repeatable')
+    p.add_argument('--settle-time', type=float, metavar='S',
+                   help='sines: time dropped before the fit [s] (default: 5 periods)')
     p.add_argument('--joint', metavar='NAME',
                    help='joint to analyse in multi-joint joint states (default: the first)')
     p.set_defaults(func=run)
@@ -55,13 +59,16 @@ def run(args):
                             format_summary, write_report)
     try:
         topics = _topics(args.topic)
+        if args.settle_time is not None and not args.settle_time >= 0.0:
+            raise ValueError(f'--settle-time {args.settle_time!r}: allowed 0 <= value')
     except ValueError as exc:
         print(f'ehservo analyze: {exc}', file=sys.stderr)
         return 2
     analyses, failed = [], 0
     for bag in args.bags:
         try:
-            analyses.append(analyze_bag(bag, topics=topics, joint=args.joint))
+            analyses.append(analyze_bag(bag, topics=topics, joint=args.joint,
+                                        settle_time=args.settle_time))
         except (BagError, OSError) as exc:
             failed += 1
             print(f'ehservo analyze: {exc}', file=sys.stderr)
@@ -85,7 +92,7 @@ def run(args):
                   f'{a.controller} ({a.sources.get("controller")})')
             for note in a.notes:
                 print(f'  note: {note}')
-        summary = format_summary(analyses)
+        summary = format_summary(analyses, compare=args.compare or len(analyses) <= 6)
         if summary:
             print()
             print(summary)
