@@ -460,3 +460,29 @@ def test_closed_loop_bag_matches_the_core_on_the_arrays(tmp_path):
         else:
             # the paper's PID gains on this plant: a limit cycle banging the valve
             assert m['passes'] is False and m['saturated_pct'] > 50.0
+
+
+def test_project_writer_bag_compressed_and_killed(tmp_path):
+    """A bag from the project's BagWriter (zstd chunks), whole and as kill -9 leaves it."""
+    run = synthetic_run('sine', {'amplitude': DEG, 'frequency': 15.0}, duration=1.0,
+                        gain=1.02, lag_deg=6.0)
+    bag = write_bag(tmp_path / 'proj', run, controller='smc_plus', writer='project',
+                    compression='zstd', chunk_size=16384,
+                    extra_config={'plant_node': {'ros__parameters': {
+                        'hydraulics': {'displacement': 5.5e-5}}}})
+    a = analyze_bag(bag)
+    assert a.sources['profile'].startswith('configuration (attachment ')
+    assert (a.profile, a.controller, a.metrics['truncated']) == ('sine', 'smc_plus', False)
+    assert a.experiment.plant.hydraulics.displacement == 5.5e-5
+    assert a.metrics['amplitude_error_pct'] == pytest.approx(2.0, abs=1e-9)
+    assert a.metrics['phase_error_deg'] == pytest.approx(-6.0, abs=1e-9)
+    # kill -9: no metadata.yaml, the MCAP cut inside a chunk, no summary
+    (bag / 'metadata.yaml').unlink()
+    mcap = next(bag.glob('*.mcap'))
+    mcap.write_bytes(mcap.read_bytes()[:int(mcap.stat().st_size * 0.7)])
+    a = analyze_bag(bag)
+    assert a.metrics['truncated'] is True and 300 < a.metrics['samples'] < 1000
+    # the recorder stores the configuration first: it survives the cut
+    assert a.sources['profile'].startswith('configuration (attachment ')
+    assert a.metrics['amplitude_error_pct'] == pytest.approx(2.0, abs=1e-9)
+    assert a.metrics['phase_error_deg'] == pytest.approx(-6.0, abs=1e-9)

@@ -2,10 +2,10 @@
 Read a bag into numpy arrays: the joint states, the valve command, the reference, diagnostics.
 
 A bag is a rosbag2 folder (``metadata.yaml`` and one or more ``.mcap`` files) or a bare
-``.mcap`` file. Messages are read with the ``mcap`` library and decoded with the ``rosbags``
-typestore of ROS 2 Jazzy (types unknown to it are registered from the schema text stored in the
-bag). A bag cut short (e.g. a recorder killed with ``kill -9``) is read up to its last complete
-record; :attr:`BagData.truncated` says so.
+``.mcap`` file. Records are read with the project's :class:`ehservo_ros.bag.BagReader` (which
+tolerates a bag cut short, e.g. by ``kill -9``: it is read up to its last complete chunk and
+:attr:`BagData.truncated` says so) and decoded with the ``rosbags`` typestore of ROS 2 Jazzy
+(types unknown to it are registered from the definition stored in the bag).
 
 Times are seconds: the message's ``header.stamp`` when it has a non-zero one (the plant's time
 for joint states), else the log time. Nothing here imports rclpy.
@@ -15,14 +15,14 @@ from dataclasses import dataclass, field
 import json
 from pathlib import Path
 import re
-import struct
 
-from mcap.exceptions import McapError
-from mcap.records import Attachment, Channel, DataEnd, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.reader import make_reader
 import numpy as np
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 import yaml
+
+from ..bag.errors import BagError as _BagIOError
+from ..bag.reader import BagMessage, BagReader
 
 __all__ = [
     'DEFAULT_TOPICS',
@@ -166,12 +166,10 @@ class _Decoder:
         self.store = get_typestore(Stores.ROS2_JAZZY)
         self.failed = set()
 
-    def ensure(self, schema):
-        name = schema.name
+    def ensure(self, name, text):
         if name in self.store.fielddefs or name in self.failed:
             return name not in self.failed
         try:
-            text = schema.data.decode()
             blocks = _SEPARATOR.split(text)
             types = dict(get_types_from_msg(blocks[0], name))
             for block in blocks[1:]:
@@ -267,7 +265,7 @@ def _assign(topic, msgtype, wanted, roles, by_topic, raw, diag_rows):
 
 def read_bag(path, topics=None, joint=None):
     """
-    Read the analysed topics of a bag into arrays.
+    Read the analysed topics of a bag into arrays, through the project's ``BagReader``.
 
     Parameters
     ----------
@@ -285,26 +283,92 @@ def read_bag(path, topics=None, joint=None):
     Raises
     ------
     BagError
-        The path is not a bag, or no joint states were found.
+        The path is not a bag, cannot be read, or no joint states were found.
 
     """
     path = Path(path)
-    files = bag_files(path)
+    bag_files(path)
     wanted = dict(DEFAULT_TOPICS)
     wanted.update(topics or {})
     data = BagData(path=path, name=path.stem if path.is_file() else path.name)
-    meta = path / 'metadata.yaml'
-    if path.is_dir() and meta.is_file():
-        custom = _read_metadata_yaml(meta).get('custom_data') or {}
-        if custom:
-            data.metadata['rosbag2.custom_data'] = dict(custom)
+    try:
+        _read(BagReader(path), data, wanted, joint)
+    except _BagIOError as exc:
+        raise BagError(f'{path}: {exc.strerror or exc}') from None
+    if 'joint_states' not in data.series:
+        found = ', '.join(sorted(data.topics)) or 'none'
+        if data.truncated and not data.topics:
+            raise BagError(f'{path}: the bag ends before its first complete chunk: no '
+                           'message can be read')
+        raise BagError(f'{path}: no joint states (sensor_msgs/msg/JointState on '
+                       f'{wanted["joint_states"]}); topics in the bag: {found}')
+    return data
+
+
+def _messages(reader):
+    """
+    Yield the bag's messages as :class:`ehservo_ros.bag.BagMessage`, in any order.
+
+    A truncated bag goes through ``BagReader.messages`` (its tolerant scan). A complete one
+    is read with ``mcap``'s indexed reader in file order: the analysis sorts by stamp anyway,
+    and ``BagReader``'s log-time merge costs more than the decoding here.
+    """
+    if reader.truncated:
+        yield from reader.messages()
+        return
+    for file in reader.files:
+        with open(file, 'rb') as stream:
+            for schema, channel, message in make_reader(stream).iter_messages(
+                    log_time_order=False):
+                yield BagMessage(channel.topic, schema.name if schema else '',
+                                 message.log_time, message.data)
+
+
+def _read(reader, data, wanted, joint):
+    data.truncated = bool(reader.truncated)
+    custom = (reader.metadata or {}).get('custom_data') or {}
+    if custom:
+        data.metadata['rosbag2.custom_data'] = dict(custom)
+    data.metadata.update(reader.metadata_records())
+    for name, _media, blob in reader.attachments():
+        data.attachments[name] = bytes(blob)
+    channels = reader.channels()
+    counts = dict.fromkeys(channels, 0)
     decoder = _Decoder()
-    raw = {}
-    diag_rows = []
-    for file in files:
-        _read_file(file, data, decoder, wanted, joint, raw, diag_rows)
+    roles, by_topic, raw, diag_rows = {}, {}, {}, []
+    for item in _messages(reader):
+        topic, name = item.topic, item.msg_type
+        counts[topic] = counts.get(topic, 0) + 1
+        if topic not in by_topic:
+            by_topic[topic] = _assign(topic, name, wanted, roles, by_topic, raw, diag_rows)
+        role = by_topic[topic]
+        if role is None:
+            continue
+        definition = channels.get(topic, {}).get('definition', '')
+        if not decoder.ensure(name, definition):
+            data.undecoded += 1
+            continue
+        try:
+            msg = decoder.decode(item.data, name)
+        except Exception:  # noqa: B902 - a corrupt message is skipped and counted
+            data.undecoded += 1
+            continue
+        stamp = _stamp(msg, item.log_time_ns)
+        if role == 'diagnostics':
+            for st in getattr(msg, 'status', []):
+                values = {kv.key: kv.value for kv in st.values}
+                diag_rows.append((stamp * 1e-9, st.name, st.message, values))
+            continue
+        row = _extract(msg, name, joint)
+        if row is None:
+            data.undecoded += 1
+            continue
+        entry = raw.setdefault(role, (topic, name, [], [], []))
+        entry[2].append(stamp)
+        entry[3].append(item.log_time_ns)
+        entry[4].append(row)
     data.diagnostics = diag_rows
-    data.topics = {t: tuple(v) for t, v in data.topics.items()}
+    data.topics = {t: (channels.get(t, {}).get('type', ''), n) for t, n in counts.items()}
     for role, (topic, msgtype, ts, logs, rows) in raw.items():
         keys = sorted({k for row in rows for k in row})
         arrays = {k: np.array([row.get(k, np.nan) for row in rows], dtype=float)
@@ -321,88 +385,6 @@ def read_bag(path, topics=None, joint=None):
                 if alias in fields:
                     fields['r'] = fields[alias]
                     break
-    if 'joint_states' not in data.series:
-        found = ', '.join(sorted(data.topics)) or 'none'
-        if data.truncated and not data.topics:
-            raise BagError(f'{path}: the bag ends before its first complete chunk: no '
-                           'message can be read')
-        raise BagError(f'{path}: no joint states (sensor_msgs/msg/JointState on '
-                       f'{wanted["joint_states"]}); topics in the bag: {found}')
-    return data
-
-
-def _read_file(file, data, decoder, wanted, joint, raw, diag_rows):
-    """
-    Read one ``.mcap`` file in a single linear pass over its records.
-
-    A linear pass needs no summary or index, so a file cut short is read up to its last
-    complete record (the stream reader expands chunks as it meets them).
-    """
-    schemas, channels = {}, {}
-    by_topic, roles = {}, {}
-    finished = False
-    with open(file, 'rb') as stream:
-        reader = StreamReader(stream, skip_magic=False)
-        try:
-            for record in reader.records:
-                if isinstance(record, Message):
-                    channel = channels.get(record.channel_id)
-                    if channel is None:
-                        continue
-                    _message(record, channel, schemas.get(channel.schema_id), data, decoder,
-                             wanted, joint, raw, diag_rows, by_topic, roles)
-                elif isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                    name = schemas[record.schema_id].name if record.schema_id in schemas \
-                        else ''
-                    data.topics.setdefault(record.topic, [name, 0])
-                elif isinstance(record, Metadata):
-                    data.metadata[record.name] = dict(record.metadata)
-                elif isinstance(record, Attachment):
-                    data.attachments[record.name] = bytes(record.data)
-                elif isinstance(record, (DataEnd, Footer)):
-                    finished = True
-        except (McapError, ValueError, EOFError, struct.error):
-            finished = False
-    if not finished:
-        data.truncated = True
-
-
-def _message(record, channel, schema, data, decoder, wanted, joint, raw, diag_rows,
-             by_topic, roles):
-    topic = channel.topic
-    name = schema.name if schema is not None else ''
-    entry = data.topics.setdefault(topic, [name, 0])
-    entry[1] += 1
-    if topic not in by_topic:
-        by_topic[topic] = _assign(topic, name, wanted, roles, by_topic, raw, diag_rows)
-    role = by_topic[topic]
-    if role is None:
-        return
-    if schema is None or channel.message_encoding != 'cdr' or not decoder.ensure(schema):
-        data.undecoded += 1
-        return
-    try:
-        msg = decoder.decode(record.data, name)
-    except Exception:  # noqa: B902 - a corrupt message is skipped and counted
-        data.undecoded += 1
-        return
-    stamp = _stamp(msg, record.log_time)
-    if role == 'diagnostics':
-        for st in getattr(msg, 'status', []):
-            values = {kv.key: kv.value for kv in st.values}
-            diag_rows.append((stamp * 1e-9, st.name, st.message, values))
-        return
-    row = _extract(msg, name, joint)
-    if row is None:
-        data.undecoded += 1
-        return
-    entry = raw.setdefault(role, (topic, name, [], [], []))
-    entry[2].append(stamp)
-    entry[3].append(record.log_time)
-    entry[4].append(row)
 
 
 def metadata_texts(data):

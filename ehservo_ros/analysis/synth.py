@@ -214,9 +214,69 @@ def _trajectory(types, header, run, k, h):
     return traj(header=header, joint_names=['axis'], points=[p0, p1])
 
 
+class _RosbagsSink:
+    """The independent writer: ``rosbags.rosbag2.Writer``; configuration in custom_data."""
+
+    def __init__(self, folder, store):
+        self.store = store
+        self.writer = Writer(folder, version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+
+    def add(self, topic, msgtype):
+        return self.writer.add_connection(topic, msgtype, typestore=self.store)
+
+    def config(self, doc):
+        self.writer.set_custom_data(CONFIG_KEY, json.dumps(doc))
+
+    def write(self, handle, ns, data):
+        self.writer.write(handle, ns, data)
+
+    def close(self):
+        self.writer.close()
+
+
+class _ProjectSink:
+    """
+    The project's ``ehservo_ros.bag.BagWriter``; configuration as the recorder stores it.
+
+    The experiment goes in as an ``ehservo run`` experiment file attachment (YAML) and an
+    ``ehservo.run`` metadata record naming it.
+    """
+
+    def __init__(self, folder, chunk_size, compression):
+        from ..bag import BagWriter
+        kw = {} if chunk_size is None else {'chunk_size': chunk_size}
+        self.writer = BagWriter(folder, compression=compression, **kw)
+
+    def add(self, topic, msgtype):
+        self.writer.add_topic(topic, msgtype)
+        return topic
+
+    def config(self, doc):
+        import yaml
+        exp = {'name': 'synthetic', 'profile': doc['profile'], 'signal': doc['params'],
+               'controller': doc['controller']}
+        name = '/synthetic/config/experiments/synthetic.yaml'
+        extra = {k: v for k, v in doc.items() if k not in ('profile', 'params', 'controller')}
+        self.writer.add_attachment(name, yaml.safe_dump({'experiment': exp}),
+                                   'application/yaml')
+        files = [name]
+        if extra:
+            files.append('/synthetic/params/extra.yaml')
+            self.writer.add_attachment(files[-1], yaml.safe_dump(extra), 'application/yaml')
+        self.writer.add_metadata('ehservo.run', {'command_line': 'synthetic',
+                                                 'config_files': json.dumps(files)})
+
+    def write(self, handle, ns, data):
+        self.writer.write(handle, data, ns)
+
+    def close(self):
+        self.writer.finish()
+
+
 def write_bag(path, run, *, controller=None, config=True, reference='trajectory',
               command=True, diagnostics=True, friction_topic=False, bare_mcap=False,
-              extra_config=None):
+              extra_config=None, writer='rosbags', chunk_size=None, compression=None):
     """
     Write ``run`` as a rosbag2 MCAP bag at ``path``; return the path written.
 
@@ -241,6 +301,12 @@ def write_bag(path, run, *, controller=None, config=True, reference='trajectory'
         Write a single ``.mcap`` file (the folder is written, then its file moved out).
     extra_config : dict, optional
         Extra entries for the stored configuration (e.g. a ``plant_node`` parameter set).
+    writer : {'rosbags', 'project'}
+        ``rosbags.rosbag2.Writer`` (configuration in rosbag2 ``custom_data``), or the
+        project's ``ehservo_ros.bag.BagWriter`` (configuration as attachments and an
+        ``ehservo.run`` metadata record, as the recorder stores it).
+    chunk_size, compression : optional
+        Project writer only: chunk size [bytes] and ``'zstd'``/``'lz4'``.
 
     """
     path = Path(path)
@@ -250,57 +316,59 @@ def write_bag(path, run, *, controller=None, config=True, reference='trajectory'
     arr_t, diag_t = 'std_msgs/msg/Float64MultiArray', 'diagnostic_msgs/msg/DiagnosticArray'
     folder = Path(tempfile.mkdtemp(dir=path.parent)) / 'bag' if bare_mcap else path
     ns = np.asarray(run.t_ns, dtype=np.int64)
-    with Writer(folder, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        if config:
-            doc = {'profile': run.profile, 'params': run.params, 'controller': controller}
-            doc.update(extra_config or {})
-            writer.set_custom_data(CONFIG_KEY, json.dumps(doc))
-        c_js = writer.add_connection('/joint_states', js_t, typestore=store)
-        c_cmd = writer.add_connection('/valve_command', f64_t, typestore=store) \
-            if command else None
-        traj_t = 'trajectory_msgs/msg/JointTrajectory'
-        ref_t = {'multiarray': arr_t, 'float64': f64_t, 'trajectory': traj_t}.get(reference)
-        c_ref = writer.add_connection('/reference', ref_t, typestore=store) if ref_t else None
-        c_fr = writer.add_connection('/plant/friction_torque', f64_t, typestore=store) \
-            if friction_topic else None
-        c_diag = writer.add_connection('/diagnostics', diag_t, typestore=store) \
-            if diagnostics else None
-        header, js, f64 = types['std_msgs/msg/Header'], types[js_t], types[f64_t]
-        layout = types['std_msgs/msg/MultiArrayLayout'](
-            dim=[types['std_msgs/msg/MultiArrayDimension'](label=lab, size=1, stride=1)
-                 for lab in REFERENCE_LABELS], data_offset=0)
-        last_diag = None
-        h = float(np.median(np.diff(run.t))) if len(run.t) > 1 else 1e-3
-        for k in range(ns.size):
-            stamp = _time(store, ns[k])
-            if c_ref is not None:
-                if ref_t == arr_t:
-                    msg = types[arr_t](layout=layout, data=np.array(
-                        [run.r[k], run.rd[k], run.rdd[k], run.rddd[k]]))
-                elif ref_t == traj_t:
-                    msg = _trajectory(types, header(stamp=stamp, frame_id=''), run, k, h)
-                else:
-                    msg = f64(data=float(run.r[k]))
-                writer.write(c_ref, int(ns[k]), store.serialize_cdr(msg, ref_t))
-            msg = js(header=header(stamp=stamp, frame_id=''), name=['shaft'],
-                     position=np.array([run.position[k]]),
-                     velocity=np.array([run.velocity[k]]), effort=np.array([run.effort[k]]))
-            writer.write(c_js, int(ns[k]), store.serialize_cdr(msg, js_t))
-            if c_cmd is not None:
-                writer.write(c_cmd, int(ns[k]),
-                             store.serialize_cdr(f64(data=float(run.command[k])), f64_t))
-            if c_fr is not None:
-                writer.write(c_fr, int(ns[k]),
-                             store.serialize_cdr(f64(data=float(run.friction[k])), f64_t))
-            if c_diag is not None and (last_diag is None or ns[k] - last_diag >= 10 ** 9):
-                last_diag = ns[k]
-                kv = types['diagnostic_msgs/msg/KeyValue']
-                status = types['diagnostic_msgs/msg/DiagnosticStatus'](
-                    level=0, name='controller_node: loop', message='ok',
-                    hardware_id='sim', values=[kv(key='controller', value=str(controller)),
-                                               kv(key='missed_deadlines', value='0')])
-                msg = types[diag_t](header=header(stamp=stamp, frame_id=''), status=[status])
-                writer.write(c_diag, int(ns[k]), store.serialize_cdr(msg, diag_t))
+    if writer == 'rosbags':
+        sink = _RosbagsSink(folder, store)
+    elif writer == 'project':
+        sink = _ProjectSink(folder, chunk_size, compression)
+    else:
+        raise ValueError(f"write_bag: writer {writer!r} is not one of 'rosbags', 'project'")
+    if config:
+        doc = {'profile': run.profile, 'params': run.params, 'controller': controller}
+        doc.update(extra_config or {})
+        sink.config(doc)
+    c_js = sink.add('/joint_states', js_t)
+    c_cmd = sink.add('/valve_command', f64_t) if command else None
+    traj_t = 'trajectory_msgs/msg/JointTrajectory'
+    ref_t = {'multiarray': arr_t, 'float64': f64_t, 'trajectory': traj_t}.get(reference)
+    c_ref = sink.add('/reference', ref_t) if ref_t else None
+    c_fr = sink.add('/plant/friction_torque', f64_t) if friction_topic else None
+    c_diag = sink.add('/diagnostics', diag_t) if diagnostics else None
+    header, js, f64 = types['std_msgs/msg/Header'], types[js_t], types[f64_t]
+    layout = types['std_msgs/msg/MultiArrayLayout'](
+        dim=[types['std_msgs/msg/MultiArrayDimension'](label=lab, size=1, stride=1)
+             for lab in REFERENCE_LABELS], data_offset=0)
+    last_diag = None
+    h = float(np.median(np.diff(run.t))) if len(run.t) > 1 else 1e-3
+    for k in range(ns.size):
+        stamp = _time(store, ns[k])
+        t_k = int(ns[k])
+        if c_ref is not None:
+            if ref_t == arr_t:
+                msg = types[arr_t](layout=layout, data=np.array(
+                    [run.r[k], run.rd[k], run.rdd[k], run.rddd[k]]))
+            elif ref_t == traj_t:
+                msg = _trajectory(types, header(stamp=stamp, frame_id=''), run, k, h)
+            else:
+                msg = f64(data=float(run.r[k]))
+            sink.write(c_ref, t_k, store.serialize_cdr(msg, ref_t))
+        msg = js(header=header(stamp=stamp, frame_id=''), name=['shaft'],
+                 position=np.array([run.position[k]]),
+                 velocity=np.array([run.velocity[k]]), effort=np.array([run.effort[k]]))
+        sink.write(c_js, t_k, store.serialize_cdr(msg, js_t))
+        if c_cmd is not None:
+            sink.write(c_cmd, t_k, store.serialize_cdr(f64(data=float(run.command[k])), f64_t))
+        if c_fr is not None:
+            sink.write(c_fr, t_k, store.serialize_cdr(f64(data=float(run.friction[k])), f64_t))
+        if c_diag is not None and (last_diag is None or t_k - last_diag >= 10 ** 9):
+            last_diag = t_k
+            kv = types['diagnostic_msgs/msg/KeyValue']
+            status = types['diagnostic_msgs/msg/DiagnosticStatus'](
+                level=0, name='controller_node: loop', message='ok',
+                hardware_id='sim', values=[kv(key='controller', value=str(controller)),
+                                           kv(key='missed_deadlines', value='0')])
+            msg = types[diag_t](header=header(stamp=stamp, frame_id=''), status=[status])
+            sink.write(c_diag, t_k, store.serialize_cdr(msg, diag_t))
+    sink.close()
     if bare_mcap:
         mcap = next(folder.glob('*.mcap'))
         shutil.move(str(mcap), str(path))
