@@ -9,8 +9,9 @@ diagnostics, written by ``rosbags``) are read three ways, each timed (best of ``
 * ``analyze``: :func:`ehservo_ros.analysis.analyze_bag` (read, detect, metrics);
 * ``report``: ``analyze`` plus :func:`write_report` with every PNG.
 
-Ratios are against ``read`` from the same run; wall-clock times on a shared machine are noisy,
-the ratios less so. Run: ``python benchmarks/analysis.py [--json]``.
+Times are CPU seconds of this process (``time.process_time``: the work is single-threaded,
+and CPU time is far less disturbed than wall-clock time by other jobs on a shared machine);
+ratios are against ``read`` from the same run. Run: ``python benchmarks/analysis.py [--json]``.
 """
 
 import argparse
@@ -33,9 +34,9 @@ from mcap.stream_reader import StreamReader  # noqa: E402
 def _best(func, repeat):
     best = math.inf
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         func()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.process_time() - t0)
     return best
 
 
@@ -80,7 +81,8 @@ def main(argv=None):
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix='ehservo-bench-analysis-') as tmp:
         rows = [measure(d, tmp, max(1, args.repeat)) for d in args.durations]
-    result = {'benchmark': 'analysis', 'rate_hz': 1000.0, 'bags': rows}
+    result = {'benchmark': 'analysis', 'rate_hz': 1000.0, 'clock': 'process_time',
+              'bags': rows}
     if args.json:
         print(json.dumps(result, indent=1))
         return 0
