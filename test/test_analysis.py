@@ -286,7 +286,9 @@ def test_node_parameter_files_override_in_order(bags, tmp_path):
                                              ('/run/params/command_node.yaml',
                                               OVERRIDE_YAML)])
     a = analyze_bag(bag)
-    assert a.profile == 'ramp' and 'command_node parameters' in a.sources['profile']
+    assert a.profile == 'ramp'
+    assert a.sources['profile'] == ('configuration (stored attachment /cfg/command.yaml, '
+                                    'attachment /run/params/command_node.yaml)')
     assert a.params['rate'] == pytest.approx(0.001 * DEG)
     assert a.params['start'] == 0.0  # filled in from the signal's defaults
     assert (a.controller, a.experiment.plant.hydraulics.displacement) == ('smc_paper', 6e-5)
@@ -294,12 +296,37 @@ def test_node_parameter_files_override_in_order(bags, tmp_path):
     assert a.metrics['mae'] == pytest.approx(3e-6, rel=1e-9)
 
 
+def test_experiment_file_over_the_base_parameter_files(bags, tmp_path):
+    # as `ehservo run` stores them: the experiment file, then the nodes' base files (which
+    # name other defaults); the runner applies the experiment on top
+    src = next(Path(bags['ramp_topics']).glob('*.mcap'))
+    bag = tmp_path / 'run.mcap'
+    base = COMMAND_YAML + 'controller_node:\n  ros__parameters:\n    kind: smc_plus\n'
+    experiment = """
+experiment:
+  name: ramp_pid
+  controller: pid
+  profile: ramp
+  signal: {rate: 1.7453292519943296e-05}
+  overrides:
+    plant_node: {hydraulics.displacement: 4.0e-5}
+"""
+    _rechunk(src, bag, 1 << 20, attachments=[('/x/ramp_pid.yaml', experiment),
+                                             ('/x/base.yaml', base)])
+    a = analyze_bag(bag)
+    assert (a.profile, a.controller) == ('ramp', 'pid')
+    assert a.params['rate'] == pytest.approx(0.001 * DEG)
+    assert a.sources['controller'] == ('configuration (stored attachment /x/base.yaml, '
+                                       'attachment /x/ramp_pid.yaml)')
+    assert a.experiment.plant.hydraulics.displacement == 4.0e-5
+
+
 def test_experiment_file_attachment(bags, tmp_path):
     src = next(Path(bags['rig_pid.mcap']).parent.glob('rig_pid.mcap'))
     bag = tmp_path / 'exp.mcap'
     _rechunk(src, bag, 1 << 20, attachments=[('sine_14hz_pid.yaml', EXPERIMENT_YAML)])
     a = analyze_bag(bag)
-    assert a.sources['profile'] == 'configuration (attachment sine_14hz_pid.yaml)'
+    assert a.sources['profile'] == 'configuration (stored attachment sine_14hz_pid.yaml)'
     assert (a.profile, a.params['frequency'], a.controller) == ('sine', 14.0, 'pid')
     assert a.metrics['amplitude_error_pct'] == pytest.approx(4.0, abs=1e-9)
     assert a.metrics['phase_error_deg'] == pytest.approx(-7.5, abs=1e-9)
@@ -471,7 +498,7 @@ def test_project_writer_bag_compressed_and_killed(tmp_path):
                     extra_config={'plant_node': {'ros__parameters': {
                         'hydraulics': {'displacement': 5.5e-5}}}})
     a = analyze_bag(bag)
-    assert a.sources['profile'].startswith('configuration (attachment ')
+    assert a.sources['profile'].startswith('configuration (stored attachment ')
     assert (a.profile, a.controller, a.metrics['truncated']) == ('sine', 'smc_plus', False)
     assert a.experiment.plant.hydraulics.displacement == 5.5e-5
     assert a.metrics['amplitude_error_pct'] == pytest.approx(2.0, abs=1e-9)
@@ -483,6 +510,6 @@ def test_project_writer_bag_compressed_and_killed(tmp_path):
     a = analyze_bag(bag)
     assert a.metrics['truncated'] is True and 300 < a.metrics['samples'] < 1000
     # the recorder stores the configuration first: it survives the cut
-    assert a.sources['profile'].startswith('configuration (attachment ')
+    assert a.sources['profile'].startswith('configuration (stored attachment ')
     assert a.metrics['amplitude_error_pct'] == pytest.approx(2.0, abs=1e-9)
     assert a.metrics['phase_error_deg'] == pytest.approx(-6.0, abs=1e-9)

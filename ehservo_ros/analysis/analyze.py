@@ -277,12 +277,16 @@ def analyze_bag(path, *, topics=None, joint=None, settle_time=None, settle_perio
         rt, rv = ref.t_ns, ref.fields['r']
         good = np.isfinite(rv)
         rt, rv = rt[good], rv[good]
-        if rt.size == t_ns.size and np.array_equal(rt, t_ns):
-            r = rv
-            sources['reference'] = f'{ref.topic} (same stamps as the joint states)'
+        _, first = np.unique(rt, return_index=True)
+        rt, rv = rt[first], rv[first]
+        pos = np.clip(np.searchsorted(rt, t_ns), 0, rt.size - 1)
+        if np.array_equal(rt[pos], t_ns):
+            # lockstep: every joint state has the reference for its own stamp (the command
+            # node publishes ahead, so there may be more references than states)
+            r = rv[pos]
+            sources['reference'] = f'{ref.topic} (matched to the joint states by stamp)'
         else:
-            _, first = np.unique(rt, return_index=True)
-            r = np.interp((t_ns - t0_ns) * 1e-9, (rt[first] - t0_ns) * 1e-9, rv[first])
+            r = np.interp((t_ns - t0_ns) * 1e-9, (rt - t0_ns) * 1e-9, rv)
             sources['reference'] = f'{ref.topic} (interpolated onto the joint-state stamps)'
     exp = detect_experiment(data, t, r)
     if r is None and exp.profile in ('sine', 'ramp', 'step', 'chirp'):

@@ -175,32 +175,60 @@ def _set_profile(exp, profile, params, source):
     return True
 
 
+def _experiment_file(roots):
+    """Return ``(source, mapping)`` of the first stored ``ehservo run`` experiment file."""
+    for source, root in roots:
+        if isinstance(root, dict) and isinstance(root.get('experiment'), dict):
+            return source, root['experiment']
+    return None, None
+
+
 def _from_config(data, exp):
     """
-    Fill ``exp`` from the stored configuration.
+    Fill ``exp`` from the stored configuration, as ``ehservo run`` configured the nodes.
 
-    Priority: the parameters the nodes ran with (``command_node``/``controller_node``/
-    ``plant_node`` groups of the stored parameter files, merged in order), then an
-    ``experiment:`` file of ``ehservo run``, then any mapping with a ``profile`` key.
+    The ``command_node``/``controller_node``/``plant_node`` groups of the stored parameter
+    files are merged in stored order (a later file overrides an earlier one, as ROS does with
+    several ``--params-file``); an ``ehservo run`` experiment file, when stored, is applied
+    on top (its ``profile``, ``signal``, ``controller`` and ``overrides`` are what the runner
+    passes to the nodes after their base files). Failing both, any mapping with a
+    ``profile`` key (or a ``controller``) is used.
     """
     roots = list(_mappings(data))
-    command, c_src = _node_parameters(roots, 'command_node')
+    e_src, experiment = _experiment_file(roots)
+    overrides = (experiment or {}).get('overrides') or {}
+    groups = {}
+    for node in ('command_node', 'controller_node', 'plant_node'):
+        params, srcs = _node_parameters(roots, node)
+        extra = overrides.get(node)
+        if isinstance(extra, dict) and extra:
+            _deep_update(params, _unflatten(extra))
+            srcs = srcs + [f'{e_src} overrides']
+        groups[node] = (params, srcs)
+    command, c_src = groups['command_node']
     profile = command.get('profile')
+    if experiment and isinstance(experiment.get('profile'), str):
+        profile = experiment['profile']
+        c_src = c_src + [e_src]
     if isinstance(profile, str) and profile in SIGNALS:
-        _set_profile(exp, profile, _profile_params(command, profile),
-                     'command_node parameters: ' + ', '.join(c_src))
-    controller, k_src = _node_parameters(roots, 'controller_node')
+        params = _profile_params(command, profile) if profile == command.get('profile') \
+            else {}
+        if experiment and isinstance(experiment.get('signal'), dict) \
+                and experiment.get('profile') == profile:
+            params.update(experiment['signal'])
+        _set_profile(exp, profile, params, 'stored ' + ', '.join(c_src))
+    controller, k_src = groups['controller_node']
     kind = controller.get('kind') or controller.get('controller')
+    if experiment and isinstance(experiment.get('controller'), str):
+        kind, k_src = experiment['controller'], k_src + [e_src]
     if isinstance(kind, str) and kind:
         exp.controller = kind
-        exp.sources['controller'] = 'configuration (controller_node parameters: ' \
-            + ', '.join(k_src) + ')'
-    plant, p_src = _node_parameters(roots, 'plant_node')
+        exp.sources['controller'] = 'configuration (stored ' + ', '.join(k_src) + ')'
+    plant, p_src = groups['plant_node']
     if p_src:
         try:
             exp.plant = from_mapping(PlantParams, plant, strict=False)
-            exp.sources['plant'] = 'configuration (plant_node parameters: ' \
-                + ', '.join(p_src) + ')'
+            exp.sources['plant'] = 'configuration (stored ' + ', '.join(p_src) + ')'
         except ParameterError as exc:
             exp.notes.append(f'stored plant configuration refused: {exc}; using the '
                              'reference plant')
