@@ -123,6 +123,7 @@ def test_controller_from_the_run_folder_name(tmp_path):
     bag = write_bag(folder / 'bag', run, config=False, diagnostics=False)
     a = analyze_bag(bag)
     assert (a.controller, a.sources['controller']) == ('smc_paper', "name of the bag's folder")
+    assert a.name == '20261213T0800-sine_13hz_smc_paper'
 
 
 def test_ramp_known_error_in_rad_and_deg(bags):

@@ -11,6 +11,7 @@ torque from the torque balance ``T_f = D_m p_L - J alpha - B omega - T_L``.
 
 from dataclasses import dataclass, field
 import math
+from pathlib import Path
 
 import numpy as np
 from scipy import signal as sps
@@ -349,6 +350,9 @@ def analyze_bag(path, *, topics=None, joint=None, settle_time=None, settle_perio
         dev = series['friction_torque'] - model
         metrics['friction_vs_model_rmse_nm'] = float(np.sqrt(np.mean(dev ** 2)))
     name = data.name
+    if name == 'bag':
+        # `ehservo run` writes OUT/bag: the run folder names the experiment
+        name = Path(path).resolve().parent.name or name
     return BagAnalysis(bag=str(path), name=name, controller=exp.controller,
                        profile=exp.profile, params=dict(exp.params), sources=sources,
                        metrics=metrics, notes=notes, series=series, experiment=exp)
