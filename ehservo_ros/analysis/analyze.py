@@ -154,11 +154,20 @@ def bode_estimate(t, r, y, *, f_min, f_max, resolution=0.25):
             'phase_deg': phase.tolist(), 'coherence': coh[band].tolist()}
 
 
+MIN_COHERENCE = 0.9
+"""Bode points with a lower coherence (start-up transient, noise) do not set the edges."""
+
+
 def _bode_edges(bode):
-    """Return (-3 dB bandwidth, highest f with double ten met at every f up to it)."""
-    f = np.asarray(bode['frequency_hz'])
-    mag = np.asarray(bode['magnitude'])
-    ph = np.asarray(bode['phase_deg'])
+    """
+    Return (-3 dB bandwidth, highest f with double ten met at every f up to it).
+
+    Only the points with coherence >= :data:`MIN_COHERENCE` count.
+    """
+    good = np.asarray(bode['coherence']) >= MIN_COHERENCE
+    f = np.asarray(bode['frequency_hz'])[good]
+    mag = np.asarray(bode['magnitude'])[good]
+    ph = np.asarray(bode['phase_deg'])[good]
     below = np.flatnonzero(20.0 * np.log10(np.maximum(mag, 1e-300)) < -3.0)
     bw3 = float(f[below[0]]) if below.size else None
     ok = double_ten(100.0 * (mag - 1.0), ph) if f.size else np.array([], bool)
@@ -429,6 +438,10 @@ def _profile_metrics(exp, t, r, theta, omega, series, metrics, notes, settle):
             r, theta, t = np.interp(tu, t, r), np.interp(tu, t, theta), tu
         bode = bode_estimate(t, r, theta, f_min=max(lo, 1e-9), f_max=hi)
         bw3, edge = _bode_edges(bode)
+        low = int(np.count_nonzero(np.asarray(bode['coherence']) < MIN_COHERENCE))
+        if low:
+            notes.append(f'{low} of {len(bode["coherence"])} Bode points have coherence < '
+                         f'{MIN_COHERENCE:g} and do not set the bandwidth edges')
         metrics.update(f0_hz=f0, f1_hz=f1, amplitude_deg=float(p.get('amplitude', math.nan))
                        * RAD_TO_DEG, bandwidth_3db_hz=bw3, double_ten_edge_hz=edge,
                        envelope_hz=_envelope(exp.plant, float(p.get('amplitude', 0.0))),

@@ -141,7 +141,7 @@ def _bode(a, out):
     env = a.metrics.get('envelope_hz')
     for ax in (ax1, ax2):
         if env and f.size and f[0] <= env <= f[-1]:
-            ax.axvline(env, color='k', ls=':', lw=0.8, label=f'plant envelope ~{env:g} Hz')
+            ax.axvline(env, color='k', ls=':', lw=0.8, label=f'plant envelope {env:.1f} Hz')
         ax.grid(True, which='both', alpha=0.3)
         ax.legend(loc='best', fontsize=8)
     return _save(fig, out / 'bode.png')
