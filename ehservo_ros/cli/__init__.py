@@ -20,6 +20,7 @@ SUBCOMMANDS = [
     'setpoint',
     'sweep',
     'replay',
+    'analyze',
 ]
 
 
