@@ -21,6 +21,7 @@ SUBCOMMANDS = [
     'sweep',
     'replay',
     'analyze',
+    'suite',
 ]
 
 
