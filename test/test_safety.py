@@ -19,6 +19,14 @@ def test_watchdog_expires_after_timeout_and_resumes_on_a_valid_command():
     assert not dog.feed()
 
 
+def test_watchdog_can_be_forced_to_expire():
+    dog = CommandWatchdog(1000)
+    assert dog.expire() and dog.expired and dog.expirations == 1
+    assert not dog.expire() and dog.expirations == 1     # counted once
+    assert not dog.tick() and dog.steps_since_command == 1
+    assert dog.feed() and not dog.expired
+
+
 @pytest.mark.parametrize('omega, p_load, kind', [
     (25.0, 0.0, 'overspeed'),
     (0.0, 22.0e6, 'overpressure'),

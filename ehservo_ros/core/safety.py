@@ -111,6 +111,19 @@ class CommandWatchdog:
         self._expired = False
         return resumed
 
+    def expire(self):
+        """
+        Force the time-out now; return True if it starts at this call.
+
+        For a caller that knows the commands are gone without counting steps (lockstep: no
+        command for a wall-clock grace period, so no step was taken to count).
+        """
+        if self._expired:
+            return False
+        self._expired = True
+        self.expirations += 1
+        return True
+
     def tick(self):
         """Advance one plant step; return True when the time-out starts at this step."""
         self.steps_since_command += 1

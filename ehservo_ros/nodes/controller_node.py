@@ -32,7 +32,8 @@ from ehservo_ros.core.paramspec import param, ParameterError
 from ehservo_ros.core.plant import Measurement
 from ehservo_ros.core.plant_params import load_plant_params
 from ehservo_ros.core.safety import SafetyParams, TripMonitor
-from ehservo_ros.core.validation import check_joint_sample, check_reference, InputCounters
+from ehservo_ros.core.validation import (check_joint_sample, check_reference, InputCounters,
+                                         Verdict)
 from ehservo_ros.nodes.common import data_qos, EXECUTORS, MODES, ns_from_stamp, spin_until_done
 from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
 from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
@@ -67,6 +68,10 @@ class ControllerNodeParams:
     command_topic: str = param('/valve_command', 'valve command topic')
     stale_timeout: float = param(0.02, 'realtime: inputs older than this give a null '
                                  'command', 's', low=0.0, high=60.0, low_open=True)
+    lockstep_ref_timeout: float = param(
+        1.0, 'lockstep: a joint state whose reference has not come for this wall time is '
+        'answered with a null command (stale reference), and so is every later one until '
+        'references return', 's', low=0.0, high=3600.0, low_open=True)
     estimator_window: int = param(8, 'samples of the position-only derivative estimator',
                                   '-', low=4, high=1000)
     qos_depth: int = param(1000, 'keep-last depth of every topic', '-', low=1, high=100000)
@@ -101,12 +106,15 @@ class ControllerNode(Node):
         self.refs = {}
         self.latest_ref = None
         self.latest_ref_wall = None
+        self.last_ref_ns = None
         self.pending = None
         self.latest_state = None
         self.last_state_ns = None
         self.inputs = InputCounters()
         self.last_command = None
         self.late_states = 0
+        # why the commands are null for want of input: None, 'reference' or 'joint_state'
+        self.stale = None
         self.ref_kinds = {}
         self.stats = LoopStats('ehservo/controller_node', 0.0 if cfg.mode == 'lockstep'
                                else self.dt)
@@ -122,6 +130,8 @@ class ControllerNode(Node):
         self.create_timer(cfg.diagnostics_period, self._publish_diagnostics, clock=self.steady)
         if cfg.mode == 'realtime' and cfg.trigger == 'timer':
             self.create_timer(self.dt, self._on_timer, clock=self.steady)
+        if cfg.mode == 'lockstep':
+            self.create_timer(0.05, self._lockstep_stale_watch, clock=self.steady)
         self.get_logger().info(f'controller_node: {self.config.value.kind}, {cfg.mode}, '
                                f'period {self.dt * 1e3:g} ms')
 
@@ -141,14 +151,23 @@ class ControllerNode(Node):
         stamp, ref, kind = decode_reference(msg, cfg.joint_name)
         self.ref_kinds[kind] = self.ref_kinds.get(kind, 0) + 1
         if ref is None:
-            self.stats.rejected += 1
+            reason = 'wrong_joint' if list(msg.joint_names) != [cfg.joint_name] \
+                else 'bad_length'
+            self._reject('reference', Verdict(False, None, reason))
+            return
+        if self.last_ref_ns is not None and stamp <= self.last_ref_ns:
+            self._reject('reference', Verdict(False, None, 'out_of_order'))
             return
         if kind == 'position':
             ref = self.estimator.update(ref.r)
-        verdict = self.inputs.add(check_reference((ref.r, ref.rd, ref.rdd, ref.rddd)))
+        verdict = check_reference((ref.r, ref.rd, ref.rdd, ref.rddd))
         if not verdict.accepted:
-            self.stats.rejected += 1
+            self._reject('reference', verdict)
             return
+        self.inputs.add(verdict)
+        self.last_ref_ns = stamp
+        if self.stale == 'reference' and cfg.mode == 'lockstep':
+            self._stale_over()
         self.latest_ref = ref
         self.latest_ref_wall = time.monotonic()
         if cfg.mode == 'lockstep':
@@ -158,12 +177,13 @@ class ControllerNode(Node):
     def _on_state(self, msg):
         cfg = self.node_params.value
         stamp = ns_from_stamp(msg.header.stamp)
-        verdict = self.inputs.add(check_joint_sample(
+        verdict = check_joint_sample(
             msg.name, msg.position, msg.velocity, msg.effort, joint=cfg.joint_name,
-            stamp_ns=stamp, last_stamp_ns=self.last_state_ns))
+            stamp_ns=stamp, last_stamp_ns=self.last_state_ns)
         if not verdict.accepted:
-            self.stats.rejected += 1
+            self._reject('joint state', verdict)
             return
+        self.inputs.add(verdict)
         self.last_state_ns = stamp
         meas = Measurement(*verdict.value)
         if cfg.mode == 'lockstep':
@@ -173,6 +193,9 @@ class ControllerNode(Node):
             self.pending = (stamp, meas)
             self.pending_since = time.monotonic()
             self._try_lockstep()
+            if self.stale == 'reference' and self.pending is not None:
+                # references are gone: answer at once with null, do not wait again
+                self._null_answer()
             return
         self.latest_state = (stamp, meas, time.monotonic())
         if cfg.trigger == 'state':
@@ -185,6 +208,41 @@ class ControllerNode(Node):
                 self.cmd_pub.publish(self.cmd)
                 return
             self._realtime_command()
+
+    def _reject(self, what, verdict):
+        """Count a rejected input by its reason and say so (throttled)."""
+        self.inputs.add(verdict)
+        self.stats.rejected += 1
+        self.get_logger().warning(f'{what} rejected ({verdict.reason})',
+                                  throttle_duration_sec=1.0)
+
+    # -- staleness ---------------------------------------------------------------------------
+    def _stale_start(self, reason):
+        """Enter the stale state: null commands, the control law frozen (not updated)."""
+        if self.stale is None:
+            self.stale = reason
+            self.get_logger().warning(f'stale {reason}: null command until it returns',
+                                      throttle_duration_sec=1.0)
+
+    def _stale_over(self):
+        """Leave the stale state: restart the control law (no integrator wound up meanwhile)."""
+        self.get_logger().info(f'{self.stale} back: controller restarted')
+        self.stale = None
+        self.controller.reset()
+
+    def _null_answer(self):
+        """Lockstep: answer the pending joint state with a null command (stale reference)."""
+        self.pending = None
+        self.stats.stale_inputs += 1
+        self.cmd.data = 0.0
+        self.cmd_pub.publish(self.cmd)
+        self.last_command = 0.0
+
+    def _lockstep_stale_watch(self):
+        timeout = self.node_params.value.lockstep_ref_timeout
+        if self.pending is not None and time.monotonic() - self.pending_since > timeout:
+            self._stale_start('reference')
+            self._null_answer()
 
     # -- lockstep ----------------------------------------------------------------------------
     def _try_lockstep(self):
@@ -249,10 +307,13 @@ class ControllerNode(Node):
         if self.latest_ref is None or now - self.latest_ref_wall > timeout or \
                 now - arrived > timeout:
             self.stats.stale_inputs += 1
-            self.stats.message = 'stale input: null command'
+            if self.latest_ref is not None:
+                self._stale_start('joint_state' if now - arrived > timeout else 'reference')
             self.cmd.data = 0.0
             self.cmd_pub.publish(self.cmd)
             return
+        if self.stale is not None:
+            self._stale_over()
         self._command(stamp * 1e-9, meas, self.latest_ref)
 
     def _on_timer(self):
@@ -272,9 +333,13 @@ class ControllerNode(Node):
                          'its reference')
             self.get_logger().warning(s.message, throttle_duration_sec=5.0)
         s.extra['fault'] = self.trips.fault.kind if self.trips.fault else 'none'
+        s.extra['stale'] = self.stale or 'none'
         s.level = DiagnosticStatus.ERROR if self.trips.fault else DiagnosticStatus.OK
         if self.trips.fault:
             s.message = f'FAULT {self.trips.fault.kind}: {self.trips.fault.message}'
+        elif self.stale is not None:
+            s.level = DiagnosticStatus.WARN
+            s.message = f'stale {self.stale}: null command'
         if not s.message:
             s.message = f'{self.config.value.kind} running'
         self.diag_pub.publish(diagnostics_array(self.get_clock().now().to_msg(),

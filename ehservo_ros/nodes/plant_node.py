@@ -72,6 +72,14 @@ class LockstepParams:
                                   'up); 0 never', 's', low=0.0, high=3600.0)
     start_timeout: float = param(0.0, 'give up (exit 1) if the graph is not complete after '
                                  'this wall time; 0 waits forever', 's', low=0.0, high=3600.0)
+    command_grace: float = param(5.0, 'no command for this wall time: the plant steps on in '
+                                 'real time with the valve at null (coasting), counting each '
+                                 'missing command, instead of waiting for a dead controller '
+                                 'forever; 0 waits forever', 's', low=0.0, high=3600.0)
+    resync_settle: float = param(0.3, 'when commands return while coasting: wall time to '
+                                 'collect the answers to the states published while coasting '
+                                 'before lockstep resumes with the newest one', 's',
+                                 low=0.0, high=60.0)
 
 
 @dataclass(frozen=True)
@@ -111,6 +119,13 @@ class PlantNode(Node):
                                    on_change=self._safety_changed)
         check_unknown_overrides(self, [self.node_params, self.plant_params, self.safety])
         self.watchdog = CommandWatchdog(self.safety.value.cmd_timeout_steps)
+        # lockstep without a controller: None (handshake), 'coasting' or 'resync'
+        self.coast = None
+        self.coast_timer = None
+        self.coasts = 0
+        self.missing_commands = 0
+        self.resync_discarded = 0
+        self._last_command_wall = time.monotonic()
         self.trips = TripMonitor(self.safety.value)
         self.inputs = InputCounters()
         self.create_service(Trigger, '~/reset_fault', self._reset_fault)
@@ -153,6 +168,7 @@ class PlantNode(Node):
             self.gate_timer = self.create_timer(0.02, self._gate, clock=self.steady)
             self.resends = 0
             self.create_timer(0.1, self._resend, clock=self.steady)
+            self.create_timer(0.05, self._coast_watch, clock=self.steady)
         else:
             self.t0_ns = None
             self.step_timer = self.create_timer(self.dt, self._realtime_tick, clock=self.steady)
@@ -236,15 +252,27 @@ class PlantNode(Node):
         s.extra['fault'] = self.trips.fault.kind if self.trips.fault else 'none'
         s.extra['watchdog_expired'] = self.watchdog.expired
         s.extra['watchdog_expirations'] = self.watchdog.expirations
+        s.extra['steps_since_command'] = self.watchdog.steps_since_command
+        if cfg.mode == 'lockstep':
+            s.extra['coasting'] = self.coast is not None
+            s.extra['coasts'] = self.coasts
+            s.extra['missing_commands'] = self.missing_commands
+            s.extra['resync_discarded'] = self.resync_discarded
         for key, value in self.inputs.counts.items():
             s.extra[f'input_{key}'] = value
         s.level = DiagnosticStatus.OK
         if self.trips.fault:
             s.level = DiagnosticStatus.ERROR
             s.message = f'FAULT {self.trips.fault.kind}: {self.trips.fault.message}'
+        elif self.coast is not None:
+            s.level = DiagnosticStatus.ERROR
+            s.message = (f'command watchdog: no command for node.lockstep.command_grace, '
+                         f'coasting with the valve at null ({self.missing_commands} missing '
+                         'commands)')
         elif self.watchdog.expired:
             s.level = DiagnosticStatus.WARN
-            s.message = 'command watchdog: valve at null'
+            s.message = (f'command watchdog: no valid command for '
+                         f'{self.watchdog.steps_since_command} steps, valve at null')
         elif cfg.mode == 'lockstep' and not self.started:
             s.message = 'waiting for the graph (lockstep start gate)'
         elif self.finished:
@@ -292,6 +320,7 @@ class PlantNode(Node):
             return
         self.gate_timer.cancel()
         self.started = True
+        self._last_command_wall = now
         self.t_first_step = self.stats.tick()
         self._publish_step()
         self._check_stop()
@@ -299,7 +328,8 @@ class PlantNode(Node):
     def _resend(self):
         """Lockstep: republish step k when its command is overdue (e.g. controller restart)."""
         timeout = self.node_params.value.lockstep.resend_timeout
-        if not (self.started and not self.finished and timeout > 0.0 and self.unanswered):
+        if not (self.started and not self.finished and timeout > 0.0 and self.unanswered
+                and self.coast is None):
             return
         if time.perf_counter() - self.unanswered[-1] < timeout:
             return
@@ -310,6 +340,68 @@ class PlantNode(Node):
         # the state is the same sample: one pending entry, refreshed
         self.unanswered.clear()
         self._publish_step()
+
+    # -- lockstep without a controller: coasting --------------------------------------------
+    def _coast_watch(self):
+        """Lockstep: start coasting after the grace period; resume once the commands settle."""
+        if not self.started or self.finished:
+            return
+        gate = self.node_params.value.lockstep
+        now = time.monotonic()
+        if self.coast is None:
+            if gate.command_grace > 0.0 and now - self._last_command_wall > gate.command_grace:
+                self._start_coast(gate.command_grace)
+        elif self.coast == 'resync' and now - self._resync_since >= gate.resync_settle:
+            self._end_coast()
+
+    def _start_coast(self, grace):
+        self.coast = 'coasting'
+        self.coasts += 1
+        self.watchdog.expire()
+        # nobody will answer the states published so far
+        self.unanswered.clear()
+        self.get_logger().error(
+            f'lockstep: no command for {grace:g} s at step {self.k}: stepping on in real time '
+            'with the valve at null (command watchdog) until commands return')
+        self.coast_timer = self.create_timer(self.dt, self._coast_tick, clock=self.steady)
+
+    def _coast_tick(self):
+        """Coasting: one step with the valve at null, one missing command counted."""
+        if self.coast != 'coasting' or self.finished:
+            return
+        self.missing_commands += 1
+        self._advance()
+        self._publish_step()
+        self.unanswered.clear()
+        self._check_stop()
+
+    def _coast_command(self, verdict):
+        """Take a command while coasting (it answers some state published while coasting)."""
+        if not verdict.accepted:
+            return
+        self.resync_u = verdict.value
+        if self.coast == 'coasting':
+            # stop stepping; the newest answer after the settle time is the current step's
+            self.coast = 'resync'
+            self._resync_since = time.monotonic()
+            self.coast_timer.cancel()
+            self.destroy_timer(self.coast_timer)
+            self.coast_timer = None
+        else:
+            self.resync_discarded += 1
+
+    def _end_coast(self):
+        self.coast = None
+        self.watchdog.feed()
+        self.u = self.resync_u
+        self.get_logger().warning(
+            f'lockstep: commands are back at step {self.k} after {self.missing_commands} '
+            'missing commands: lockstep resumes')
+        self.unanswered.clear()
+        self._last_command_wall = time.monotonic()
+        self._advance()
+        self._publish_step()
+        self._check_stop()
 
     def destroy_node(self):
         """Destroy the take node too."""
@@ -338,6 +430,11 @@ class PlantNode(Node):
         now = time.perf_counter() if now is None else now
         verdict = self.inputs.add(check_command(
             msg.data, limit=self.plant_params.value.hydraulics.command_limit))
+        if cfg.mode == 'lockstep':
+            self._last_command_wall = time.monotonic()
+            if self.coast is not None:
+                self._coast_command(verdict)
+                return
         if verdict.accepted:
             self.watchdog.feed()
             u = verdict.value

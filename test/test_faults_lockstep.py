@@ -1,0 +1,202 @@
+"""Fault injection into the lockstep stack: a controller or a command node killed for good."""
+
+import math
+from pathlib import Path
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from ehservo_ros.nodes.common import data_qos, ns_from_stamp
+from ehservo_ros.nodes.procs import NodeProcess, stop_all
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.timeout(180)
+
+AMPLITUDE = 0.03          # rad: stopped anywhere, the error stays inside the 5 deg window
+SIGNAL = {'amplitude': AMPLITUDE, 'frequency': 3.0}
+GRACE = 1.0               # node.lockstep.command_grace [s wall]
+
+
+class Watcher:
+    """Record joint states, commands and every node's diagnostics (own context, own thread)."""
+
+    def __init__(self):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = Node('test_fault_watcher', context=self.context)
+        self.states, self.commands, self.diags = [], [], []
+        self.node.create_subscription(JointState, '/joint_states', self.states.append,
+                                      data_qos(100000))
+        self.node.create_subscription(Float64, '/valve_command',
+                                      lambda m: self.commands.append(
+                                          (time.monotonic(), m.data)), data_qos(100000))
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diag,
+                                      data_qos(1000))
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _diag(self, msg):
+        for st in msg.status:
+            self.diags.append((time.monotonic(), st.name, st.level, st.message,
+                               {kv.key: kv.value for kv in st.values}))
+
+    def _spin(self):
+        while not self.stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def diag(self, node, since=0.0):
+        """Return the diagnostics of ``node`` received after ``since`` (monotonic)."""
+        return [d for d in self.diags if d[1] == f'ehservo/{node}' and d[0] >= since]
+
+    def wait(self, cond, timeout, what):
+        deadline = time.monotonic() + timeout
+        while not cond():
+            assert time.monotonic() < deadline, f'timed out waiting for {what}'
+            time.sleep(0.02)
+
+    def t_last(self):
+        """Return the plant time of the newest joint state [s]."""
+        return ns_from_stamp(self.states[-1].header.stamp) * 1e-9
+
+    def close(self):
+        self.stop.set()
+        self.thread.join(5)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def watcher():
+    """Yield a watcher; closed after the test."""
+    w = Watcher()
+    yield w
+    w.close()
+
+
+def plan(tmp_path, plant=None, controller=None):
+    """Return the parameter files of a lockstep sine run that never stops by itself."""
+    from ehservo_ros.cli.run import Experiment, node_plan
+    exp = Experiment({
+        'name': 'faults', 'duration': 1.0, 'controller': 'smc_plus', 'profile': 'sine',
+        'signal': SIGNAL, 'record': False,
+        'overrides': {
+            'plant_node': {'node.stop_time': 0.0, 'node.exit_when_done': False,
+                           'node.lockstep.wait_subscribers': 2,
+                           'node.lockstep.start_timeout': 0.0,
+                           'node.diagnostics_period': 0.2, **(plant or {})},
+            'controller_node': {'node.diagnostics_period': 0.2, **(controller or {})},
+            'command_node': {'node.diagnostics_period': 0.2}}})
+    return dict(node_plan(exp, tmp_path))
+
+
+def tracks(states):
+    """Whether the angles swing through most of the sine's amplitude both ways."""
+    angle = [m.position[0] for m in states]
+    return max(angle) > 0.8 * AMPLITUDE and min(angle) < -0.8 * AMPLITUDE
+
+
+def test_controller_killed_plant_coasts_with_valve_null_then_resumes(tmp_path, watcher):
+    files = plan(tmp_path, plant={'node.lockstep.command_grace': GRACE,
+                                  'node.lockstep.resend_timeout': 0.3})
+    procs = []
+    try:
+        controller = NodeProcess('controller_node', files['controller_node'],
+                                 log_dir=tmp_path / 'a')
+        plant = NodeProcess('plant_node', files['plant_node'], log_dir=tmp_path)
+        procs = [controller, NodeProcess('command_node', files['command_node'],
+                                         log_dir=tmp_path), plant]
+        watcher.wait(lambda: len(watcher.states) >= 600, 90, '600 steps')
+        assert tracks(watcher.states[-400:])
+        moving = max(abs(m.velocity[0]) for m in watcher.states[-400:])
+        assert moving > 0.3          # 3 Hz, 0.03 rad: 0.57 rad/s peak
+        controller.proc.kill()
+        killed = time.monotonic()
+        controller.wait(10)
+        # the plant notices within the grace period (plus a diagnostics period and slack)
+        watcher.wait(lambda: any(d[4].get('coasting') == 'True'
+                                 for d in watcher.diag('plant_node', killed)),
+                     GRACE + 10, 'the plant to report coasting')
+        report = next(d for d in watcher.diag('plant_node', killed)
+                      if d[4].get('coasting') == 'True')
+        assert report[0] - killed < GRACE + 2.0, report[0] - killed
+        assert report[2] == DiagnosticStatus.ERROR and 'watchdog' in report[3]
+        assert report[4]['watchdog_expired'] == 'True'
+        # it steps on in real time with the valve at null: the shaft comes to rest
+        t_coast = watcher.t_last()
+        watcher.wait(lambda: watcher.t_last() > t_coast + 1.0, 30, '1 s of coasting')
+        tail = [m for m in watcher.states
+                if ns_from_stamp(m.header.stamp) * 1e-9 > t_coast + 0.7]
+        assert tail and max(abs(m.velocity[0]) for m in tail) < 0.05 * moving
+        assert all(math.isfinite(m.position[0]) for m in tail)
+        # a new controller: lockstep resumes and the axis tracks again
+        again = NodeProcess('controller_node', files['controller_node'],
+                            log_dir=tmp_path / 'b')
+        procs.append(again)
+        watcher.wait(lambda: any(d[4].get('coasting') == 'False' and
+                                 int(d[4].get('coasts', 0)) == 1
+                                 for d in watcher.diag('plant_node', report[0])),
+                     90, 'lockstep to resume')
+        resumed = len(watcher.states)
+        watcher.wait(lambda: len(watcher.states) >= resumed + 800, 90, '800 more steps')
+        assert tracks(watcher.states[-400:])
+        last = watcher.diag('plant_node')[-1][4]
+        assert int(last['missing_commands']) > 0 and last['fault'] == 'none'
+        assert 'lockstep resumes' in plant.output()
+        # every step published in order, none skipped
+        stamps = sorted({ns_from_stamp(m.header.stamp) for m in watcher.states})
+        assert stamps == [k * 1_000_000 for k in range(len(stamps))]
+    finally:
+        codes = stop_all(procs)
+    assert all(code == 0 for node, code in codes.items()), (codes, procs[-2].output())
+
+
+def test_command_node_killed_controller_commands_null_and_resumes(tmp_path, watcher):
+    files = plan(tmp_path, controller={'node.lockstep_ref_timeout': 0.5})
+    procs = []
+    try:
+        command = NodeProcess('command_node', files['command_node'], log_dir=tmp_path / 'a')
+        controller = NodeProcess('controller_node', files['controller_node'],
+                                 log_dir=tmp_path)
+        plant = NodeProcess('plant_node', files['plant_node'], log_dir=tmp_path)
+        procs = [command, controller, plant]
+        watcher.wait(lambda: len(watcher.states) >= 600, 90, '600 steps')
+        assert tracks(watcher.states[-400:])
+        command.proc.kill()
+        killed = time.monotonic()
+        command.wait(10)
+        watcher.wait(lambda: any(d[4].get('stale') == 'reference'
+                                 for d in watcher.diag('controller_node', killed)),
+                     20, 'the controller to report a stale reference')
+        report = next(d for d in watcher.diag('controller_node', killed)
+                      if d[4].get('stale') == 'reference')
+        assert report[2] == DiagnosticStatus.WARN and 'null' in report[3]
+        # the loop goes on (the plant is not starved) with null commands only
+        n = len(watcher.commands)
+        watcher.wait(lambda: len(watcher.commands) >= n + 500, 30, '500 more commands')
+        assert all(u == 0.0 for _, u in watcher.commands[n:])
+        assert all(abs(m.velocity[0]) < 0.05 for m in watcher.states[-100:])
+        assert not any(d[4].get('coasting') == 'True' for d in watcher.diag('plant_node'))
+        # a new command node: references return, control resumes
+        procs.append(NodeProcess('command_node', files['command_node'],
+                                 log_dir=tmp_path / 'b'))
+        watcher.wait(lambda: any(d[4].get('stale') == 'none'
+                                 for d in watcher.diag('controller_node', report[0])),
+                     90, 'references to return')
+        resumed = len(watcher.states)
+        watcher.wait(lambda: len(watcher.states) >= resumed + 800, 90, '800 more steps')
+        assert tracks(watcher.states[-400:])
+        last = watcher.diag('controller_node')[-1][4]
+        assert int(last['stale_inputs']) > 0 and int(last['input_out_of_order']) > 0
+    finally:
+        codes = stop_all(procs)
+    assert all(code == 0 for node, code in codes.items()), codes
