@@ -252,7 +252,10 @@ def test_controller_killed_and_restarted_resumes_lockstep(tmp_path):
     exp = Experiment({'name': 'restart', 'duration': duration, 'controller': 'smc_plus',
                       'profile': 'sine', 'signal': SIGNAL, 'record': False,
                       'overrides': {'plant_node': {'node.lockstep.wait_subscribers': 2,
-                                                   'node.lockstep.resend_timeout': 0.5}}})
+                                                   'node.lockstep.resend_timeout': 0.5,
+                                                   # wait however long the restart takes
+                                                   # (coasting: test_faults_lockstep.py)
+                                                   'node.lockstep.command_grace': 0.0}}})
     plan = dict(node_plan(exp, tmp_path))
     watcher = Watcher()
     procs = []

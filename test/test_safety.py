@@ -5,7 +5,7 @@ import math
 from ehservo_ros.core.paramspec import from_mapping, ParameterError
 from ehservo_ros.core.safety import CommandWatchdog, SafetyParams, TripMonitor
 from ehservo_ros.core.validation import (check_command, check_joint_sample, check_reference,
-                                         InputCounters)
+                                         check_setpoint, InputCounters)
 import pytest
 
 
@@ -109,3 +109,13 @@ def test_reference_rules_and_counters():
     assert counters.add(check_reference((0.0, math.inf, 0.0, 0.0))).reason == 'non_finite'
     assert counters.add(check_reference((1e12, 0.0, 0.0, 0.0))).reason == 'absurd'
     assert counters.counts['ok'] == 1 and counters.rejected == 2
+
+
+@pytest.mark.parametrize('target, reason', [
+    (0.5, 'ok'), (-1e3, 'ok'), (1e3 + 1, 'absurd'), (math.nan, 'non_finite'),
+    (-math.inf, 'non_finite'), (None, 'non_finite'),
+])
+def test_setpoint_rules(target, reason):
+    v = check_setpoint(target, max_abs=1e3)
+    assert v.reason == reason and v.accepted == (reason == 'ok')
+    assert v.value == (float(target) if reason == 'ok' else None)

@@ -10,7 +10,12 @@ The nodes unpack a message and ask here whether to use it. The rules:
 * A joint sample must carry the configured joint name, arrays of consistent lengths,
   finite values within absurd bounds, and a stamp not older than the last one accepted
   (out-of-order or duplicate stamps are rejected). A sample is used whole or not at all.
-* A reference sample (r and its derivatives) must be finite and within absurd bounds.
+* A reference sample (r and its derivatives) must be finite and within absurd bounds, and
+  its stamp newer than the last one accepted (``out_of_order`` otherwise); a message that
+  names another joint is ``wrong_joint``, one with missing or extra array entries
+  ``bad_length``.
+* A setpoint (target angle) must be finite and within ``max_abs_target``; it is never
+  clamped (a far target is a wrong target, not a saturated one).
 
 Every verdict has a ``reason`` word the node counts in its diagnostics.
 """
@@ -24,6 +29,7 @@ __all__ = [
     'check_command',
     'check_joint_sample',
     'check_reference',
+    'check_setpoint',
     'InputCounters',
 ]
 
@@ -131,6 +137,19 @@ def check_reference(values, *, max_abs=1e9):
     if any(abs(v) > max_abs for v in values):
         return Verdict(False, None, 'absurd')
     return Verdict(True, values, 'ok')
+
+
+def check_setpoint(target, *, max_abs):
+    """Judge a target angle [rad]: finite and ``|target| <= max_abs``, else rejected."""
+    try:
+        target = float(target)
+    except (TypeError, ValueError):
+        return Verdict(False, None, 'non_finite')
+    if not math.isfinite(target):
+        return Verdict(False, None, 'non_finite')
+    if abs(target) > max_abs:
+        return Verdict(False, None, 'absurd')
+    return Verdict(True, target, 'ok')
 
 
 class InputCounters:

@@ -20,13 +20,13 @@ The message is a ``trajectory_msgs/JointTrajectory`` (:mod:`ehservo_ros.nodes.re
 """
 
 from dataclasses import dataclass, is_dataclass
-import math
 import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from ehservo_ros.core import signals as core_signals
 from ehservo_ros.core.paramspec import param, ParameterError
+from ehservo_ros.core.validation import check_setpoint, InputCounters, Verdict
 from ehservo_ros.nodes.common import (data_qos, EXECUTORS, MODES, ns_from_stamp,
                                       spin_until_done, step_ns)
 from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
@@ -133,6 +133,7 @@ class CommandNode(Node):
         self.origin_k = 0
         self.restart = True
         self.target = None
+        self.inputs = InputCounters()
         self.stats = LoopStats('ehservo/command_node', 0.0 if cfg.mode == 'lockstep'
                                else cfg.step)
         self.ref_pub = self.create_publisher(JointTrajectory, cfg.reference_topic,
@@ -220,20 +221,28 @@ class CommandNode(Node):
     def _on_setpoint(self, msg):
         target = msg.data
         limit = self.setpoint_params.value.max_abs_target
-        if not math.isfinite(target) or abs(target) > limit:
+        verdict = self.inputs.add(check_setpoint(target, max_abs=limit))
+        if not verdict.accepted:
             self.stats.rejected += 1
-            self.get_logger().warning(f'setpoint {target!r} rejected: allowed finite, '
-                                      f'|value| <= {limit:g} rad',
+            self.get_logger().warning(f'setpoint {target!r} rejected ({verdict.reason}): '
+                                      f'allowed finite, |value| <= {limit:g} rad',
                                       throttle_duration_sec=1.0)
             return
-        self.target = float(target)
+        self.target = verdict.value
         profile, source = getattr(self, '_active', (None, None))
         if profile == SETPOINT:
             source.set_target(self.target)
         self.get_logger().info(f'setpoint {self.target:g} rad')
 
     def _on_clock(self, msg):
-        self.clock_k = ns_from_stamp(msg.clock) // self.dt_ns
+        k = ns_from_stamp(msg.clock) // self.dt_ns
+        if self.clock_k is not None and k < self.clock_k:
+            # time never runs back: what was published stays, nothing is republished
+            self.inputs.add(Verdict(False, None, 'out_of_order'))
+            self.get_logger().warning(f'/clock went back to step {k} from {self.clock_k}: '
+                                      'ignored', throttle_duration_sec=1.0)
+            return
+        self.clock_k = k
         self._flush()
 
     def _flush(self):
@@ -270,6 +279,8 @@ class CommandNode(Node):
         s = self.stats
         s.extra['published'] = self.next_k
         s.extra['profile'] = self.profile.value.profile
+        for key, value in self.inputs.counts.items():
+            s.extra[f'input_{key}'] = value
         s.message = f'profile {self.profile.value.profile}'
         self.diag_pub.publish(diagnostics_array(self.get_clock().now().to_msg(),
                                                 [s.status()]))

@@ -1,0 +1,204 @@
+"""Bad input on every topic of the stack: rejected by the rules, counted, the node lives on."""
+
+import math
+from pathlib import Path
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from ehservo_ros.core.reference import Reference
+from ehservo_ros.nodes.common import data_qos, stamp_from_ns
+from ehservo_ros.nodes.procs import NodeProcess
+from ehservo_ros.nodes.refmsg import encode_reference
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / 'config'
+pytestmark = pytest.mark.timeout(120)
+MS = 1_000_000
+NAN, INF = float('nan'), float('inf')
+
+
+class Peer:
+    """The test process: publishes bad messages, records what the node under test says."""
+
+    def __init__(self):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = Node('test_bad_input', context=self.context)
+        self.diags = {}
+        self.commands, self.states = [], []
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diag, data_qos())
+        self.node.create_subscription(Float64, '/valve_command', self.commands.append,
+                                      data_qos())
+        self.node.create_subscription(JointState, '/joint_states', self.states.append,
+                                      data_qos())
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def _diag(self, msg):
+        for st in msg.status:
+            self.diags.setdefault(st.name, []).append({kv.key: kv.value for kv in st.values})
+
+    def spin(self, seconds):
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.005)
+
+    def wait_for(self, cond, timeout, what):
+        deadline = time.monotonic() + timeout
+        while not cond():
+            assert time.monotonic() < deadline, f'timed out waiting for {what}'
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def last_diag(self, node):
+        return self.diags.get(f'ehservo/{node}', [{}])[-1]
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def peer():
+    """Yield a peer in a private rclpy context."""
+    p = Peer()
+    yield p
+    p.close()
+
+
+@pytest.fixture
+def children():
+    """Collect node processes; every one is stopped after the test."""
+    procs = []
+    yield procs
+    for proc in procs:
+        proc.stop()
+
+
+def joint_state(stamp_ns, names=('axis',), position=(0.0,), velocity=(0.0,), effort=(0.0,)):
+    msg = JointState(name=list(names), position=list(position), velocity=list(velocity),
+                     effort=list(effort))
+    msg.header.stamp = stamp_from_ns(stamp_ns)
+    return msg
+
+
+def reference(stamp_ns, r=0.0, joint='axis'):
+    return encode_reference(stamp_ns, Reference(r, 0.0, 0.0, 0.0), joint=joint)
+
+
+def counts_equal(diag, expected):
+    return all(diag.get(f'input_{k}') == str(v) for k, v in expected.items())
+
+
+def test_controller_rejects_bad_joint_states_and_references(peer, children, tmp_path):
+    ctrl = NodeProcess('controller_node', [CONFIG / 'controller.yaml'],
+                       ['-p', 'kind:=pid', '-p', 'node.diagnostics_period:=0.2'],
+                       log_dir=tmp_path)
+    children.append(ctrl)
+    states = peer.node.create_publisher(JointState, '/joint_states', data_qos())
+    refs = peer.node.create_publisher(JointTrajectory, '/reference',
+                                      data_qos(transient_local=True))
+    peer.wait_for(lambda: states.get_subscription_count() and refs.get_subscription_count()
+                  and peer.node.count_publishers('/valve_command'), 60, 'the controller')
+    peer.spin(0.5)
+
+    def send(pub, msg):
+        pub.publish(msg)
+        peer.spin(0.05)
+
+    send(refs, reference(1 * MS))
+    send(states, joint_state(1 * MS))
+    peer.wait_for(lambda: len(peer.commands) == 1, 10, 'the first command')
+    send(refs, reference(2 * MS))
+    # bad joint states (the reference of 2 ms waits for a good one)
+    send(states, joint_state(2 * MS, names=('wheel',)))
+    send(states, joint_state(2 * MS, position=(0.0, 0.0)))
+    send(states, joint_state(2 * MS, position=(NAN,)))
+    send(states, joint_state(2 * MS, velocity=(INF,)))
+    send(states, joint_state(2 * MS, velocity=(1e9,)))
+    send(states, joint_state(1 * MS))                                # older than the last
+    peer.spin(0.3)
+    assert len(peer.commands) == 1
+    send(states, joint_state(2 * MS, position=(0.001,)))
+    peer.wait_for(lambda: len(peer.commands) == 2, 10, 'the second command')
+    # bad references, each with a fresh stamp so that its content is judged
+    send(refs, reference(3 * MS, r=NAN))
+    send(refs, reference(4 * MS, joint='other'))
+    long = reference(5 * MS)
+    long.points[0] = JointTrajectoryPoint(positions=[0.0, 1.0], velocities=[0.0],
+                                          accelerations=[0.0])
+    send(refs, long)
+    send(refs, reference(6 * MS, r=1e12))
+    send(refs, reference(2 * MS))                                    # older than the last
+    send(refs, reference(7 * MS, r=0.01))
+    send(states, joint_state(7 * MS))
+    peer.wait_for(lambda: len(peer.commands) == 3, 10, 'the third command')
+    expected = {'ok': 6, 'wrong_joint': 2, 'bad_length': 2, 'non_finite': 3, 'absurd': 2,
+                'out_of_order': 2}
+    peer.wait_for(lambda: counts_equal(peer.last_diag('controller_node'), expected), 10,
+                  f'the counts {expected} (have {peer.last_diag("controller_node")})')
+    assert all(math.isfinite(c.data) for c in peer.commands)
+    assert peer.commands[-1].data != 0.0          # 0.01 rad of error: the PID acts
+    assert ctrl.poll() is None
+    # logged, but throttled: fewer lines than rejections
+    lines = [ln for ln in ctrl.output().splitlines() if 'rejected (' in ln]
+    assert 1 <= len(lines) < 11, lines
+    assert 'Traceback' not in ctrl.output()
+
+
+def test_command_node_rejects_bad_setpoints_and_a_clock_running_back(peer, children,
+                                                                    tmp_path):
+    cmd = NodeProcess('command_node', [CONFIG / 'command.yaml'],
+                      ['-p', 'profile:=setpoint', '-p', 'node.diagnostics_period:=0.2'],
+                      log_dir=tmp_path)
+    children.append(cmd)
+    setpoint = peer.node.create_publisher(Float64, '/setpoint', data_qos())
+    clock = peer.node.create_publisher(ClockMsg, '/clock', data_qos())
+    peer.wait_for(lambda: setpoint.get_subscription_count() and clock.get_subscription_count()
+                  and peer.diags.get('ehservo/command_node'), 60, 'the command node')
+    for value in (NAN, INF, -INF, 1e6, -2e3, 0.5):
+        setpoint.publish(Float64(data=value))
+        peer.spin(0.05)
+    clock.publish(ClockMsg(clock=stamp_from_ns(5 * MS)))
+    peer.spin(0.05)
+    clock.publish(ClockMsg(clock=stamp_from_ns(2 * MS)))
+    expected = {'ok': 1, 'non_finite': 3, 'absurd': 2, 'out_of_order': 1}
+    peer.wait_for(lambda: counts_equal(peer.last_diag('command_node'), expected), 10,
+                  f'the counts {expected} (have {peer.last_diag("command_node")})')
+    assert 'setpoint 0.5 rad' in cmd.output()
+    assert cmd.poll() is None and 'Traceback' not in cmd.output()
+
+
+def test_lockstep_plant_survives_bad_commands_with_a_finite_state(peer, children, tmp_path):
+    plant = NodeProcess('plant_node', [CONFIG / 'plant.yaml'],
+                        ['-p', 'node.diagnostics_period:=0.2', '-p', 'node.stop_time:=0.2'],
+                        log_dir=tmp_path)
+    children.append(plant)
+    cmd = peer.node.create_publisher(Float64, '/valve_command', data_qos())
+    bad = [NAN, INF, -INF, 1e9, 12.0, -50.0]
+    answered = [0]
+
+    def answer(msg):
+        # the test is the controller: one command per state, the bad ones first
+        i = answered[0]
+        answered[0] += 1
+        cmd.publish(Float64(data=bad[i] if i < len(bad) else 1.0))
+
+    peer.node.create_subscription(JointState, '/joint_states', answer, data_qos())
+    peer.wait_for(lambda: len(peer.states) >= 201, 60, 'the 0.2 s run')
+    expected = {'non_finite': 3, 'absurd': 1, 'clamped': 2, 'ok': 201 - 6}
+    peer.wait_for(lambda: counts_equal(peer.last_diag('plant_node'), expected), 10,
+                  f'the counts {expected} (have {peer.last_diag("plant_node")})')
+    assert all(math.isfinite(v) for m in peer.states
+               for v in (m.position[0], m.velocity[0], m.effort[0]))
+    assert peer.last_diag('plant_node')['fault'] == 'none'
+    assert peer.states[-1].velocity[0] > 0.5        # 1 V after the bad ones: it moves
+    assert plant.poll() is None
