@@ -359,6 +359,10 @@ class _Core:
 
     def advance(self, x, u, t0, extra=0.0):
         """Advance state list ``x`` over one plant step with command ``u`` held."""
+        if not all(map(math.isfinite, x)):
+            # a non-finite state cannot be integrated (the step control below would never
+            # end): hand it back unchanged for the caller's trip (core/safety.py)
+            return list(x)
         th, w, p, xv, dxv = x
         u = -self.umax if u < -self.umax else (self.umax if u > self.umax else u)
         r = self.ipv * u

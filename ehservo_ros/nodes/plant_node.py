@@ -220,9 +220,12 @@ class PlantNode(Node):
         if fault is not None and before is None:
             self.get_logger().error(f'trip {fault.kind}: {fault.message}; valve to null '
                                     '(latched, call ~/reset_fault)')
-            if not all(math.isfinite(float(v)) for v in x.ravel()):
-                # keep what is published finite: restart from rest at the same time
-                self.sim.reset(t0=self.sim.t)
+        if fault is not None and (
+                not all(math.isfinite(float(v)) for v in x.ravel())
+                or abs(float(x[OMEGA])) > self.safety.value.divergence_speed):
+            # a non-finite or diverging state means nothing: keep what is published finite
+            # by restarting from rest at the same time (every step while it stays so)
+            self.sim.reset(t0=self.sim.t)
 
     # -- publishing -------------------------------------------------------------------------
     def _publish_state(self, stamp_ns):
