@@ -1,0 +1,174 @@
+"""Processes and parameters: signals stop every node cleanly, bad parameters fail fast."""
+
+from pathlib import Path
+import signal
+import time
+
+from ehservo_ros.nodes.procs import NodeProcess
+import pytest
+from rcl_interfaces.srv import GetParameters, SetParameters
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter, parameter_value_to_python
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / 'config'
+pytestmark = pytest.mark.timeout(120)
+
+NODES = {
+    'plant_node': [CONFIG / 'plant.yaml'],
+    'controller_node': [CONFIG / 'controller.yaml'],
+    'command_node': [CONFIG / 'command.yaml'],
+    'recorder_node': [CONFIG / 'recorder.yaml'],
+}
+
+
+@pytest.fixture
+def children():
+    """Collect node processes; every one is stopped after the test."""
+    procs = []
+    yield procs
+    for proc in procs:
+        proc.stop()
+
+
+def wait_output(proc, text, timeout=60):
+    deadline = time.monotonic() + timeout
+    while text not in proc.output():
+        assert proc.poll() is None, proc.output()
+        assert time.monotonic() < deadline, proc.output()
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+@pytest.mark.parametrize('node', sorted(NODES))
+def test_signal_stops_every_node_with_exit_0(node, sig, children, tmp_path):
+    extra = ['-p', f'output_dir:={tmp_path / "bags"}'] if node == 'recorder_node' else []
+    proc = NodeProcess(node, NODES[node], extra, log_dir=tmp_path)
+    children.append(proc)
+    # started: each node logs one line once it is up and spinning
+    wait_output(proc, node.split('_')[0] if node != 'recorder_node' else 'recording')
+    time.sleep(0.5)
+    proc.proc.send_signal(sig)
+    code = proc.wait(20)
+    assert code == 0, proc.output()
+    assert 'Traceback' not in proc.output()
+
+
+def write_params(path, node, values):
+    path.write_text(yaml.safe_dump({node: {'ros__parameters': values}}))
+    return path
+
+
+@pytest.mark.parametrize('node, values, name', [
+    ('plant_node', {'safety.max_speed': -1.0}, 'safety.max_speed'),
+    ('plant_node', {'safety.max_speed': 50.0, 'safety.divergence_speed': 30.0},
+     'divergence_speed'),
+    ('plant_node', {'node.lockstep.command_grace': -1.0}, 'node.lockstep.command_grace'),
+    ('controller_node', {'pid.kp': -5.0}, 'pid.kp'),
+    ('controller_node', {'node.lockstep_ref_timeout': 0.0}, 'node.lockstep_ref_timeout'),
+    ('command_node', {'node.step': 0.0}, 'node.step'),
+    ('recorder_node', {'chunk_size': 10}, 'chunk_size'),
+])
+def test_invalid_parameter_file_fails_fast_naming_it(node, values, name, tmp_path):
+    bad = write_params(tmp_path / 'bad.yaml', node, values)
+    proc = NodeProcess(node, [*NODES[node], bad], log_dir=tmp_path)
+    try:
+        code = proc.wait(60)
+    finally:
+        proc.stop()
+    out = proc.output()
+    assert code not in (0, None), out
+    assert name in out and 'Traceback' not in out, out
+    # the value and what is allowed are named too
+    assert str(list(values.values())[-1]) in out or 'must be' in out, out
+
+
+def test_invalid_runtime_safety_sets_are_refused_and_change_nothing(children, tmp_path):
+    proc = NodeProcess('plant_node', NODES['plant_node'], log_dir=tmp_path)
+    children.append(proc)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = Node('test_params', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+
+    clients = {}
+
+    def call(srv, name, request):
+        if name not in clients:
+            clients[name] = node.create_client(srv, f'/plant_node/{name}')
+            assert clients[name].wait_for_service(timeout_sec=60)
+        for _ in range(3):
+            # a request sent while discovery is still matching the reply path can be lost:
+            # ask again (get and set are idempotent)
+            future = clients[name].call_async(request)
+            executor.spin_until_future_complete(future, timeout_sec=5)
+            if future.done():
+                return future.result()
+        raise AssertionError(f'no answer from /plant_node/{name}')
+
+    def get(name):
+        res = call(GetParameters, 'get_parameters', GetParameters.Request(names=[name]))
+        return parameter_value_to_python(res.values[0])
+
+    def set_(name, value):
+        req = SetParameters.Request(parameters=[Parameter(name, value=value)
+                                                .to_parameter_msg()])
+        return call(SetParameters, 'set_parameters', req).results[0]
+
+    try:
+        before = get('safety.max_speed')
+        for name, value in [('safety.max_speed', -3.0), ('safety.max_speed', 5e3),
+                            ('safety.cmd_timeout_steps', 0),
+                            ('node.lockstep.command_grace', 1.0)]:
+            res = set_(name, value)
+            assert not res.successful, (name, value)
+            assert res.reason, name
+        # 5e3 > divergence_speed 1e3: refused because the limits would contradict
+        assert get('safety.max_speed') == before
+        assert get('safety.cmd_timeout_steps') == 20
+        assert get('node.lockstep.command_grace') == 5.0
+        ok = set_('safety.max_speed', 15.0)
+        assert ok.successful and get('safety.max_speed') == 15.0
+        assert proc.poll() is None
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def test_sigterm_to_a_running_stack_stops_every_node_and_finishes_the_bag(tmp_path):
+    from ehservo_ros.cli.run import Experiment, node_plan
+    from mcap.reader import make_reader
+    from rosbags.rosbag2 import Reader
+    exp = Experiment({'name': 'term', 'duration': 1000.0, 'controller': 'pid',
+                      'profile': 'sine', 'record': True})
+    procs = [NodeProcess(node, files, log_dir=tmp_path / 'logs')
+             for node, files in node_plan(exp, tmp_path)]
+    try:
+        plant = procs[-1]
+        deadline = time.monotonic() + 90
+        while 'lockstep: waiting' in plant.output() or 'plant_node:' not in plant.output() \
+                or not list(tmp_path.glob('bag/*.mcap')):
+            assert time.monotonic() < deadline and plant.poll() is None, plant.output()
+            time.sleep(0.1)
+        time.sleep(2.0)                          # mid-run
+        for p in procs:
+            p.proc.send_signal(signal.SIGTERM)
+        codes = {p.node: p.wait(30) for p in procs}
+    finally:
+        for p in procs:
+            p.stop()
+    assert codes == dict.fromkeys(codes, 0), {p.node: p.output()[-2000:] for p in procs}
+    bag = tmp_path / 'bag'
+    assert (bag / 'metadata.yaml').exists()
+    with Reader(bag) as reader:
+        by_rosbags = sum(1 for c, _, _ in reader.messages() if c.topic == '/joint_states')
+    with open(next(bag.glob('*.mcap')), 'rb') as f:
+        summary = make_reader(f).get_summary()
+        channel = next(c.id for c in summary.channels.values() if c.topic == '/joint_states')
+        by_mcap = summary.statistics.channel_message_counts[channel]
+    assert by_rosbags == by_mcap > 100
