@@ -46,6 +46,10 @@ experiment file (config/experiments/*.yaml), one experiment per file:
       controller_node: {}
       command_node: {}
       recorder_node: {}
+    security:                    # optional: SROS2 enclaves (docs/security.md)
+      keystore: /path/to/keystore  # made with `ros2 security create_keystore`
+      strategy: Enforce          # Enforce | Permissive
+      enclave_root: /ehservo_ros # each node runs with --enclave <root>/<node>
 
 Output in OUT (default runs/<timestamp>-<name>): params/<node>.yaml (the overrides the
 runner generated), logs/<node>.log, bag/ (when recorded) and summary.json. The exit code is
@@ -63,7 +67,7 @@ class Experiment:
     """A validated experiment configuration (see :data:`CONFIG_HELP`)."""
 
     KEYS = ('name', 'mode', 'duration', 'step', 'controller', 'profile', 'signal', 'record',
-            'timeout', 'params', 'overrides')
+            'timeout', 'params', 'overrides', 'security')
 
     def __init__(self, data, path=None):
         self.path = Path(path) if path is not None else None
@@ -91,6 +95,51 @@ class Experiment:
                 raise ParameterError(f'unknown parameter file role {key!r}; known: plant, '
                                      'controller, command, recorder')
         self.overrides = {k: dict(v or {}) for k, v in (data.get('overrides') or {}).items()}
+        self.security = self._security(data.get('security'))
+
+    @staticmethod
+    def _security(data):
+        """Validate the optional ``security:`` mapping (SROS2 keystore and enclaves)."""
+        if not data:
+            return None
+        if not isinstance(data, dict) or set(data) - {'keystore', 'strategy', 'enclave_root'}:
+            raise ParameterError("parameter 'experiment.security' must be a mapping with "
+                                 'keystore, strategy (Enforce | Permissive), enclave_root')
+        strategy = data.get('strategy', 'Enforce')
+        if strategy not in ('Enforce', 'Permissive'):
+            raise ParameterError(f"parameter 'experiment.security.strategy' = {strategy!r} "
+                                 "is not allowed: one of 'Enforce', 'Permissive'")
+        root = str(data.get('enclave_root', '/ehservo_ros'))
+        if not root.startswith('/') or root.endswith('/'):
+            raise ParameterError(f"parameter 'experiment.security.enclave_root' = {root!r} "
+                                 "is not allowed: an absolute enclave path such as "
+                                 "'/ehservo_ros'")
+        keystore = data.get('keystore')
+        if not keystore or not (Path(str(keystore)) / 'enclaves').is_dir():
+            raise ParameterError(f"parameter 'experiment.security.keystore' = {keystore!r} "
+                                 'is not allowed: a keystore folder with enclaves/ (ros2 '
+                                 'security create_keystore)')
+        return {'keystore': str(Path(str(keystore)).resolve()), 'strategy': strategy,
+                'enclave_root': root}
+
+    def security_for(self, node):
+        """
+        Return ``(ros_args, env)`` that run ``node`` in its SROS2 enclave (empty without).
+
+        Raises ``ParameterError`` when the node's enclave is missing from the keystore.
+        """
+        if self.security is None:
+            return [], {}
+        sec = self.security
+        enclave = f'{sec["enclave_root"]}/{node}'
+        folder = Path(sec['keystore']) / 'enclaves' / enclave.lstrip('/')
+        if not folder.is_dir():
+            raise ParameterError(f'enclave {enclave!r} of {node} is missing from keystore '
+                                 f'{sec["keystore"]!r}: ros2 security create_enclave '
+                                 f'{sec["keystore"]} {enclave}')
+        return ['--enclave', enclave], {'ROS_SECURITY_KEYSTORE': sec['keystore'],
+                                        'ROS_SECURITY_ENABLE': 'true',
+                                        'ROS_SECURITY_STRATEGY': sec['strategy']}
 
     @staticmethod
     def _number(data, key, default, low, high, low_open=True):
@@ -207,6 +256,8 @@ def run_experiment(exp, out, *, mode=None, log=print):
     out.mkdir(parents=True, exist_ok=True)
     mode = mode or exp.mode
     plan = node_plan(exp, out, mode)
+    # every enclave is checked before any node starts
+    security = {node: exp.security_for(node) for node, _ in plan}
     timeout = exp.timeout or 60.0 + 20.0 * exp.duration
     procs = []
     failure = None
@@ -216,7 +267,8 @@ def run_experiment(exp, out, *, mode=None, log=print):
     previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         for node, files in plan:
-            procs.append(NodeProcess(node, files, log_dir=out / 'logs'))
+            ros_args, env = security[node]
+            procs.append(NodeProcess(node, files, ros_args, log_dir=out / 'logs', env=env))
         log(f'ehservo run: {exp.name} ({mode}, {exp.duration:g} s) -> {out}')
         plant = procs[-1]
         while True:
