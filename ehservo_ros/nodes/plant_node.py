@@ -101,6 +101,9 @@ class PlantNodeParams:
     realtime_take: str = param('poll', 'real time: take the waiting commands at each tick '
                                '(poll, no executor cost per command) or in callbacks',
                                choices=('poll', 'callback'))
+    realtime_wait_subscribers: int = param(0, 'real time: subscriptions on the state topic '
+                                           'required before the first step (0: start at once)',
+                                           '-', low=0, high=100)
     lockstep: LockstepParams = nested(LockstepParams, 'lockstep start-up gate')
 
 
@@ -476,6 +479,9 @@ class PlantNode(Node):
             self.stats.extra['plant_time_s'] = self.k * self.dt
             self.stats.extra['stepping_wall_s'] = wall
             self.stats.extra['steps_per_s'] = rate
+            for key, value in self.inputs.counts.items():
+                self.stats.extra[f'input_{key}'] = value
+            self.stats.extra['fault'] = self.trips.fault.kind if self.trips.fault else 'none'
             self.get_logger().info(f'reached stop_time: {self.k} steps, t = '
                                    f'{self.k * self.dt:g} s, {wall:.3f} s wall, '
                                    f'steps_per_s={rate:.1f}')
@@ -497,6 +503,9 @@ class PlantNode(Node):
     # -- real time --------------------------------------------------------------------------
     def _realtime_tick(self):
         if self.finished:
+            return
+        if not self.started and self.state_pub.get_subscription_count() < \
+                self.node_params.value.realtime_wait_subscribers:
             return
         now = self.stats.tick()
         if self._take_node is not None:
