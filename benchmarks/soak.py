@@ -17,6 +17,11 @@ Runs plant, controller, command node and recorder (``ehservo run``'s machinery, 
   the plant took (it stops taking at ``stop_time`` while the controller still answers the
   last states, so a small positive number is expected and is not a loss).
 
+Before the run a ROS domain with no other node on it is chosen (``ROS_DOMAIN_ID``, tried
+in turn): on a shared machine another stack on the same domain would be recorded too.
+``foreign_traffic`` says if it happened anyway (more joint states recorded than published,
+or ``/clock`` recorded in real time, where the stack publishes none).
+
 Not part of the test suite (it takes minutes); timings on a shared machine are noisy.
 """
 
@@ -36,7 +41,6 @@ sys.path.insert(0, str(ROOT))
 from ehservo_ros.rosenv import ensure_loopback  # noqa: E402
 
 ensure_loopback()
-os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 101))
 
 from ehservo_ros.cli.run import Experiment, run_experiment  # noqa: E402,I100
 import numpy as np  # noqa: E402
@@ -45,6 +49,27 @@ import yaml  # noqa: E402
 
 NODES = ('plant_node', 'controller_node', 'command_node', 'recorder_node')
 TARGET_RSS_PCT = 5.0
+
+
+def quiet_domain(tries=8, listen=1.5):
+    """Return a ROS_DOMAIN_ID on which no node is seen for ``listen`` s (set in os.environ)."""
+    import rclpy
+    first = int(os.environ.get('ROS_DOMAIN_ID') or 1 + os.getpid() % 101)
+    for i in range(tries):
+        domain = 1 + (first - 1 + 13 * i) % 101
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=domain)
+        try:
+            node = rclpy.create_node('soak_probe', context=context)
+            time.sleep(listen)
+            others = [n for n in node.get_node_names() if n != 'soak_probe']
+            node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=context)
+        if not others:
+            os.environ['ROS_DOMAIN_ID'] = str(domain)
+            return domain
+    raise SystemExit(f'soak: no quiet ROS domain found in {tries} tries')
 
 
 def node_processes():
@@ -144,6 +169,9 @@ def soak(seconds, controller, executor, out):
         'recorded': recorded,
         'targets_met': {'no_loss': lost == 0 and steps > 0,
                         'memory_flat': worst is not None and abs(worst) <= TARGET_RSS_PCT},
+        'foreign_traffic': recorded.get('/joint_states', 0) > steps
+        or recorded.get('/clock', 0) > 0,
+        'ros_domain_id': int(os.environ['ROS_DOMAIN_ID']),
         'out': str(out),
     }
 
@@ -157,6 +185,7 @@ def main(argv=None):
     parser.add_argument('--executor', choices=('single', 'events'), default='events')
     parser.add_argument('--out', help='keep the run (logs, bag) in this folder')
     args = parser.parse_args(argv)
+    quiet_domain()
     with tempfile.TemporaryDirectory() as tmp:
         result = soak(args.seconds, args.controller, args.executor,
                       Path(args.out) if args.out else Path(tmp) / 'soak')
@@ -165,7 +194,8 @@ def main(argv=None):
         return 0
     for key in ('exit_code', 'seconds', 'steps', 'deadline_miss_pct', 'plant_fault',
                 'rss_growth_worst_pct', 'joint_states_published', 'joint_states_recorded',
-                'lost', 'commands_recorded_minus_received', 'targets_met'):
+                'lost', 'commands_recorded_minus_received', 'foreign_traffic',
+                'ros_domain_id', 'targets_met'):
         print(f'{key:22s} {result[key]}')
     for node, v in result['rss'].items():
         pct = 'n/a' if v['growth_pct'] is None else f'{v["growth_pct"]:.2f}'

@@ -202,3 +202,47 @@ def test_lockstep_plant_survives_bad_commands_with_a_finite_state(peer, children
     assert peer.last_diag('plant_node')['fault'] == 'none'
     assert peer.states[-1].velocity[0] > 0.5        # 1 V after the bad ones: it moves
     assert plant.poll() is None
+
+
+def test_realtime_controller_commands_null_on_stale_inputs_and_recovers(peer, children,
+                                                                       tmp_path):
+    ctrl = NodeProcess('controller_node', [CONFIG / 'controller.yaml'],
+                       ['-p', 'kind:=pid', '-p', 'node.mode:=realtime', '-p',
+                        'node.trigger:=timer', '-p', 'node.stale_timeout:=0.05', '-p',
+                        'node.diagnostics_period:=0.1'], log_dir=tmp_path)
+    children.append(ctrl)
+    states = peer.node.create_publisher(JointState, '/joint_states', data_qos())
+    refs = peer.node.create_publisher(JointTrajectory, '/reference',
+                                      data_qos(transient_local=True))
+    peer.wait_for(lambda: states.get_subscription_count() and refs.get_subscription_count()
+                  and peer.node.count_publishers('/valve_command'), 60, 'the controller')
+    clock = peer.node.get_clock()
+
+    def feed(seconds, state=True, ref=True):
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            now = clock.now().nanoseconds
+            if state:
+                states.publish(joint_state(now))
+            if ref:
+                refs.publish(reference(now, r=0.01))
+            peer.spin(0.002)
+
+    def stale():
+        return peer.last_diag('controller_node').get('stale')
+
+    feed(1.0)
+    assert stale() == 'none' and peer.commands and peer.commands[-1].data > 1.0
+    # the reference stops (its publisher dies): null commands, reported
+    feed(0.6, ref=False)
+    assert stale() == 'reference', peer.last_diag('controller_node')
+    assert all(c.data == 0.0 for c in peer.commands[-20:])
+    n = len(peer.commands)
+    feed(0.6)
+    assert stale() == 'none' and peer.commands[-1].data > 1.0
+    assert len(peer.commands) > n
+    # now the joint states stop
+    feed(0.6, state=False)
+    assert stale() == 'joint_state' and all(c.data == 0.0 for c in peer.commands[-20:])
+    assert int(peer.last_diag('controller_node')['stale_inputs']) > 0
+    assert ctrl.poll() is None

@@ -42,10 +42,16 @@ def wait_output(proc, text, timeout=60):
         time.sleep(0.05)
 
 
+@pytest.mark.parametrize('executor', ['single', 'events'])
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
 @pytest.mark.parametrize('node', sorted(NODES))
-def test_signal_stops_every_node_with_exit_0(node, sig, children, tmp_path):
-    extra = ['-p', f'output_dir:={tmp_path / "bags"}'] if node == 'recorder_node' else []
+def test_signal_stops_every_node_with_exit_0(node, sig, executor, children, tmp_path):
+    if node == 'recorder_node':
+        if executor == 'events':
+            pytest.skip('recorder_node has no executor parameter')
+        extra = ['-p', f'output_dir:={tmp_path / "bags"}']
+    else:
+        extra = ['-p', f'node.executor:={executor}']
     proc = NodeProcess(node, NODES[node], extra, log_dir=tmp_path)
     children.append(proc)
     # started: each node logs one line once it is up and spinning

@@ -81,8 +81,9 @@ def spin_until_done(node, kind='single'):
             executor.spin()
         else:
             executor.spin_until_future_complete(done)
-    except RCLError:
-        # SIGINT/SIGTERM shut the context down while a callback was publishing: a clean stop
+    except (RCLError, RuntimeError):
+        # SIGINT/SIGTERM shut the context down while a callback was publishing (or, with the
+        # EventsExecutor, inside spin_once: a pybind RuntimeError): a clean stop
         if node.context.ok():
             raise
         raise ExternalShutdownException() from None
