@@ -154,8 +154,8 @@ def test_controller_rejects_bad_joint_states_and_references(peer, children, tmp_
     assert 'Traceback' not in ctrl.output()
 
 
-def test_command_node_rejects_bad_setpoints_and_a_clock_running_back(peer, children,
-                                                                    tmp_path):
+def test_command_node_rejects_bad_setpoints_and_a_clock_running_back(
+        peer, children, tmp_path):
     cmd = NodeProcess('command_node', [CONFIG / 'command.yaml'],
                       ['-p', 'profile:=setpoint', '-p', 'node.diagnostics_period:=0.2'],
                       log_dir=tmp_path)
@@ -204,8 +204,8 @@ def test_lockstep_plant_survives_bad_commands_with_a_finite_state(peer, children
     assert plant.poll() is None
 
 
-def test_realtime_controller_commands_null_on_stale_inputs_and_recovers(peer, children,
-                                                                       tmp_path):
+def test_realtime_controller_commands_null_on_stale_inputs_and_recovers(
+        peer, children, tmp_path):
     ctrl = NodeProcess('controller_node', [CONFIG / 'controller.yaml'],
                        ['-p', 'kind:=pid', '-p', 'node.mode:=realtime', '-p',
                         'node.trigger:=timer', '-p', 'node.stale_timeout:=0.05', '-p',

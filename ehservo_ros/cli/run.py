@@ -112,7 +112,7 @@ class Experiment:
         root = str(data.get('enclave_root', '/ehservo_ros'))
         if not root.startswith('/') or root.endswith('/'):
             raise ParameterError(f"parameter 'experiment.security.enclave_root' = {root!r} "
-                                 "is not allowed: an absolute enclave path such as "
+                                 'is not allowed: an absolute enclave path such as '
                                  "'/ehservo_ros'")
         keystore = data.get('keystore')
         if not keystore or not (Path(str(keystore)) / 'enclaves').is_dir():
