@@ -40,3 +40,9 @@ plant_node:
       substeps: 5                      # inner steps per plant step away from friction zone
       method: hybrid                   # hybrid (exact valve, RK4, implicit friction) | rk4
       friction_resolution: 0.4         # max relative speed change per inner step near 0
+    node:                              # plant_node only (not the physics): see docs/nodes.md
+      mode: lockstep                   # lockstep (plant owns /clock) | realtime
+      joint_name: axis
+      command_topic: /valve_command    # std_msgs/Float64 [V]
+      state_topic: /joint_states       # sensor_msgs/JointState
+      stop_time: 0.0                   # plant time to stop at [s]; 0 runs forever

@@ -16,6 +16,8 @@ __all__ = ['SUBCOMMANDS', 'build_parser', 'main']
 SUBCOMMANDS = [
     'identify',
     'plant_info',
+    'run',
+    'setpoint',
     'sweep',
     'replay',
     'analyze',
