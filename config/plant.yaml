@@ -4,7 +4,7 @@ plant_node:
   ros__parameters:
     hydraulics:
       supply_pressure: 21.0e+6          # P_s [Pa]
-      rated_flow: 6.666666666666667e-4 # Q_n [m^3/s] (40 L/min at dp_n, full opening)
+      rated_flow: 6.666666666666666e-4 # Q_n [m^3/s] (40 L/min at dp_n, full opening)
       rated_pressure_drop: 7.0e+6       # dp_n [Pa]
       rated_current: 0.010             # i_n [A]
       valve_natural_frequency: 1250.0  # w_sv [rad/s]

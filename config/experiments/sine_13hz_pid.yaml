@@ -2,11 +2,12 @@
 experiment:
   name: sine_13hz_pid
   mode: lockstep
-  duration: 1.0                        # plant time [s]
+  duration: 1.5                        # plant time [s]
   step: 0.001                          # 1 kHz control
   controller: pid
   profile: sine
   signal:
     amplitude: 0.017453292519943295    # 1 deg [rad]
     frequency: 13.0                  # [Hz]
+    fade_in: 3.0                       # periods: start from rest smoothly (not in the seed)
   record: true
