@@ -127,7 +127,7 @@ def run_suite(args):
     print(summary)
     report = write_report(analyses, out / 'report', plots=args.plots) if analyses else None
     (out / 'suite.json').write_text(json.dumps({
-        'runs': {name: code for name, code in sorted(results.items())},
+        'runs': dict(sorted(results.items())),
         'failed': failed, 'wall_s': time.monotonic() - t0,
         'analyses': [a.to_dict() for a in analyses]}, indent=1, default=str))
     print()
@@ -156,7 +156,7 @@ def add_parser(subparsers):
     parser.add_argument('--experiments', nargs='+', default=list(SUITE),
                         help='experiments to run (default: %(default)s)')
     parser.add_argument('--mode', choices=('lockstep', 'realtime'),
-                        help='override the experiments\' mode (default: lockstep)')
+                        help="override the experiments' mode (default: lockstep)")
     parser.add_argument('--plots', action='store_true',
                         help='add PNG plots to the report (slower)')
     parser.set_defaults(func=run_suite)
