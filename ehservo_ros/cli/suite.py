@@ -9,7 +9,8 @@ Table 5 of the seed are printed beside the project's rows, with the double-ten b
 
 Runs go to ``runs/<timestamp>-suite/<experiment>/`` (``runs/latest`` links the newest),
 with a markdown report in ``report/``. ``--jobs 2`` (the default) runs two experiments at
-a time; each job gets its own ``ROS_DOMAIN_ID`` so the two stacks cannot cross-talk.
+a time; each job gets its own ``ROS_DOMAIN_ID`` (see :func:`_domain_ids`) so the two
+stacks cannot cross-talk.
 """
 
 import argparse
@@ -44,10 +45,17 @@ def suite_experiments(controllers=CONTROLLERS, experiments=SUITE, config_dir=Non
 
 
 def _domain_ids(jobs):
-    """Return one ROS_DOMAIN_ID per job: the user's first, then the ones above it."""
-    base = int(os.environ.get('ROS_DOMAIN_ID') or 0)
-    # Fast DDS on one host is safe up to 101; wrap inside 1..101 and skip the user's own.
-    return [base] + [1 + (base + i) % 101 for i in range(1, jobs)]
+    """
+    Return one ROS_DOMAIN_ID per job.
+
+    With ``ROS_DOMAIN_ID`` set, job 0 uses it and the others the ids above it. Unset, the
+    default domain 0 is where every other ROS process of the machine talks, so the jobs take
+    ids derived from this process's id instead (a recorder subscribed to every topic would
+    otherwise record another stack's messages). Fast DDS on one host is safe up to 101.
+    """
+    user = os.environ.get('ROS_DOMAIN_ID')
+    base = int(user) if user else 1 + (os.getpid() * 7) % 101
+    return [base] + [1 + (base + i - 1) % 101 for i in range(1, jobs)]
 
 
 def _run_one(config, out, domain_id, mode):
