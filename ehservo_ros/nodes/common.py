@@ -8,7 +8,6 @@ that joins late still receives the references already published (docs/interface.
 
 from builtin_interfaces.msg import Time
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 __all__ = [
@@ -21,8 +20,6 @@ __all__ = [
     'make_executor',
     'spin_until_done',
 ]
-
-RCLError = _rclpy.RCLError
 
 MODES = ('lockstep', 'realtime')
 EXECUTORS = ('single', 'events')
@@ -81,8 +78,10 @@ def spin_until_done(node, kind='single'):
             executor.spin()
         else:
             executor.spin_until_future_complete(done)
-    except RCLError:
-        # SIGINT/SIGTERM shut the context down while a callback was publishing: a clean stop
+    except RuntimeError:  # rclpy's RCLError is a RuntimeError
+        # SIGINT/SIGTERM shut the context down while a callback was publishing, or while the
+        # executor was taking a message (pybind11 then fails to convert the destroyed
+        # handle and raises a bare RuntimeError): a clean stop either way
         if node.context.ok():
             raise
         raise ExternalShutdownException() from None
