@@ -1,8 +1,9 @@
 """Parameter files and validation: one source of truth, clear errors."""
 
+from dataclasses import dataclass
 from pathlib import Path
 
-from ehservo_ros.core.paramspec import ParameterError, to_flat
+from ehservo_ros.core.paramspec import load_params, param, ParameterError, to_flat
 from ehservo_ros.core.plant_params import load_plant_params, PlantParams
 import pytest
 
@@ -43,3 +44,26 @@ def test_missing_section_and_missing_file(tmp_path):
         load_plant_params(path)
     with pytest.raises(ParameterError, match='cannot read'):
         load_plant_params(tmp_path / 'nope.yaml')
+
+
+@dataclass
+class _Small:
+    gain: float = param(1.0, 'a gain', low=0.0)
+    mode: str = param('a', 'a mode', choices=('a', 'b'))
+
+
+def test_load_params_builds_any_dataclass_and_prefixes_errors_with_the_path(tmp_path):
+    path = tmp_path / 'small.yaml'
+    path.write_text('small_node:\n  ros__parameters:\n    gain: 3\n    topic: /x\n')
+    loaded = load_params(_Small, path, 'small_node', extra_keys=('topic',))
+    assert loaded == _Small(gain=3.0, mode='a')
+    assert isinstance(loaded.gain, float)
+    with pytest.raises(ParameterError, match="unknown parameter 'topic'"):
+        load_params(_Small, path, 'small_node')
+    path.write_text('small_node:\n  ros__parameters:\n    gain: -1.0\n')
+    with pytest.raises(ParameterError) as info:
+        load_params(_Small, path, 'small_node')
+    assert str(info.value).startswith(f'{path}: ')
+    assert "'gain'" in str(info.value) and '0 <= value' in str(info.value)
+    with pytest.raises(ParameterError, match='ros__parameters'):
+        load_params(_Small, path, 'other_node')

@@ -30,6 +30,7 @@ __all__ = [
     'to_flat',
     'flat_specs',
     'load_ros_parameters',
+    'load_params',
     'update',
 ]
 
@@ -293,3 +294,33 @@ def load_ros_parameters(path, node_name):
                     return dict(inner['ros__parameters'] or {})
     raise ParameterError(
         f'parameter file {str(path)!r} has no "{node_name}: ros__parameters:" section')
+
+
+def load_params(cls, path, node_name, *, extra_keys=()):
+    """
+    Build and validate a ``cls`` from the ``node_name`` section of a ROS 2 parameter file.
+
+    Parameters
+    ----------
+    cls : type
+        A dataclass whose fields were declared with :func:`param` and :func:`nested`.
+    path : str or pathlib.Path
+        The parameter file.
+    node_name : str
+        The node whose ``ros__parameters`` are read (see :func:`load_ros_parameters`).
+    extra_keys : iterable of str
+        Top-level keys of the section that belong to the node, not to ``cls``; ignored.
+
+    Raises
+    ------
+    ParameterError
+        The file cannot be read, or a value is bad; the message starts with the path.
+
+    """
+    raw = load_ros_parameters(path, node_name)
+    for key in extra_keys:
+        raw.pop(key, None)
+    try:
+        return from_mapping(cls, raw)
+    except ParameterError as exc:
+        raise ParameterError(f'{path}: {exc}') from None

@@ -8,7 +8,7 @@ shipped ``config/plant.yaml`` repeats them in ROS parameter-file form. All value
 from dataclasses import dataclass
 
 from .friction import FrictionParams
-from .paramspec import from_mapping, load_ros_parameters, nested, param, ParameterError
+from .paramspec import load_params, nested, param
 
 __all__ = [
     'HydraulicParams',
@@ -118,10 +118,4 @@ def load_plant_params(path=None, node_name='plant_node', *, extra_keys=('node',)
     """
     if path is None:
         return PlantParams()
-    raw = load_ros_parameters(path, node_name)
-    for key in extra_keys:
-        raw.pop(key, None)
-    try:
-        return from_mapping(PlantParams, raw)
-    except ParameterError as exc:
-        raise ParameterError(f'{path}: {exc}') from None
+    return load_params(PlantParams, path, node_name, extra_keys=extra_keys)

@@ -12,7 +12,7 @@ from .config import (ControllerConfig, CONTROLLERS, EstimatorParams, FrictionFfP
 from .model import ModelTerms
 from .pid import PidController
 from .smc import SlidingModeController, SmcTerms
-from ..paramspec import from_mapping, load_ros_parameters, ParameterError
+from ..paramspec import from_mapping, load_params, ParameterError
 
 __all__ = [
     'CONTROLLERS',
@@ -41,13 +41,7 @@ def load_controller_config(path=None, node_name='controller_node', *, extra_keys
     """
     if path is None:
         return ControllerConfig()
-    raw = load_ros_parameters(path, node_name)
-    for key in extra_keys:
-        raw.pop(key, None)
-    try:
-        return from_mapping(ControllerConfig, raw)
-    except ParameterError as exc:
-        raise ParameterError(f'{path}: {exc}') from None
+    return load_params(ControllerConfig, path, node_name, extra_keys=extra_keys)
 
 
 def make_controller(config, plant_params, *, dt, batch=None):
