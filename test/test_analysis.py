@@ -4,12 +4,13 @@ import json
 import math
 from pathlib import Path
 
-from ehservo_ros.analysis import (analyze_bag, analyze_bags, BagError, format_bandwidth,
+from ehservo_ros.analysis import (AnalysisError, analyze_bag, analyze_bags, format_bandwidth,
                                   format_comparison, format_table4, format_table5, read_bag,
                                   write_report)
 from ehservo_ros.analysis.analyze import bode_estimate
 from ehservo_ros.analysis.detect import classify_reference
 from ehservo_ros.analysis.synth import synthetic_run, write_bag
+from ehservo_ros.bag import BagError
 from ehservo_ros.cli import main
 from ehservo_ros.core.friction import RAD_TO_DEG
 import numpy as np
@@ -353,14 +354,17 @@ def test_truncated_bag_is_read_up_to_last_record(bags, tmp_path):
 
 
 def test_not_a_bag(tmp_path):
-    with pytest.raises(BagError, match='no such bag'):
+    with pytest.raises(AnalysisError, match='no such bag'):
         read_bag(tmp_path / 'missing')
-    with pytest.raises(BagError, match='no .mcap file'):
+    with pytest.raises(AnalysisError, match='no .mcap file'):
         read_bag(tmp_path)
     other = tmp_path / 'x.db3'
     other.write_bytes(b'')
-    with pytest.raises(BagError, match='not an .mcap file'):
+    with pytest.raises(AnalysisError, match='not an .mcap file'):
         read_bag(other)
+    # one name, one class: the analysis error is a ValueError, bag I/O errors are OSErrors
+    assert issubclass(AnalysisError, ValueError)
+    assert not issubclass(AnalysisError, BagError) and not issubclass(BagError, AnalysisError)
 
 
 def test_bag_without_joint_states(tmp_path):
@@ -371,7 +375,7 @@ def test_bag_without_joint_states(tmp_path):
         c = w.add_connection('/valve_command', 'std_msgs/msg/Float64', typestore=store)
         w.write(c, 1, store.serialize_cdr(store.types['std_msgs/msg/Float64'](data=1.0),
                                           'std_msgs/msg/Float64'))
-    with pytest.raises(BagError, match='no joint states.*/valve_command'):
+    with pytest.raises(AnalysisError, match='no joint states.*/valve_command'):
         read_bag(tmp_path / 'b')
 
 

@@ -11,14 +11,14 @@ The entry points ``make run`` and ``ehservo analyze`` use::
 """
 
 from .analyze import analyze_bag, analyze_bags, BagAnalysis
-from .bagdata import BagError, read_bag
+from .bagdata import AnalysisError, read_bag
 from .report import default_out_dir, format_summary, write_report
 from .tables import (double_ten_bandwidths, format_bandwidth, format_chirps, format_comparison,
                      format_steps, format_table4, format_table5)
 
 __all__ = [
+    'AnalysisError',
     'BagAnalysis',
-    'BagError',
     'analyze_bag',
     'analyze_bags',
     'read_bag',

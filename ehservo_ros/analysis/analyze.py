@@ -261,7 +261,7 @@ def analyze_bag(path, *, topics=None, joint=None, settle_time=None, settle_perio
 
     Raises
     ------
-    bagdata.BagError
+    AnalysisError
         Not a bag, or no joint states in it.
 
     """

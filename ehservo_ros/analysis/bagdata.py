@@ -21,12 +21,12 @@ import numpy as np
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 import yaml
 
-from ..bag.errors import BagError as _BagIOError
+from ..bag.errors import BagError
 from ..bag.reader import BagMessage, BagReader
 
 __all__ = [
     'DEFAULT_TOPICS',
-    'BagError',
+    'AnalysisError',
     'Series',
     'BagData',
     'read_bag',
@@ -51,8 +51,15 @@ _ROLE_TYPES = {
 _SEPARATOR = re.compile(r'^={80}\s*$', re.MULTILINE)
 
 
-class BagError(ValueError):
-    """A path is not a readable bag, or holds none of the topics the analysis needs."""
+class AnalysisError(ValueError):
+    """
+    A path is not a readable bag, or holds none of the topics the analysis needs.
+
+    Not an :class:`ehservo_ros.bag.BagError` (an ``OSError`` of bag I/O): it also covers a
+    readable bag that lacks the data the analysis needs. An I/O ``BagError`` while reading
+    is re-raised as this class with the path in the message.
+
+    """
 
 
 @dataclass
@@ -130,14 +137,14 @@ class BagData:
 
 
 def bag_files(path):
-    """Return the ``.mcap`` files of a bag (folder or file) in order; raise BagError if none."""
+    """Return the ``.mcap`` files of a bag (folder or file) in order; AnalysisError if none."""
     path = Path(path)
     if path.is_file():
         if path.suffix != '.mcap':
-            raise BagError(f'{path}: not an .mcap file or a rosbag2 folder')
+            raise AnalysisError(f'{path}: not an .mcap file or a rosbag2 folder')
         return [path]
     if not path.is_dir():
-        raise BagError(f'{path}: no such bag (expected a rosbag2 folder or an .mcap file)')
+        raise AnalysisError(f'{path}: no such bag (expected a rosbag2 folder or an .mcap file)')
     meta = path / 'metadata.yaml'
     files = []
     if meta.is_file():
@@ -147,7 +154,7 @@ def bag_files(path):
     if not files:
         files = sorted(path.glob('*.mcap'))
     if not files:
-        raise BagError(f'{path}: no .mcap file in this folder')
+        raise AnalysisError(f'{path}: no .mcap file in this folder')
     return files
 
 
@@ -155,7 +162,7 @@ def _read_metadata_yaml(meta):
     try:
         doc = yaml.safe_load(meta.read_text()) or {}
     except (OSError, yaml.YAMLError) as exc:
-        raise BagError(f'{meta}: unreadable rosbag2 metadata ({exc})') from None
+        raise AnalysisError(f'{meta}: unreadable rosbag2 metadata ({exc})') from None
     return doc.get('rosbag2_bagfile_information', {}) or {}
 
 
@@ -282,7 +289,7 @@ def read_bag(path, topics=None, joint=None):
 
     Raises
     ------
-    BagError
+    AnalysisError
         The path is not a bag, cannot be read, or no joint states were found.
 
     """
@@ -293,15 +300,15 @@ def read_bag(path, topics=None, joint=None):
     data = BagData(path=path, name=path.stem if path.is_file() else path.name)
     try:
         _read(BagReader(path), data, wanted, joint)
-    except _BagIOError as exc:
-        raise BagError(f'{path}: {exc.strerror or exc}') from None
+    except BagError as exc:
+        raise AnalysisError(f'{path}: {exc.strerror or exc}') from None
     if 'joint_states' not in data.series:
         found = ', '.join(sorted(data.topics)) or 'none'
         if data.truncated and not data.topics:
-            raise BagError(f'{path}: the bag ends before its first complete chunk: no '
-                           'message can be read')
-        raise BagError(f'{path}: no joint states (sensor_msgs/msg/JointState on '
-                       f'{wanted["joint_states"]}); topics in the bag: {found}')
+            raise AnalysisError(f'{path}: the bag ends before its first complete chunk: no '
+                                'message can be read')
+        raise AnalysisError(f'{path}: no joint states (sensor_msgs/msg/JointState on '
+                            f'{wanted["joint_states"]}); topics in the bag: {found}')
     return data
 
 

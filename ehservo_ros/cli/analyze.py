@@ -55,7 +55,7 @@ def _topics(items):
 
 def run(args):
     """Analyse ``args.bags``; return 0, or 1 if any bag could not be analysed."""
-    from ..analysis import (analyze_bag, BagError, default_out_dir, format_comparison,
+    from ..analysis import (AnalysisError, analyze_bag, default_out_dir, format_comparison,
                             format_summary, write_report)
     try:
         topics = _topics(args.topic)
@@ -69,7 +69,7 @@ def run(args):
         try:
             analyses.append(analyze_bag(bag, topics=topics, joint=args.joint,
                                         settle_time=args.settle_time))
-        except (BagError, OSError) as exc:
+        except (AnalysisError, OSError) as exc:
             failed += 1
             print(f'ehservo analyze: {exc}', file=sys.stderr)
     reports = []
