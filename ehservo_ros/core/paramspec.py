@@ -56,6 +56,11 @@ class Spec:
         Whether the bound itself is excluded (``low_open=True`` means ``value > low``).
     choices : tuple or None
         For string parameters, the allowed values.
+    item : type or None
+        For list parameters, the type of the items (``str``, ``float``, ``int``, ``bool``).
+    drop_empty : bool
+        For string lists, drop ``''`` items: a YAML file cannot hold a typed empty list, so
+        ``['']`` stands for none.
 
     """
 
@@ -66,6 +71,8 @@ class Spec:
     low_open: bool = False
     high_open: bool = False
     choices: tuple = None
+    item: type = None
+    drop_empty: bool = False
 
     def allowed(self):
         """Return the allowed set as text, e.g. ``'0 < value <= 10'``."""
@@ -105,10 +112,20 @@ class Spec:
 
 
 def param(default, description, unit='-', *, low=None, high=None, low_open=False,
-          high_open=False, choices=None):
-    """Declare a validated dataclass field (see :class:`Spec` for the keywords)."""
+          high_open=False, choices=None, item=None, drop_empty=False):
+    """
+    Declare a validated dataclass field (see :class:`Spec` for the keywords).
+
+    A list default is stored as a tuple (a dataclass default must be immutable); its items are
+    checked against ``low``/``high``/``choices`` one by one. ``item`` defaults to the type of
+    the first item of the default; give it for an empty default.
+    """
+    if isinstance(default, list):
+        default = tuple(default)
+    if isinstance(default, tuple) and item is None and default:
+        item = type(default[0])
     spec = Spec(description, unit, low, high, low_open, high_open,
-                tuple(choices) if choices is not None else None)
+                tuple(choices) if choices is not None else None, item, bool(drop_empty))
     return field(default=default, metadata={'spec': spec})
 
 
@@ -117,7 +134,7 @@ def nested(cls, description=''):
     return field(default_factory=cls, metadata={'nested': cls, 'description': description})
 
 
-def _coerce(name, value, default):
+def _coerce(name, value, default, spec=None):
     """Convert ``value`` to the type of ``default`` (ints become floats, never the reverse)."""
     if isinstance(default, bool):
         if not isinstance(value, bool):
@@ -139,6 +156,11 @@ def _coerce(name, value, default):
     if isinstance(default, (list, tuple)):
         if not isinstance(value, (list, tuple)):
             raise ParameterError(f'parameter {name!r} = {value!r} must be a list')
+        item = spec.item if spec is not None else None
+        if item is not None:
+            value = [_coerce(name, v, item()) for v in value]
+            if spec.drop_empty:
+                value = [v for v in value if v != '']
         return type(default)(value)
     return value
 
@@ -217,7 +239,7 @@ def from_mapping(cls, mapping=None, *, prefix='', strict=True):
                                         prefix=prefix + name + '.', strict=strict)
         else:
             default = f.default if f.default is not MISSING else None
-            kwargs[name] = _coerce(prefix + name, value, default)
+            kwargs[name] = _coerce(prefix + name, value, default, f.metadata.get('spec'))
     return validate(cls(**kwargs), prefix)
 
 

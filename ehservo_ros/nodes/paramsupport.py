@@ -29,6 +29,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 ParameterType, SetParametersResult)
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterAlreadyDeclaredException)
+from rclpy.parameter import Parameter
 
 __all__ = ['ParamBinding', 'descriptor_for', 'check_unknown_overrides', 'ROS_BUILTIN_PARAMS']
 
@@ -38,8 +39,8 @@ ROS_BUILTIN_PARAMS = ('use_sim_time', 'start_type_description_service')
 _INT_MAX = 2 ** 63 - 1
 
 
-def _ros_type(default):
-    """Return the ParameterType of a default value."""
+def _ros_type(default, spec=None):
+    """Return the ParameterType of a default value (of its items' type for an empty list)."""
     if isinstance(default, bool):
         return ParameterType.PARAMETER_BOOL
     if isinstance(default, int):
@@ -48,13 +49,26 @@ def _ros_type(default):
         return ParameterType.PARAMETER_DOUBLE
     if isinstance(default, str):
         return ParameterType.PARAMETER_STRING
-    if isinstance(default, (list, tuple)) and default:
+    if isinstance(default, (list, tuple)) and (default or getattr(spec, 'item', None)):
+        item = type(default[0]) if default else spec.item
         return {bool: ParameterType.PARAMETER_BOOL_ARRAY,
                 int: ParameterType.PARAMETER_INTEGER_ARRAY,
                 float: ParameterType.PARAMETER_DOUBLE_ARRAY,
-                str: ParameterType.PARAMETER_STRING_ARRAY}.get(type(default[0]),
+                str: ParameterType.PARAMETER_STRING_ARRAY}.get(item,
                                                                ParameterType.PARAMETER_NOT_SET)
     return ParameterType.PARAMETER_NOT_SET
+
+
+def _typed_empty(default, spec):
+    """
+    Tell whether a field is an empty list of strings or bools, declared statically typed.
+
+    rclpy types an empty default as a byte array; declaring the array type instead keeps
+    ``ros2 param describe`` right and refuses an item of another type. Numeric lists stay
+    dynamically typed, so that YAML integers may stand for floats.
+    """
+    return (isinstance(default, (list, tuple)) and not default
+            and getattr(spec, 'item', None) in (str, bool))
 
 
 def descriptor_for(name, default, spec, *, read_only=False):
@@ -73,11 +87,14 @@ def descriptor_for(name, default, spec, *, read_only=False):
         Refuse any change after start-up.
 
     """
+    text = isinstance(default, str) or (isinstance(default, (list, tuple))
+                                        and getattr(spec, 'item', None) is str)
+    numeric = not (text or isinstance(default, bool))
     desc = ParameterDescriptor(
-        name=name, type=_ros_type(default),
+        name=name, type=_ros_type(default, spec),
         description=f'{spec.description} [{spec.unit}]',
-        additional_constraints=spec.allowed(),
-        read_only=bool(read_only), dynamic_typing=True)
+        additional_constraints=spec.allowed() if numeric or spec.choices else '',
+        read_only=bool(read_only), dynamic_typing=not _typed_empty(default, spec))
     both = spec.low is not None and spec.high is not None
     if both and isinstance(default, float) and not isinstance(default, bool):
         if math.isfinite(spec.low) and math.isfinite(spec.high):
@@ -136,7 +153,10 @@ class ParamBinding:
             full = prefix + name
             desc = descriptor_for(full, default, spec, read_only=self._is_read_only(name))
             try:
-                param = node.declare_parameter(full, default, desc)
+                if _typed_empty(default, spec):
+                    param = node.declare_parameter(full, Parameter.Type(desc.type), desc)
+                else:
+                    param = node.declare_parameter(full, default, desc)
             except InvalidParameterValueException as exc:
                 value = node._parameter_overrides.get(full)
                 value = value.value if value is not None else '?'
@@ -148,7 +168,10 @@ class ParamBinding:
             except ParameterAlreadyDeclaredException:
                 param = node.get_parameter(full)
             self.names[full] = name
-            values[name] = param.value
+            value = param.value
+            if value is None and isinstance(default, (list, tuple)):
+                value = ()  # a typed empty list not set, or `-p name:=[]` (untyped)
+            values[name] = value
         self.value = from_mapping(cls, values, prefix=prefix)
         node.add_on_set_parameters_callback(self._on_set)
 

@@ -20,7 +20,7 @@ Run: ``ros2 run ehservo_ros recorder_node --ros-args --params-file config/record
 or ``python -m ehservo_ros.nodes.recorder_node --ros-args -p output_dir:=bags``.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import json
 import os
 import shlex
@@ -31,15 +31,14 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from ehservo_ros.bag import (BagError, BagWriter, has_header_stamp, message_class,
                              normalize_type, QosProfile, unique_bag_path)
-from ehservo_ros.core.paramspec import ParameterError
+from ehservo_ros.core.paramspec import param, ParameterError, to_flat
+from ehservo_ros.nodes.paramsupport import ParamBinding
 from ehservo_ros.rosenv import ensure_loopback
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterValueException, ParameterUninitializedException
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
@@ -66,96 +65,68 @@ class RecorderConfig:
     """
     Validated recorder parameters (see ``config/recorder.yaml`` for their meaning).
 
-    Raises
-    ------
-    ParameterError
-        A value is out of its allowed range; the message names parameter, value and range.
-
+    Built by :func:`~ehservo_ros.core.paramspec.from_mapping` (the node: ``ParamBinding``);
+    a bad value raises ``ParameterError`` naming the parameter, the value and the range.
     """
 
-    output_dir: str = 'bags'
-    bag_name: str = ''
-    topics: list = field(default_factory=lambda: list(DEFAULT_TOPICS))
-    types: list = field(default_factory=list)
-    chunk_size: int = 256 * 1024
-    compression: str = 'none'
-    qos_depth: int = 1000
-    time_source: str = 'receive'
-    config_files: list = field(default_factory=list)
-    command_line: str = ''
-    diagnostics_period: float = 1.0
-    discovery_period: float = 0.2
-    take_mode: str = 'poll'
-    poll_period: float = 0.005
+    output_dir: str = param('bags', 'folder in which the bag folder is created', 'path')
+    bag_name: str = param('', "bag folder name; '' = rosbag2_YYYY_MM_DD-HH_MM_SS; never "
+                          'overwritten')
+    topics: tuple = param(tuple(DEFAULT_TOPICS), "topics to record ('' entries ignored)",
+                          drop_empty=True)
+    types: tuple = param((), "type per topic ('' = the stack's type, else from the ROS graph); "
+                         "[] = all ''", item=str)
+    chunk_size: int = param(256 * 1024, 'MCAP chunk size; a kill -9 loses at most the '
+                            'current chunk', 'bytes', low=1024, high=64 * 1024 * 1024)
+    compression: str = param('none', 'MCAP chunk compression', choices=('none', 'zstd', 'lz4'))
+    qos_depth: int = param(1000, 'keep-last depth of the reliable subscriptions', 'messages',
+                           low=1, high=100000)
+    time_source: str = param('receive', 'log time: receive (node clock, sim time if '
+                             'use_sim_time) or header stamp', choices=('receive', 'header'))
+    config_files: tuple = param((), 'parameter files of the run, stored in the bag as '
+                                "attachments ('' entries ignored)", item=str, drop_empty=True)
+    command_line: str = param('', "command line of the run to store ('' = this process's)")
+    diagnostics_period: float = param(1.0, 'period of the counts on /diagnostics', 's',
+                                      low=0.01, high=3600.0)
+    discovery_period: float = param(0.2, 'period of the ROS graph check for topic types', 's',
+                                    low=0.01, high=60.0)
+    take_mode: str = param('poll', 'poll (drain every subscription each poll_period, in '
+                           'reception order) or callback (one executor callback per message)',
+                           choices=('poll', 'callback'))
+    poll_period: float = param(0.005, 'period of the drain in poll mode', 's',
+                               low=1e-4, high=1.0)
 
-    def __post_init__(self):
-        """Check every value."""
+    def check(self, prefix=''):
+        """Refuse what the single-field specs cannot express (names, lengths, types)."""
         def bad(name, value, allowed):
-            raise ParameterError(f'parameter {name!r} = {value!r} is not allowed: {allowed}')
+            raise ParameterError(
+                f'parameter {prefix + name!r} = {value!r} is not allowed: {allowed}')
 
         if not self.output_dir:
             bad('output_dir', self.output_dir, 'a non-empty folder path')
         if self.bag_name and ('/' in self.bag_name or self.bag_name in ('.', '..')):
             bad('bag_name', self.bag_name, 'a plain folder name (no "/")')
         if not self.topics:
-            bad('topics', self.topics, 'at least one topic name')
+            bad('topics', list(self.topics), 'at least one topic name')
         for topic in self.topics:
             if not topic.startswith('/') or ' ' in topic:
                 bad('topics', topic, 'absolute topic names such as /joint_states')
         if len(set(self.topics)) != len(self.topics):
-            bad('topics', self.topics, 'each topic once')
+            bad('topics', list(self.topics), 'each topic once')
         if self.types and len(self.types) != len(self.topics):
-            bad('types', self.types, f'empty or one type per topic ({len(self.topics)})')
+            bad('types', list(self.types), f'empty or one type per topic ({len(self.topics)})')
         for msg_type in self.types:
             if msg_type:
                 try:
                     normalize_type(msg_type)
                 except ValueError:
                     bad('types', msg_type, "'pkg/msg/Type' or '' (from the graph)")
-        if not 1024 <= self.chunk_size <= 64 * 1024 * 1024:
-            bad('chunk_size', self.chunk_size, '1024 <= value <= 67108864 [bytes]')
-        if self.compression not in ('none', 'zstd', 'lz4'):
-            bad('compression', self.compression, "one of 'none', 'zstd', 'lz4'")
-        if not 1 <= self.qos_depth <= 100000:
-            bad('qos_depth', self.qos_depth, '1 <= value <= 100000')
-        if self.time_source not in ('receive', 'header'):
-            bad('time_source', self.time_source, "one of 'receive', 'header'")
-        if not 0.01 <= self.diagnostics_period <= 3600.0:
-            bad('diagnostics_period', self.diagnostics_period, '0.01 <= value <= 3600 [s]')
-        if not 0.01 <= self.discovery_period <= 60.0:
-            bad('discovery_period', self.discovery_period, '0.01 <= value <= 60 [s]')
-        if self.take_mode not in ('poll', 'callback'):
-            bad('take_mode', self.take_mode, "one of 'poll', 'callback'")
-        if not 1e-4 <= self.poll_period <= 1.0:
-            bad('poll_period', self.poll_period, '0.0001 <= value <= 1 [s]')
 
     def topic_types(self):
         """Return ``{topic: type or ''}``: given, else the stack's, else '' (the graph's)."""
         types = self.types or [''] * len(self.topics)
         return {t: normalize_type(m or DEFAULT_TOPICS.get(t, '')) if (m or t in DEFAULT_TOPICS)
                 else '' for t, m in zip(self.topics, types)}
-
-
-_DESCRIPTIONS = {
-    'output_dir': 'folder in which the bag folder is created',
-    'bag_name': "bag folder name; '' = rosbag2_YYYY_MM_DD-HH_MM_SS; never overwritten",
-    'topics': 'topics to record',
-    'types': "type per topic ('' = the stack's type, else from the ROS graph); [] = all ''",
-    'chunk_size': 'MCAP chunk size [bytes]; a kill -9 loses at most the current chunk',
-    'compression': 'MCAP chunk compression: none, zstd or lz4',
-    'qos_depth': 'keep-last depth of the reliable subscriptions [messages]',
-    'time_source': 'log time: receive (node clock, sim time if use_sim_time) or header stamp',
-    'config_files': 'parameter files of the run, stored in the bag as attachments',
-    'command_line': "command line of the run to store ('' = this process's)",
-    'diagnostics_period': 'period of the counts on /diagnostics [s]',
-    'discovery_period': 'period of the ROS graph check for topic types [s]',
-    'take_mode': 'poll (drain every subscription each poll_period, in reception order) '
-                 'or callback (one executor callback per message)',
-    'poll_period': 'period of the drain in poll mode [s]',
-}
-_INT_RANGES = {'chunk_size': (1024, 64 * 1024 * 1024), 'qos_depth': (1, 100000)}
-_FLOAT_RANGES = {'diagnostics_period': (0.01, 3600.0), 'discovery_period': (0.01, 60.0),
-                 'poll_period': (1e-4, 1.0)}
 
 
 def bag_qos_from_rclpy(qos):
@@ -201,7 +172,7 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('recorder_node', **kwargs)
-        self.config = self._declare_and_read()
+        self.config = ParamBinding(self, RecorderConfig, read_only=True).value
         self.failed = None
         self._subs = {}  # topic -> (type, subscription)
         self._pending = {}  # topic -> type, subscribed, not yet a bag channel
@@ -236,34 +207,6 @@ class RecorderNode(Node):
         self.create_timer(0.02, _check_stop, clock=self._steady)
         self.get_logger().info(f'recording {len(self.config.topics)} topics to {self.bag.path}')
 
-    # ----------------------------------------------------------------------- parameters
-    def _declare_and_read(self):
-        defaults = RecorderConfig()
-        values = {}
-        for name, description in _DESCRIPTIONS.items():
-            default = getattr(defaults, name)
-            desc = ParameterDescriptor(description=description, read_only=True)
-            if name in _INT_RANGES:
-                low, high = _INT_RANGES[name]
-                desc.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
-            if name in _FLOAT_RANGES:
-                low, high = _FLOAT_RANGES[name]
-                desc.floating_point_range = [FloatingPointRange(from_value=low,
-                                                                to_value=high)]
-            if isinstance(default, list) and not default:
-                self.declare_parameter(name, Parameter.Type.STRING_ARRAY, desc)
-            else:
-                self.declare_parameter(name, default, desc)
-            try:
-                values[name] = self.get_parameter(name).value
-            except ParameterUninitializedException:
-                values[name] = []
-            if isinstance(default, list):
-                values[name] = [str(v) for v in (values[name] or [])]
-                if name != 'types':  # a YAML file cannot hold a typed empty list: ['']
-                    values[name] = [v for v in values[name] if v]
-        return RecorderConfig(**values)
-
     def _store_run_configuration(self):
         argv = sys.argv
         original = getattr(sys, 'orig_argv', argv)  # with the interpreter and -m
@@ -280,7 +223,8 @@ class RecorderNode(Node):
                 self.get_logger().warn(f'config file {path!r} not stored: {exc.strerror}')
                 continue
             self.bag.add_attachment(os.path.abspath(path), data, 'application/yaml')
-        params = {name: getattr(self.config, name) for name in _DESCRIPTIONS}
+        params = {name: list(value) if isinstance(value, tuple) else value
+                  for name, value in to_flat(self.config).items()}
         self.bag.add_metadata('ehservo.run', {
             'command_line': command_line,
             'cwd': os.getcwd(),

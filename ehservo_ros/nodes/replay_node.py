@@ -16,22 +16,21 @@ Run: ``ehservo replay BAG [--rate 2]`` or
 ``ros2 run ehservo_ros replay_node --ros-args -p bag:=BAG -p rate:=2.0``.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import json
 import sys
 import threading
 import time
 
 from ehservo_ros.bag import BagError, BagReader, message_class
-from ehservo_ros.core.paramspec import ParameterError
+from ehservo_ros.core.paramspec import param, ParameterError
+from ehservo_ros.nodes.paramsupport import ParamBinding
 from ehservo_ros.rosenv import ensure_loopback
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.duration import Duration
-from rclpy.exceptions import InvalidParameterValueException, ParameterUninitializedException
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
@@ -48,58 +47,32 @@ class ReplayConfig:
     """
     Validated replay parameters (see ``config/replay.yaml``).
 
-    Raises
-    ------
-    ParameterError
-        A value is out of its allowed range; the message names parameter, value and range.
-
+    Built by :func:`~ehservo_ros.core.paramspec.from_mapping` (the node: ``ParamBinding``);
+    a bad value raises ``ParameterError`` naming the parameter, the value and the range.
     """
 
-    bag: str = ''
-    rate: float = 1.0
-    start_offset: float = 0.0
-    topics: list = field(default_factory=list)
-    loop: bool = False
-    publish_clock: bool = False
-    clock_period: float = 0.01
-    qos_depth: int = 1000
-    wait_for_subscribers: float = 0.0
-    exit_at_end: bool = True
+    bag: str = param('', 'bag folder (or .mcap file) to replay; required', 'path')
+    rate: float = param(1.0, 'time scale of the replay: 2.0 = twice as fast as recorded',
+                        low=1e-3, high=1e3)
+    start_offset: float = param(0.0, 'skip this much of the start of the bag', 's',
+                                low=0.0, high=1e7)
+    topics: tuple = param((), "topics to replay ('' entries ignored); none = all", item=str,
+                          drop_empty=True)
+    loop: bool = param(False, 'start again at the end of the bag')
+    publish_clock: bool = param(False, 'publish /clock from the bag log time')
+    clock_period: float = param(0.01, 'bag time between /clock messages', 's',
+                                low=1e-4, high=10.0)
+    qos_depth: int = param(1000, 'keep-last depth of the reliable publishers', 'messages',
+                           low=1, high=100000)
+    wait_for_subscribers: float = param(0.0, 'wait up to this long for a subscriber on every '
+                                        'topic', 's', low=0.0, high=3600.0)
+    exit_at_end: bool = param(True, 'stop the node when the bag is done (unless loop)')
 
-    def __post_init__(self):
-        """Check every value."""
-        def bad(name, value, allowed):
-            raise ParameterError(f'parameter {name!r} = {value!r} is not allowed: {allowed}')
-
+    def check(self, prefix=''):
+        """Refuse a replay without a bag."""
         if not self.bag:
-            bad('bag', self.bag, 'a bag folder or .mcap file')
-        if not 1e-3 <= self.rate <= 1e3:
-            bad('rate', self.rate, '0.001 <= value <= 1000')
-        if not 0.0 <= self.start_offset <= 1e7:
-            bad('start_offset', self.start_offset, '0 <= value <= 1e7 [s]')
-        if not 1e-4 <= self.clock_period <= 10.0:
-            bad('clock_period', self.clock_period, '0.0001 <= value <= 10 [s]')
-        if not 1 <= self.qos_depth <= 100000:
-            bad('qos_depth', self.qos_depth, '1 <= value <= 100000')
-        if not 0.0 <= self.wait_for_subscribers <= 3600.0:
-            bad('wait_for_subscribers', self.wait_for_subscribers, '0 <= value <= 3600 [s]')
-
-
-_DESCRIPTIONS = {
-    'bag': 'bag folder (or .mcap file) to replay',
-    'rate': 'time scale of the replay: 2.0 = twice as fast as recorded',
-    'start_offset': 'skip this much of the start of the bag [s]',
-    'topics': 'topics to replay; none = all',
-    'loop': 'start again at the end of the bag',
-    'publish_clock': 'publish /clock from the bag log time',
-    'clock_period': 'bag time between /clock messages [s]',
-    'qos_depth': 'keep-last depth of the reliable publishers [messages]',
-    'wait_for_subscribers': 'wait up to this long for a subscriber on every topic [s]',
-    'exit_at_end': 'stop the node when the bag is done (unless loop)',
-}
-_INT_RANGES = {'qos_depth': (1, 100000)}
-_FLOAT_RANGES = {'rate': (1e-3, 1e3), 'start_offset': (0.0, 1e7),
-                 'clock_period': (1e-4, 10.0), 'wait_for_subscribers': (0.0, 3600.0)}
+            raise ParameterError(f'parameter {prefix + "bag"!r} = {self.bag!r} is not allowed: '
+                                 'a bag folder or .mcap file')
 
 
 class ReplayNode(Node):
@@ -117,7 +90,7 @@ class ReplayNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('replay_node', **kwargs)
-        self.config = self._declare_and_read()
+        self.config = ParamBinding(self, ReplayConfig, read_only=True).value
         self.reader = BagReader(self.config.bag)
         channels = self.reader.channels()
         wanted = set(self.config.topics) or set(channels)
@@ -148,32 +121,6 @@ class ReplayNode(Node):
         self.get_logger().info(
             f'replaying {len(self._pubs)} topics of {self.config.bag} at rate '
             f'{self.config.rate:g}')
-
-    def _declare_and_read(self):
-        defaults = ReplayConfig.__dataclass_fields__
-        values = {}
-        for name, description in _DESCRIPTIONS.items():
-            f = defaults[name]
-            default = f.default_factory() if callable(f.default_factory) else f.default
-            desc = ParameterDescriptor(description=description, read_only=True)
-            if name in _INT_RANGES:
-                low, high = _INT_RANGES[name]
-                desc.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
-            if name in _FLOAT_RANGES:
-                low, high = _FLOAT_RANGES[name]
-                desc.floating_point_range = [FloatingPointRange(from_value=low,
-                                                                to_value=high)]
-            if isinstance(default, list):
-                self.declare_parameter(name, Parameter.Type.STRING_ARRAY, desc)
-            else:
-                self.declare_parameter(name, default, desc)
-            try:
-                values[name] = self.get_parameter(name).value
-            except ParameterUninitializedException:
-                values[name] = []
-            if isinstance(default, list):
-                values[name] = [str(v) for v in (values[name] or []) if str(v)]
-        return ReplayConfig(**values)
 
     def _on_stats(self, request, response):
         response.success = True
