@@ -14,11 +14,12 @@ import signal
 import sys
 import time
 
-from ehservo_ros.core.paramspec import ParameterError
+from ehservo_ros.core.paramspec import ParameterError, read_yaml
 from ehservo_ros.nodes.procs import NodeProcess, stop_all
 import yaml
 
-__all__ = ['CONFIG_HELP', 'Experiment', 'load_experiment', 'run_experiment', 'add_parser']
+__all__ = ['CONFIG_HELP', 'Experiment', 'load_experiment', 'run_experiment', 'link_latest',
+           'add_parser']
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -120,13 +121,7 @@ class Experiment:
 def load_experiment(path):
     """Read and validate an experiment file; raise ``ParameterError`` with the reason."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ParameterError(f'cannot read experiment file {str(path)!r}: {exc}') from None
-    except yaml.YAMLError as exc:
-        raise ParameterError(f'experiment file {str(path)!r} is not valid YAML: {exc}') \
-            from None
+    data = read_yaml(path, 'experiment file')
     if not isinstance(data, dict) or 'experiment' not in data:
         raise ParameterError(f'experiment file {str(path)!r} has no "experiment:" section')
     return Experiment(data['experiment'], path)
@@ -297,7 +292,8 @@ def _default_out(exp):
     return out
 
 
-def _link_latest(out):
+def link_latest(out):
+    """Point ``out.parent / 'latest'`` at ``out`` (a relative symlink); never fail a run."""
     latest = out.parent / 'latest'
     try:
         if latest.is_symlink() or latest.exists():
@@ -316,7 +312,7 @@ def _main(args):
         print(f'ehservo run: {exc}', file=sys.stderr)
         return 2
     if not args.out:
-        _link_latest(out)
+        link_latest(out)
     return code
 
 

@@ -21,6 +21,7 @@ import subprocess
 import sys
 import time
 
+from .run import link_latest
 from ..rosenv import child_env
 
 __all__ = ['SUITE', 'CONTROLLERS', 'suite_experiments', 'add_parser']
@@ -65,16 +66,6 @@ def _run_one(config, out, domain_id, mode):
     return code, time.monotonic() - t0
 
 
-def _link_latest(out):
-    latest = out.parent / 'latest'
-    try:
-        if latest.is_symlink() or latest.exists():
-            latest.unlink()
-        os.symlink(out.name, latest)
-    except OSError:
-        pass
-
-
 def run_suite(args):
     """Run the suite; return the exit code (non-zero if any run or analysis failed)."""
     from ..analysis import analyze_bag, format_summary, write_report
@@ -87,7 +78,7 @@ def run_suite(args):
     out = Path(args.out) if args.out else Path.cwd() / 'runs' / f'{stamp}-suite'
     out.mkdir(parents=True, exist_ok=True)
     if not args.out:
-        _link_latest(out)
+        link_latest(out)
     jobs = max(1, min(args.jobs, len(configs)))
     domains = _domain_ids(jobs)
     print(f'ehservo suite: {len(configs)} experiments through the ROS stack (lockstep, '

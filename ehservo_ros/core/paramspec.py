@@ -29,6 +29,7 @@ __all__ = [
     'from_mapping',
     'to_flat',
     'flat_specs',
+    'read_yaml',
     'load_ros_parameters',
     'load_params',
     'update',
@@ -276,6 +277,24 @@ def flat_specs(cls, prefix=''):
     return out
 
 
+def read_yaml(path, what='parameter file'):
+    """
+    Return the YAML document in ``path``.
+
+    Raises
+    ------
+    ParameterError
+        The file cannot be read or is not YAML; the message names ``what`` and the path.
+
+    """
+    try:
+        return yaml.safe_load(Path(path).read_text())
+    except OSError as exc:
+        raise ParameterError(f'cannot read {what} {str(path)!r}: {exc}') from None
+    except yaml.YAMLError as exc:
+        raise ParameterError(f'{what} {str(path)!r} is not valid YAML: {exc}') from None
+
+
 def load_ros_parameters(path, node_name):
     """
     Read the ``ros__parameters`` of ``node_name`` from a ROS 2 parameter file.
@@ -290,12 +309,7 @@ def load_ros_parameters(path, node_name):
 
     """
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ParameterError(f'cannot read parameter file {str(path)!r}: {exc}') from None
-    except yaml.YAMLError as exc:
-        raise ParameterError(f'parameter file {str(path)!r} is not valid YAML: {exc}') from None
+    data = read_yaml(path, 'parameter file')
     if not isinstance(data, dict):
         raise ParameterError(f'parameter file {str(path)!r} holds no node sections')
     candidates = [node_name, '/' + node_name, '/**']
