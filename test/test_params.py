@@ -25,6 +25,8 @@ def test_shipped_plant_yaml_is_the_reference_plant():
     ('friction:\n  k7: 1.0', ['friction.k7', 'unknown']),
     ('hydraulics:\n  inertia: fast', ['hydraulics.inertia', 'fast', 'number']),
     ('integrator:\n  substeps: 2.5', ['integrator.substeps', '2.5', 'integer']),
+    ('integrator:\n  method: euler', ['integrator.method', 'euler', 'hybrid', 'rk4']),
+    ('integrator:\n  friction_resolution: 0.0', ['integrator.friction_resolution', '0 < value']),
 ])
 def test_invalid_plant_file_names_parameter_value_and_range(tmp_path, text, words):
     body = '\n'.join('    ' + line for line in text.splitlines())

@@ -193,18 +193,3 @@ def test_sensor_delay_in_steps():
         assert seen[k].speed == truth[j][1]
         assert seen[k].torque == pytest.approx(5e-5 * truth[j][2], rel=1e-15)
     assert seen[30].speed != truth[30][1]
-
-
-@pytest.mark.parametrize('text, words', [
-    ('integrator:\n  method: euler', ['integrator.method', 'euler', 'hybrid', 'rk4']),
-    ('integrator:\n  friction_resolution: 0.0', ['integrator.friction_resolution', '0 < value']),
-])
-def test_new_integrator_parameters_are_validated(tmp_path, text, words):
-    from ehservo_ros.core.plant_params import load_plant_params
-    body = '\n'.join('    ' + line for line in text.splitlines())
-    path = tmp_path / 'bad.yaml'
-    path.write_text('plant_node:\n  ros__parameters:\n' + body + '\n')
-    with pytest.raises(ParameterError) as info:
-        load_plant_params(path)
-    for word in words:
-        assert word in str(info.value)
