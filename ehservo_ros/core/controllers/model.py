@@ -24,7 +24,7 @@ import numpy as np
 from ..friction import friction_torque
 from ..linear import linearize
 
-__all__ = ['ModelTerms', 'sign']
+__all__ = ['ModelBasedController', 'ModelTerms', 'sign']
 
 
 def sign(x):
@@ -144,3 +144,33 @@ class ModelTerms:
         if isinstance(u, np.ndarray):
             return np.clip(u, -self.u_max, self.u_max)
         return min(max(u, -self.u_max), self.u_max)
+
+
+class ModelBasedController:
+    """
+    What every model-based controller of the core keeps: its parameters and the plant's terms.
+
+    Parameters
+    ----------
+    params : object
+        The controller's parameter dataclass.
+    plant_params : PlantParams or None
+        The plant the model-based terms are computed for; ``None`` for the reference plant.
+    dt : float
+        Control period [s].
+    batch : int or None
+        Number of plants (arrays of N), ``None`` for scalars.
+    friction_ff : FrictionFfParams
+        Conversion of the friction model for the friction feed-forward.
+
+    """
+
+    def __init__(self, params, plant_params, *, dt, batch, friction_ff):
+        if plant_params is None:
+            from ..plant_params import PlantParams
+            plant_params = PlantParams()
+        self.params = params
+        self.model = ModelTerms(plant_params)
+        self.dt = float(dt)
+        self.batch = batch
+        self.friction_ff = friction_ff

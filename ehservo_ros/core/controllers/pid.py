@@ -19,12 +19,12 @@ the model's own velocity and acceleration gains, no fitting.
 import numpy as np
 
 from .config import FrictionFfParams, PidFfParams, PidParams
-from .model import ModelTerms
+from .model import ModelBasedController
 
 __all__ = ['PidController']
 
 
-class PidController:
+class PidController(ModelBasedController):
     """
     PID (optionally with feed-forward) with anti-windup and a filtered derivative.
 
@@ -45,14 +45,7 @@ class PidController:
 
     def __init__(self, params=PidParams(), plant_params=None, *, dt, batch=None,
                  friction_ff=FrictionFfParams()):
-        if plant_params is None:
-            from ..plant_params import PlantParams
-            plant_params = PlantParams()
-        self.params = params
-        self.model = ModelTerms(plant_params)
-        self.dt = float(dt)
-        self.batch = batch
-        self.friction_ff = friction_ff
+        super().__init__(params, plant_params, dt=dt, batch=batch, friction_ff=friction_ff)
         lin = self.model.lin
         if isinstance(params, PidFfParams):
             self.kv = params.velocity_ff_scale * lin.wh2 / lin.b

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import EstimatorParams, FrictionFfParams, SmcParams
-from .model import ModelTerms
+from .model import ModelBasedController
 
 __all__ = ['SmcTerms', 'SlidingModeController']
 
@@ -60,7 +60,7 @@ class SmcTerms:
     u: object
 
 
-class SlidingModeController:
+class SlidingModeController(ModelBasedController):
     """
     SMC of seed eq. 31 with options (see the module text).
 
@@ -83,14 +83,7 @@ class SlidingModeController:
 
     def __init__(self, params=SmcParams(), plant_params=None, *, dt, batch=None,
                  friction_ff=FrictionFfParams(), estimator=EstimatorParams()):
-        if plant_params is None:
-            from ..plant_params import PlantParams
-            plant_params = PlantParams()
-        self.params = params
-        self.model = ModelTerms(plant_params)
-        self.dt = float(dt)
-        self.batch = batch
-        self.friction_ff = friction_ff
+        super().__init__(params, plant_params, dt=dt, batch=batch, friction_ff=friction_ff)
         self.estimator = estimator
         self.lead = ((self.dt / 2.0 if params.zoh_lead else 0.0)
                      + (self.model.valve_lag if params.valve_compensation else 0.0))
