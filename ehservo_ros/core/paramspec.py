@@ -29,7 +29,9 @@ __all__ = [
     'from_mapping',
     'to_flat',
     'flat_specs',
+    'read_yaml',
     'load_ros_parameters',
+    'load_params',
     'update',
 ]
 
@@ -55,6 +57,11 @@ class Spec:
         Whether the bound itself is excluded (``low_open=True`` means ``value > low``).
     choices : tuple or None
         For string parameters, the allowed values.
+    item : type or None
+        For list parameters, the type of the items (``str``, ``float``, ``int``, ``bool``).
+    drop_empty : bool
+        For string lists, drop ``''`` items: a YAML file cannot hold a typed empty list, so
+        ``['']`` stands for none.
 
     """
 
@@ -65,6 +72,8 @@ class Spec:
     low_open: bool = False
     high_open: bool = False
     choices: tuple = None
+    item: type = None
+    drop_empty: bool = False
 
     def allowed(self):
         """Return the allowed set as text, e.g. ``'0 < value <= 10'``."""
@@ -104,10 +113,20 @@ class Spec:
 
 
 def param(default, description, unit='-', *, low=None, high=None, low_open=False,
-          high_open=False, choices=None):
-    """Declare a validated dataclass field (see :class:`Spec` for the keywords)."""
+          high_open=False, choices=None, item=None, drop_empty=False):
+    """
+    Declare a validated dataclass field (see :class:`Spec` for the keywords).
+
+    A list default is stored as a tuple (a dataclass default must be immutable); its items are
+    checked against ``low``/``high``/``choices`` one by one. ``item`` defaults to the type of
+    the first item of the default; give it for an empty default.
+    """
+    if isinstance(default, list):
+        default = tuple(default)
+    if isinstance(default, tuple) and item is None and default:
+        item = type(default[0])
     spec = Spec(description, unit, low, high, low_open, high_open,
-                tuple(choices) if choices is not None else None)
+                tuple(choices) if choices is not None else None, item, bool(drop_empty))
     return field(default=default, metadata={'spec': spec})
 
 
@@ -116,7 +135,7 @@ def nested(cls, description=''):
     return field(default_factory=cls, metadata={'nested': cls, 'description': description})
 
 
-def _coerce(name, value, default):
+def _coerce(name, value, default, spec=None):
     """Convert ``value`` to the type of ``default`` (ints become floats, never the reverse)."""
     if isinstance(default, bool):
         if not isinstance(value, bool):
@@ -138,6 +157,11 @@ def _coerce(name, value, default):
     if isinstance(default, (list, tuple)):
         if not isinstance(value, (list, tuple)):
             raise ParameterError(f'parameter {name!r} = {value!r} must be a list')
+        item = spec.item if spec is not None else None
+        if item is not None:
+            value = [_coerce(name, v, item()) for v in value]
+            if spec.drop_empty:
+                value = [v for v in value if v != '']
         return type(default)(value)
     return value
 
@@ -216,7 +240,7 @@ def from_mapping(cls, mapping=None, *, prefix='', strict=True):
                                         prefix=prefix + name + '.', strict=strict)
         else:
             default = f.default if f.default is not MISSING else None
-            kwargs[name] = _coerce(prefix + name, value, default)
+            kwargs[name] = _coerce(prefix + name, value, default, f.metadata.get('spec'))
     return validate(cls(**kwargs), prefix)
 
 
@@ -253,6 +277,24 @@ def flat_specs(cls, prefix=''):
     return out
 
 
+def read_yaml(path, what='parameter file'):
+    """
+    Return the YAML document in ``path``.
+
+    Raises
+    ------
+    ParameterError
+        The file cannot be read or is not YAML; the message names ``what`` and the path.
+
+    """
+    try:
+        return yaml.safe_load(Path(path).read_text())
+    except OSError as exc:
+        raise ParameterError(f'cannot read {what} {str(path)!r}: {exc}') from None
+    except yaml.YAMLError as exc:
+        raise ParameterError(f'{what} {str(path)!r} is not valid YAML: {exc}') from None
+
+
 def load_ros_parameters(path, node_name):
     """
     Read the ``ros__parameters`` of ``node_name`` from a ROS 2 parameter file.
@@ -267,12 +309,7 @@ def load_ros_parameters(path, node_name):
 
     """
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ParameterError(f'cannot read parameter file {str(path)!r}: {exc}') from None
-    except yaml.YAMLError as exc:
-        raise ParameterError(f'parameter file {str(path)!r} is not valid YAML: {exc}') from None
+    data = read_yaml(path, 'parameter file')
     if not isinstance(data, dict):
         raise ParameterError(f'parameter file {str(path)!r} holds no node sections')
     candidates = [node_name, '/' + node_name, '/**']
@@ -293,3 +330,33 @@ def load_ros_parameters(path, node_name):
                     return dict(inner['ros__parameters'] or {})
     raise ParameterError(
         f'parameter file {str(path)!r} has no "{node_name}: ros__parameters:" section')
+
+
+def load_params(cls, path, node_name, *, extra_keys=()):
+    """
+    Build and validate a ``cls`` from the ``node_name`` section of a ROS 2 parameter file.
+
+    Parameters
+    ----------
+    cls : type
+        A dataclass whose fields were declared with :func:`param` and :func:`nested`.
+    path : str or pathlib.Path
+        The parameter file.
+    node_name : str
+        The node whose ``ros__parameters`` are read (see :func:`load_ros_parameters`).
+    extra_keys : iterable of str
+        Top-level keys of the section that belong to the node, not to ``cls``; ignored.
+
+    Raises
+    ------
+    ParameterError
+        The file cannot be read, or a value is bad; the message starts with the path.
+
+    """
+    raw = load_ros_parameters(path, node_name)
+    for key in extra_keys:
+        raw.pop(key, None)
+    try:
+        return from_mapping(cls, raw)
+    except ParameterError as exc:
+        raise ParameterError(f'{path}: {exc}') from None
