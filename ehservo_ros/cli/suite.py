@@ -9,7 +9,8 @@ Table 5 of the seed are printed beside the project's rows, with the double-ten b
 
 Runs go to ``runs/<timestamp>-suite/<experiment>/`` (``runs/latest`` links the newest),
 with a markdown report in ``report/``. ``--jobs 2`` (the default) runs two experiments at
-a time; each job gets its own ``ROS_DOMAIN_ID`` so the two stacks cannot cross-talk.
+a time; each job gets its own ``ROS_DOMAIN_ID`` (see :func:`_domain_ids`) so the two
+stacks cannot cross-talk.
 """
 
 import argparse
@@ -21,6 +22,7 @@ import subprocess
 import sys
 import time
 
+from .run import link_latest
 from ..rosenv import child_env
 
 __all__ = ['SUITE', 'CONTROLLERS', 'suite_experiments', 'add_parser']
@@ -44,10 +46,17 @@ def suite_experiments(controllers=CONTROLLERS, experiments=SUITE, config_dir=Non
 
 
 def _domain_ids(jobs):
-    """Return one ROS_DOMAIN_ID per job: the user's first, then the ones above it."""
-    base = int(os.environ.get('ROS_DOMAIN_ID') or 0)
-    # Fast DDS on one host is safe up to 101; wrap inside 1..101 and skip the user's own.
-    return [base] + [1 + (base + i) % 101 for i in range(1, jobs)]
+    """
+    Return one ROS_DOMAIN_ID per job.
+
+    With ``ROS_DOMAIN_ID`` set, job 0 uses it and the others the ids above it. Unset, the
+    default domain 0 is where every other ROS process of the machine talks, so the jobs take
+    ids derived from this process's id instead (a recorder subscribed to every topic would
+    otherwise record another stack's messages). Fast DDS on one host is safe up to 101.
+    """
+    user = os.environ.get('ROS_DOMAIN_ID')
+    base = int(user) if user else 1 + (os.getpid() * 7) % 101
+    return [base] + [1 + (base + i - 1) % 101 for i in range(1, jobs)]
 
 
 def _run_one(config, out, domain_id, mode):
@@ -65,16 +74,6 @@ def _run_one(config, out, domain_id, mode):
     return code, time.monotonic() - t0
 
 
-def _link_latest(out):
-    latest = out.parent / 'latest'
-    try:
-        if latest.is_symlink() or latest.exists():
-            latest.unlink()
-        os.symlink(out.name, latest)
-    except OSError:
-        pass
-
-
 def run_suite(args):
     """Run the suite; return the exit code (non-zero if any run or analysis failed)."""
     from ..analysis import analyze_bag, format_summary, write_report
@@ -87,7 +86,7 @@ def run_suite(args):
     out = Path(args.out) if args.out else Path.cwd() / 'runs' / f'{stamp}-suite'
     out.mkdir(parents=True, exist_ok=True)
     if not args.out:
-        _link_latest(out)
+        link_latest(out)
     jobs = max(1, min(args.jobs, len(configs)))
     domains = _domain_ids(jobs)
     print(f'ehservo suite: {len(configs)} experiments through the ROS stack (lockstep, '
@@ -127,7 +126,7 @@ def run_suite(args):
     print(summary)
     report = write_report(analyses, out / 'report', plots=args.plots) if analyses else None
     (out / 'suite.json').write_text(json.dumps({
-        'runs': {name: code for name, code in sorted(results.items())},
+        'runs': dict(sorted(results.items())),
         'failed': failed, 'wall_s': time.monotonic() - t0,
         'analyses': [a.to_dict() for a in analyses]}, indent=1, default=str))
     print()
@@ -156,7 +155,7 @@ def add_parser(subparsers):
     parser.add_argument('--experiments', nargs='+', default=list(SUITE),
                         help='experiments to run (default: %(default)s)')
     parser.add_argument('--mode', choices=('lockstep', 'realtime'),
-                        help='override the experiments\' mode (default: lockstep)')
+                        help="override the experiments' mode (default: lockstep)")
     parser.add_argument('--plots', action='store_true',
                         help='add PNG plots to the report (slower)')
     parser.set_defaults(func=run_suite)
