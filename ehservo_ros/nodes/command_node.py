@@ -104,7 +104,8 @@ class CommandNodeParams:
     qos_depth: int = param(1000, 'keep-last depth of every topic', '-', low=1, high=100000)
     diagnostics_period: float = param(1.0, 'wall-clock period of /diagnostics', 's',
                                       low=0.01, high=3600.0)
-    executor: str = param('single', 'rclpy executor', '-', choices=EXECUTORS)
+    executor: str = param('events', 'rclpy executor (events: rclpy.experimental.EventsExecutor, '
+                          'about twice the lockstep rate of single)', '-', choices=EXECUTORS)
 
 
 class CommandNode(Node):

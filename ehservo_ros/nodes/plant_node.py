@@ -89,7 +89,8 @@ class PlantNodeParams:
                                  'subscriber has acknowledged')
     diagnostics_period: float = param(1.0, 'wall-clock period of /diagnostics', 's',
                                       low=0.01, high=3600.0)
-    executor: str = param('single', 'rclpy executor', '-', choices=EXECUTORS)
+    executor: str = param('events', 'rclpy executor (events: rclpy.experimental.EventsExecutor, '
+                          'about twice the lockstep rate of single)', '-', choices=EXECUTORS)
     realtime_take: str = param('poll', 'real time: take the waiting commands at each tick '
                                '(poll, no executor cost per command) or in callbacks',
                                choices=('poll', 'callback'))
