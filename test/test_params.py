@@ -22,6 +22,7 @@ def test_shipped_plant_yaml_is_the_reference_plant():
     ('hydraulics:\n  oil_volume: -4.0e-4', ['hydraulics.oil_volume', '-0.0004', '0 < value']),
     ('hydraulics:\n  displacement: 0.0', ['hydraulics.displacement', '0.0', '0 < value']),
     ('hydraulics:\n  inertia: .nan', ['hydraulics.inertia', 'nan', 'finite']),
+    ('hydraulics:\n  inertia: 1.0e-9', ['hydraulics.inertia', '1e-09', '0.01 <= value']),
     ('friction:\n  k7: 1.0', ['friction.k7', 'unknown']),
     ('hydraulics:\n  inertia: fast', ['hydraulics.inertia', 'fast', 'number']),
     ('integrator:\n  substeps: 2.5', ['integrator.substeps', '2.5', 'integer']),

@@ -77,7 +77,8 @@ def format_table4(analyses):
     if not rows:
         return ''
     header = ['f [Hz]', 'controller', 'A [deg]', 'amplitude error %', 'paper %',
-              'phase error deg', 'paper magnitude deg', 'double ten', 'paper', 'distortion %', 'bag']
+              'phase error deg', 'paper magnitude deg', 'double ten', 'paper', 'distortion %',
+              'bag']
     return (f'Table 4 style: sine tracking (paper: {PAPER}, Table 4, 1 deg; its PID column '
             'beside pid*, its SMC column beside smc*; a phase lag is negative here; a run '
             'passes when |amplitude error| < 10 % and |phase error| < 10 deg and its output is '

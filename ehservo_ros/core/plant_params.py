@@ -48,8 +48,10 @@ class HydraulicParams:
                                 low=0.0, high=1e11, low_open=True)
     leakage: float = param(4.238e-12, 'total leakage coefficient C_tm', 'm^3/(s*Pa)',
                            low=0.0, high=1e-6)
+    # the floor keeps the friction band's eigenvalue (slope / J_t) within reach of the
+    # integrator's adaptive sub-steps: below it one plant step can take minutes
     inertia: float = param(2.9955, 'inertia J_t of motor and load', 'kg*m^2',
-                           low=0.0, high=1e6, low_open=True)
+                           low=1e-2, high=1e6)
     viscous_damping: float = param(1.0, 'viscous damping B_m', 'N*m*s/rad',
                                    low=0.0, high=1e6)
 
