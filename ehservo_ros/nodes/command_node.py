@@ -27,15 +27,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from ehservo_ros.core import signals as core_signals
 from ehservo_ros.core.paramspec import param, ParameterError
 from ehservo_ros.core.validation import check_setpoint, InputCounters, Verdict
-from ehservo_ros.nodes.common import (data_qos, EXECUTORS, MODES, ns_from_stamp,
-                                      spin_until_done, step_ns)
+from ehservo_ros.nodes.common import data_qos, EXECUTORS, MODES, ns_from_stamp, run_node, step_ns
 from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
 from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
 from ehservo_ros.nodes.refmsg import encode_reference, PREVIEWS
-from ehservo_ros.rosenv import ensure_loopback
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64
@@ -289,23 +285,7 @@ class CommandNode(Node):
 
 def main(args=None):
     """Run command_node (``ros2 run ehservo_ros command_node --ros-args --params-file ...``)."""
-    ensure_loopback()
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = CommandNode()
-        spin_until_done(node, node.node_params.value.executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterError as exc:
-        print(f'command_node: parameter error: {exc}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node('command_node', CommandNode, args)
 
 
 if __name__ == '__main__':

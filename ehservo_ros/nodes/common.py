@@ -6,7 +6,12 @@ default 1000), volatile; the reference topic is transient-local as well so that 
 that joins late still receives the references already published (docs/interface.md).
 """
 
+import sys
+
 from builtin_interfaces.msg import Time
+from ehservo_ros.core.paramspec import ParameterError
+from ehservo_ros.rosenv import ensure_loopback
+import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -19,6 +24,7 @@ __all__ = [
     'step_ns',
     'make_executor',
     'spin_until_done',
+    'run_node',
 ]
 
 MODES = ('lockstep', 'realtime')
@@ -88,3 +94,33 @@ def spin_until_done(node, kind='single'):
     finally:
         executor.remove_node(node)
         executor.shutdown()
+
+
+def run_node(name, factory, args=None):
+    """
+    Run one node the way ros2/demos demo_nodes_py (jazzy) does; return the exit code.
+
+    ``rclpy.init``; build the node with ``factory()`` and spin it until it is done; a
+    ``KeyboardInterrupt`` or ``ExternalShutdownException`` is a clean stop; an invalid
+    parameter is one line naming it and exit code 2, not a traceback; the node is destroyed
+    and rclpy shut down whatever happened. The node's ``exit_code`` attribute, if any, is
+    the exit code of a run that ended by itself.
+    """
+    ensure_loopback()
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        spin_until_done(node, node.node_params.value.executor)
+        code = getattr(node, 'exit_code', 0)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParameterError as exc:
+        print(f'{name}: parameter error: {exc}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -34,14 +34,11 @@ from ehservo_ros.core.plant_params import load_plant_params
 from ehservo_ros.core.safety import SafetyParams, TripMonitor
 from ehservo_ros.core.validation import (check_joint_sample, check_reference, InputCounters,
                                          Verdict)
-from ehservo_ros.nodes.common import data_qos, EXECUTORS, MODES, ns_from_stamp, spin_until_done
+from ehservo_ros.nodes.common import data_qos, EXECUTORS, MODES, ns_from_stamp, run_node
 from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
 from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
 from ehservo_ros.nodes.refmsg import decode_reference, PositionOnlyEstimator
-from ehservo_ros.rosenv import ensure_loopback
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -350,23 +347,7 @@ class ControllerNode(Node):
 
 def main(args=None):
     """Run controller_node (``ros2 run ehservo_ros controller_node --ros-args ...``)."""
-    ensure_loopback()
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = ControllerNode()
-        spin_until_done(node, node.node_params.value.executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterError as exc:
-        print(f'controller_node: parameter error: {exc}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node('controller_node', ControllerNode, args)
 
 
 if __name__ == '__main__':

@@ -27,21 +27,19 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from ehservo_ros.core.paramspec import nested, param, ParameterError
+from ehservo_ros.core.paramspec import nested, param
 from ehservo_ros.core.plant import PlantSimulator
 from ehservo_ros.core.plant_model import OMEGA, P_L, THETA, XV
 from ehservo_ros.core.plant_params import PlantParams
 from ehservo_ros.core.safety import CommandWatchdog, SafetyParams, TripMonitor
 from ehservo_ros.core.validation import check_command, InputCounters
-from ehservo_ros.nodes.common import (data_qos, EXECUTORS, MODES, spin_until_done,
-                                      stamp_from_ns, step_ns)
+from ehservo_ros.nodes.common import (data_qos, EXECUTORS, MODES, run_node, stamp_from_ns,
+                                      step_ns)
 from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
 from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
-from ehservo_ros.rosenv import ensure_loopback
 import rclpy
 from rclpy.clock import Clock, ClockType
 import rclpy.duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -526,24 +524,7 @@ class PlantNode(Node):
 
 def main(args=None):
     """Run plant_node (``ros2 run ehservo_ros plant_node --ros-args --params-file ...``)."""
-    ensure_loopback()
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = PlantNode()
-        spin_until_done(node, node.node_params.value.executor)
-        code = getattr(node, 'exit_code', 0)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterError as exc:
-        print(f'plant_node: parameter error: {exc}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node('plant_node', PlantNode, args)
 
 
 if __name__ == '__main__':
