@@ -2,7 +2,6 @@
 
 import math
 from pathlib import Path
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from ehservo_ros.core.plant import PlantSimulator
@@ -12,9 +11,7 @@ from ehservo_ros.nodes.procs import NodeProcess
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
+from rosutil import spin_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
@@ -26,28 +23,6 @@ PLANT_YAML = str(Path(__file__).resolve().parents[1] / 'config' / 'plant.yaml')
 def command_of(k):
     """Open-loop test command of step k [V]: deterministic, exercises both directions."""
     return 3.0 * math.sin(0.05 * k) + 0.5
-
-
-@pytest.fixture
-def ros():
-    """Yield a test node and its executor in a private rclpy context."""
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = Node('test_driver', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    yield node, executor
-    executor.shutdown()
-    node.destroy_node()
-    rclpy.try_shutdown(context=context)
-
-
-def spin_until(executor, cond, timeout):
-    """Spin until ``cond()`` holds or ``timeout`` [s] passes; return ``cond()``."""
-    deadline = time.monotonic() + timeout
-    while not cond() and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.05)
-    return cond()
 
 
 class Driver:

@@ -4,7 +4,6 @@ import importlib
 from pathlib import Path
 import subprocess
 import sys
-import time
 
 from ehservo_ros.nodes.common import data_qos, ns_from_stamp, stamp_from_ns
 from ehservo_ros.nodes.procs import NodeProcess
@@ -13,10 +12,8 @@ from ehservo_ros.rosenv import child_env
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from rosutil import spin_until
 from trajectory_msgs.msg import JointTrajectory
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,28 +30,6 @@ pytestmark = [pytest.mark.timeout(120),
               pytest.mark.skipif(not _has_shaper(), reason='core SetpointShaper not merged')]
 
 LIMITS = {'max_speed': 1.0, 'max_accel': 20.0, 'max_jerk': 1000.0}
-
-
-@pytest.fixture
-def ros():
-    """Yield a test node and its executor in a private rclpy context."""
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = Node('test_clock', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    yield node, executor
-    executor.shutdown()
-    node.destroy_node()
-    rclpy.try_shutdown(context=context)
-
-
-def spin_until(executor, cond, timeout):
-    """Spin until ``cond()`` holds or ``timeout`` [s] passes; return ``cond()``."""
-    deadline = time.monotonic() + timeout
-    while not cond() and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.02)
-    return cond()
 
 
 def _set(executor, node, name, value):
