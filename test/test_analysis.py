@@ -518,3 +518,12 @@ def test_project_writer_bag_compressed_and_killed(tmp_path):
     assert a.sources['profile'].startswith('configuration (stored attachment ')
     assert a.metrics['amplitude_error_pct'] == pytest.approx(2.0, abs=1e-9)
     assert a.metrics['phase_error_deg'] == pytest.approx(-6.0, abs=1e-9)
+
+
+def test_a_zero_header_stamp_counts_when_the_topic_has_stamps():
+    from ehservo_ros.analysis.bagdata import _series_times
+    # a lockstep plant stamps its first state t = 0; its log time may be a later sim time
+    assert _series_times([0, 1000, 2000], [1000, 1000, 2000]) == [0, 1000, 2000]
+    # a publisher that never fills its stamps: log times
+    assert _series_times([0, 0, 0], [5, 6, 7]) == [5, 6, 7]
+    assert _series_times([None, None], [5, 6]) == [5, 6]

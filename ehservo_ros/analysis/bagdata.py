@@ -197,13 +197,25 @@ class _Decoder:
         return self.store.deserialize_cdr(data, name)
 
 
-def _stamp(msg, log_ns):
+def _header_ns(msg):
+    """Return the message's header stamp [ns], or None for a message without a header."""
     header = getattr(msg, 'header', None)
-    if header is not None:
-        ns = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
-        if ns:
-            return ns
-    return log_ns
+    if header is None:
+        return None
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+def _series_times(headers, logs):
+    """
+    Return the sample times [ns] of one topic: header stamps, or log times.
+
+    A topic whose header stamps are all zero (a publisher that does not fill them) falls
+    back to log times; otherwise every stamp counts, zero included (a lockstep plant's
+    first sample is stamped t = 0, and its log time can be a later sim time).
+    """
+    if any(h for h in headers if h is not None):
+        return [h if h is not None else log for h, log in zip(headers, logs)]
+    return list(logs)
 
 
 def _first(seq):
@@ -360,7 +372,8 @@ def _read(reader, data, wanted, joint):
         except Exception:  # noqa: B902 - a corrupt message is skipped and counted
             data.undecoded += 1
             continue
-        stamp = _stamp(msg, item.log_time_ns)
+        header_ns = _header_ns(msg)
+        stamp = header_ns if header_ns else item.log_time_ns
         if role == 'diagnostics':
             for st in getattr(msg, 'status', []):
                 values = {kv.key: kv.value for kv in st.values}
@@ -371,7 +384,7 @@ def _read(reader, data, wanted, joint):
             data.undecoded += 1
             continue
         entry = raw.setdefault(role, (topic, name, [], [], []))
-        entry[2].append(stamp)
+        entry[2].append(header_ns)
         entry[3].append(item.log_time_ns)
         entry[4].append(row)
     data.diagnostics = diag_rows
@@ -380,7 +393,7 @@ def _read(reader, data, wanted, joint):
         keys = sorted({k for row in rows for k in row})
         arrays = {k: np.array([row.get(k, np.nan) for row in rows], dtype=float)
                   for k in keys}
-        t_ns = np.asarray(ts, dtype=np.int64)
+        t_ns = np.asarray(_series_times(ts, logs), dtype=np.int64)
         order = np.argsort(t_ns, kind='stable')
         t_ns = t_ns[order]
         log_t = np.asarray(logs, dtype=np.int64)[order] * 1e-9
