@@ -24,3 +24,4 @@ command_node:
       position_only: false             # true: positions only, as a flight-sim host sends
       reference_topic: /reference
       setpoint_topic: /setpoint
+      sched_priority: 0                # SCHED_FIFO priority of the process (0: normal)

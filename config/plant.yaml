@@ -46,3 +46,5 @@ plant_node:
       command_topic: /valve_command    # std_msgs/Float64 [V]
       state_topic: /joint_states       # sensor_msgs/JointState
       stop_time: 0.0                   # plant time to stop at [s]; 0 runs forever
+      realtime_take: callback          # real time: step when the answer comes (callback) | poll
+      sched_priority: 0                # SCHED_FIFO priority (0: normal scheduling); docs/nodes.md

@@ -7,3 +7,6 @@ experiment:
   controller: smc_plus
   profile: setpoint
   record: true
+  overrides:                           # real-time priority where permitted (else a warning)
+    plant_node: {node.sched_priority: 50}
+    controller_node: {node.sched_priority: 50}

@@ -233,6 +233,8 @@ def node_plan(exp, out, mode=None):
               'node.lockstep.wait_command_subscribers': readers,
               'node.lockstep.wait_clock_subscribers': readers,
               'node.lockstep.start_timeout': 60.0}
+    if not lockstep:
+        values['node.realtime_wait_subscribers'] = readers
     values.update(exp.overrides.get(NODE_PLANT, {}))
     files = [plant_file] if plant_file else []
     plan.append((NODE_PLANT, files + [_write_params(

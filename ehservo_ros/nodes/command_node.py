@@ -31,6 +31,7 @@ from ehservo_ros.nodes.common import data_qos, EXECUTORS, MODES, ns_from_stamp, 
 from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
 from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
 from ehservo_ros.nodes.refmsg import encode_reference, PREVIEWS
+from ehservo_ros.nodes.rtsched import PRIORITY_MAX
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -102,6 +103,9 @@ class CommandNodeParams:
                                       low=0.01, high=3600.0)
     executor: str = param('events', 'rclpy executor (events: rclpy.experimental.EventsExecutor, '
                           'about twice the lockstep rate of single)', '-', choices=EXECUTORS)
+    sched_priority: int = param(0, 'SCHED_FIFO priority of every thread of the process '
+                                '(0: normal scheduling; needs CAP_SYS_NICE, see rtsched)', '-',
+                                low=0, high=PRIORITY_MAX)
 
 
 class CommandNode(Node):
@@ -112,7 +116,7 @@ class CommandNode(Node):
         self.node_params = ParamBinding(
             self, CommandNodeParams, prefix='node.',
             read_only=('mode', 'step', 'joint_name', 'reference_topic', 'setpoint_topic',
-                       'qos_depth', 'executor', 'position_only'))
+                       'qos_depth', 'executor', 'sched_priority', 'position_only'))
         self.profile = ParamBinding(self, ProfileParams, on_change=self._changed)
         self.setpoint_params = ParamBinding(self, SetpointParams, prefix='setpoint.',
                                             on_change=self._changed)

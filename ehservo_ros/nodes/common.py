@@ -10,6 +10,7 @@ import sys
 
 from builtin_interfaces.msg import Time
 from ehservo_ros.core.paramspec import ParameterError
+from ehservo_ros.nodes.rtsched import apply_scheduling
 from ehservo_ros.rosenv import ensure_loopback
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -69,10 +70,22 @@ def make_executor(kind='single', context=None):
     return SingleThreadedExecutor(context=context)
 
 
-def spin_until_done(node, kind='single'):
-    """Spin ``node`` until it sets ``node.done`` (a ``rclpy.task.Future``) or shutdown."""
+def spin_until_done(node, kind='single', *, priority=0):
+    """
+    Spin ``node`` until it sets ``node.done`` (a ``rclpy.task.Future``) or shutdown.
+
+    ``priority`` > 0 first puts every thread of the process under SCHED_FIFO
+    (:func:`ehservo_ros.nodes.rtsched.apply_scheduling`; a refusal is logged, not fatal).
+    """
     executor = make_executor(kind)
     executor.add_node(node)
+    # after the executor: its threads and the middleware's exist and are scheduled too
+    if priority:
+        problems = apply_scheduling(priority)
+        for line in problems:
+            node.get_logger().warning(line)
+        if not problems:
+            node.get_logger().info(f'SCHED_FIFO priority {priority} on every thread')
     try:
         done = getattr(node, 'done', None)
         if kind == 'events':
@@ -112,7 +125,8 @@ def run_node(name, factory, args=None):
     code = 0
     try:
         node = factory()
-        spin_until_done(node, node.node_params.value.executor)
+        params = node.node_params.value
+        spin_until_done(node, params.executor, priority=getattr(params, 'sched_priority', 0))
         code = getattr(node, 'exit_code', 0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -38,6 +38,7 @@ from ehservo_ros.nodes.common import data_qos, EXECUTORS, MODES, ns_from_stamp, 
 from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
 from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
 from ehservo_ros.nodes.refmsg import decode_reference, PositionOnlyEstimator
+from ehservo_ros.nodes.rtsched import PRIORITY_MAX
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -76,6 +77,9 @@ class ControllerNodeParams:
                                       low=0.01, high=3600.0)
     executor: str = param('events', 'rclpy executor (events: rclpy.experimental.EventsExecutor, '
                           'about twice the lockstep rate of single)', '-', choices=EXECUTORS)
+    sched_priority: int = param(0, 'SCHED_FIFO priority of every thread of the process '
+                                '(0: normal scheduling; needs CAP_SYS_NICE, see rtsched)', '-',
+                                low=0, high=PRIORITY_MAX)
 
 
 class ControllerNode(Node):
@@ -86,7 +90,8 @@ class ControllerNode(Node):
         self.node_params = ParamBinding(
             self, ControllerNodeParams, prefix='node.',
             read_only=('mode', 'trigger', 'plant_file', 'joint_name', 'state_topic',
-                       'reference_topic', 'command_topic', 'qos_depth', 'executor'))
+                       'reference_topic', 'command_topic', 'qos_depth', 'executor',
+                       'sched_priority'))
         cfg = self.node_params.value
         self.model = load_plant_params(cfg.plant_file or None, 'plant_node',
                                        extra_keys=('node',))

@@ -6,15 +6,17 @@ iteration, the compute time, and (where the node measures it) the round-trip lat
 counts missed deadlines, stale inputs and rejected messages. :meth:`LoopStats.status` turns
 the counters and the percentiles of the current window into a
 ``diagnostic_msgs/DiagnosticStatus`` whose key names are the documented contract
-(docs/interface.md).
+(docs/interface.md). :class:`AnswerTracker` pairs the plant's commands with the states they
+answer, for that latency.
 """
 
+import collections
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 
-__all__ = ['LoopStats', 'diagnostics_array', 'status_values']
+__all__ = ['AnswerTracker', 'LoopStats', 'diagnostics_array', 'status_values']
 
 # Samples kept per window for percentiles; older ones are dropped (memory stays bounded).
 WINDOW = 20000
@@ -109,6 +111,104 @@ class LoopStats:
         return DiagnosticStatus(
             level=self.level, name=self.name, message=self.message or 'running',
             hardware_id=hardware_id, values=status_values(self.summary()))
+
+
+class AnswerTracker:
+    """
+    Pair the commands a plant receives with the states they answer.
+
+    A ``std_msgs/Float64`` command carries no stamp, but the controller answers every state
+    once and in order, so the n-th command answers the n-th state still waiting. Three rules
+    keep that pairing exact when commands go missing or the controller restarts:
+
+    * a gap in the publisher's sequence numbers is that many lost commands: as many of the
+      oldest waiting states will never be answered and are dropped (``lost``);
+    * a command published before the oldest waiting state was published answers a state no
+      longer waiting (dropped or expired) and pairs with none (``unpaired``);
+    * the first command of a publisher (the first one, or a restarted controller's: its
+      sequence restarts) answers what that controller received first, taken to be the newest
+      state published before the command: the older waiting states were published before it
+      listened and are dropped (``dropped``).
+
+    A wrong guess in the last rule (a first command that was a late answer) pairs ahead of
+    the truth; the second rule then skips the next command and the pairing is exact again.
+
+    Parameters
+    ----------
+    maxlen : int
+        States kept waiting at most; older ones are dropped first.
+
+    """
+
+    def __init__(self, maxlen=1000):
+        self.waiting = collections.deque(maxlen=maxlen)
+        self.lost = 0
+        self.unpaired = 0
+        self.dropped = 0
+        self._seq = None
+
+    def published(self, perf, wall_ns=None):
+        """Record a state published at ``perf`` (perf_counter s) and ``wall_ns`` (system ns)."""
+        self.waiting.append((perf, wall_ns))
+
+    @property
+    def pending(self):
+        """Whether a published state has not been answered yet."""
+        return bool(self.waiting)
+
+    @property
+    def newest(self):
+        """Return the perf_counter publish time of the newest waiting state, or None."""
+        return self.waiting[-1][0] if self.waiting else None
+
+    def clear(self):
+        """Forget every waiting state (nobody will answer them)."""
+        self.waiting.clear()
+
+    def _drop(self, count):
+        count = min(count, len(self.waiting))
+        for _ in range(count):
+            self.waiting.popleft()
+        return count
+
+    def answer(self, now, *, source_ns=None, seq=None):
+        """
+        Take one command that arrived at ``now``; return the latency of its state [s] or None.
+
+        Parameters
+        ----------
+        now : float
+            Arrival time (perf_counter seconds).
+        source_ns : int, optional
+            The command's source timestamp (system ns, the middleware's message info).
+        seq : int, optional
+            The command's publication sequence number.
+
+        Returns
+        -------
+        float or None
+            ``now`` minus the publish time of the state it answers; None when it answers
+            no waiting state.
+
+        """
+        if seq is not None:
+            if self._seq is None or seq <= self._seq:
+                if source_ns is not None:
+                    older = sum(1 for _, wall in self.waiting
+                                if wall is not None and wall <= source_ns)
+                    self.dropped += self._drop(older - 1)
+            elif seq > self._seq + 1:
+                gap = seq - self._seq - 1
+                self.lost += gap
+                self._drop(gap)
+            self._seq = seq
+        if not self.waiting:
+            return None
+        wall = self.waiting[0][1]
+        if source_ns is not None and wall is not None and source_ns < wall:
+            self.unpaired += 1
+            return None
+        return now - self.waiting.popleft()[0]
 
 
 def status_values(summary):

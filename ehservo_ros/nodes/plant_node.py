@@ -19,7 +19,6 @@ Parameters: every field of ``PlantParams`` (config/plant.yaml) and of :class:`Pl
 under ``node.``.
 """
 
-import collections
 from dataclasses import dataclass
 import json
 import math
@@ -35,8 +34,9 @@ from ehservo_ros.core.safety import CommandWatchdog, SafetyParams, TripMonitor
 from ehservo_ros.core.validation import check_command, InputCounters
 from ehservo_ros.nodes.common import (data_qos, EXECUTORS, MODES, run_node, stamp_from_ns,
                                       step_ns)
-from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
+from ehservo_ros.nodes.loopstats import AnswerTracker, diagnostics_array, LoopStats
 from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
+from ehservo_ros.nodes.rtsched import PRIORITY_MAX
 import rclpy
 from rclpy.clock import Clock, ClockType
 import rclpy.duration
@@ -97,12 +97,17 @@ class PlantNodeParams:
                                       low=0.01, high=3600.0)
     executor: str = param('events', 'rclpy executor (events: rclpy.experimental.EventsExecutor, '
                           'about twice the lockstep rate of single)', '-', choices=EXECUTORS)
-    realtime_take: str = param('poll', 'real time: take the waiting commands at each tick '
-                               '(poll, no executor cost per command) or in callbacks',
+    sched_priority: int = param(0, 'SCHED_FIFO priority of every thread of the process '
+                                '(0: normal scheduling; needs CAP_SYS_NICE, see rtsched)', '-',
+                                low=0, high=PRIORITY_MAX)
+    realtime_take: str = param('callback', 'real time: take each command in a callback and '
+                               'step at once when it answers the newest state (callback), or '
+                               'take the waiting commands at each tick and step then (poll)',
                                choices=('poll', 'callback'))
     realtime_wait_subscribers: int = param(0, 'real time: subscriptions on the state topic '
-                                           'required before the first step (0: start at once)',
-                                           '-', low=0, high=100)
+                                           'required, with a publisher on the command topic and '
+                                           'lockstep.start_delay to settle, before the first '
+                                           'step (0: start at once)', '-', low=0, high=100)
     lockstep: LockstepParams = nested(LockstepParams, 'lockstep start-up gate')
 
 
@@ -114,7 +119,7 @@ class PlantNode(Node):
         self.node_params = ParamBinding(
             self, PlantNodeParams, prefix='node.',
             read_only=('mode', 'joint_name', 'command_topic', 'state_topic', 'qos_depth',
-                       'executor', 'lockstep.'))
+                       'executor', 'sched_priority', 'lockstep.'))
         self.plant_params = ParamBinding(self, PlantParams, read_only=('integrator.',),
                                          on_change=self._plant_params_changed)
         self.safety = ParamBinding(self, SafetyParams, prefix='safety.',
@@ -140,10 +145,8 @@ class PlantNode(Node):
         self.started = False
         self.finished = False
         self.done = Future()
-        # publish times of states whose command has not arrived yet, oldest first: the
-        # controller answers every state once and in order (reliable QoS), so the n-th
-        # command belongs to the n-th state
-        self.unanswered = collections.deque(maxlen=1000)
+        # publish times of the states whose command has not arrived yet
+        self.unanswered = AnswerTracker(maxlen=1000)
         self.stats = LoopStats('ehservo/plant_node',
                                0.0 if cfg.mode == 'lockstep' else self.dt)
         qos = data_qos(cfg.qos_depth)
@@ -156,8 +159,12 @@ class PlantNode(Node):
         if cfg.mode == 'realtime' and cfg.realtime_take == 'poll':
             # a subscription on a node no executor spins: each tick takes what has arrived
             self._take_node = rclpy.create_node('plant_node_take', context=self.context)
+        # rclpy 7.1.6's EventsExecutor fails on callbacks that take the message info
+        # ('SystemError: null argument to internal routine'): those get the message only
+        callback = self._on_command if cfg.executor != 'events' or self._take_node \
+            else (lambda msg: self._on_command(msg, None))
         self.cmd_sub = (self._take_node or self).create_subscription(
-            Float64, cfg.command_topic, self._on_command, qos)
+            Float64, cfg.command_topic, callback, qos)
         self.state_msg = JointState()
         self.state_msg.name = [cfg.joint_name]
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -173,6 +180,9 @@ class PlantNode(Node):
             self.create_timer(0.05, self._coast_watch, clock=self.steady)
         else:
             self.t0_ns = None
+            self._ready_since = None
+            # the plant has already stepped with the answer to the newest state
+            self.advanced = False
             self.step_timer = self.create_timer(self.dt, self._realtime_tick, clock=self.steady)
         self.get_logger().info(
             f'plant_node: {cfg.mode}, step {self.dt * 1e3:g} ms, state on {cfg.state_topic}, '
@@ -238,8 +248,9 @@ class PlantNode(Node):
         msg.position = [float(meas.angle)]
         msg.velocity = [float(meas.speed)]
         msg.effort = [float(meas.torque)]
+        # the times before publishing: the answer can come back before publish() returns
+        self.unanswered.published(time.perf_counter(), time.time_ns())
         self.state_pub.publish(msg)
-        self.unanswered.append(time.perf_counter())
         return msg.header.stamp
 
     def _publish_step(self):
@@ -247,7 +258,8 @@ class PlantNode(Node):
         stamp = self._publish_state(self.k * self.dt_ns)
         self.clock_pub.publish(ClockMsg(clock=stamp))
 
-    def _publish_diagnostics(self):
+    def _update_stats(self):
+        """Bring the node's counters into the loop statistics."""
         cfg = self.node_params.value
         s = self.stats
         s.extra['step'] = self.k
@@ -263,8 +275,18 @@ class PlantNode(Node):
             s.extra['coasts'] = self.coasts
             s.extra['missing_commands'] = self.missing_commands
             s.extra['resync_discarded'] = self.resync_discarded
+        else:
+            # the pairing of commands with states behind the latency (loopstats.AnswerTracker)
+            s.extra['commands_lost'] = self.unanswered.lost
+            s.extra['commands_unpaired'] = self.unanswered.unpaired
+            s.extra['states_dropped'] = self.unanswered.dropped
         for key, value in self.inputs.counts.items():
             s.extra[f'input_{key}'] = value
+
+    def _publish_diagnostics(self):
+        cfg = self.node_params.value
+        self._update_stats()
+        s = self.stats
         s.level = DiagnosticStatus.OK
         if self.trips.fault:
             s.level = DiagnosticStatus.ERROR
@@ -333,10 +355,10 @@ class PlantNode(Node):
     def _resend(self):
         """Lockstep: republish step k when its command is overdue (e.g. controller restart)."""
         timeout = self.node_params.value.lockstep.resend_timeout
-        if not (self.started and not self.finished and timeout > 0.0 and self.unanswered
-                and self.coast is None):
+        if not (self.started and not self.finished and timeout > 0.0
+                and self.unanswered.pending and self.coast is None):
             return
-        if time.perf_counter() - self.unanswered[-1] < timeout:
+        if time.perf_counter() - self.unanswered.newest < timeout:
             return
         self.resends += 1
         self.stats.extra['resends'] = self.resends
@@ -422,17 +444,19 @@ class PlantNode(Node):
             taken = handle.take_message(Float64, False)
             if taken is None:
                 return
-            msg, info = taken
-            received = info.get('received_timestamp', 0) if isinstance(info, dict) else 0
-            now = time.perf_counter()
+            self._on_command(*taken)
+
+    def _on_command(self, msg, info):
+        cfg = self.node_params.value
+        now = time.perf_counter()
+        source_ns = seq = None
+        if isinstance(info, dict) and cfg.mode == 'realtime':
+            received = info.get('received_timestamp') or 0
             if received:
                 # arrival time on the perf_counter scale (the middleware stamps system time)
                 now -= max(0.0, (time.time_ns() - received) * 1e-9)
-            self._on_command(msg, now)
-
-    def _on_command(self, msg, now=None):
-        cfg = self.node_params.value
-        now = time.perf_counter() if now is None else now
+            source_ns = info.get('source_timestamp') or None
+            seq = info.get('publication_sequence_number') or None
         verdict = self.inputs.add(check_command(
             msg.data, limit=self.plant_params.value.hydraulics.command_limit))
         if cfg.mode == 'lockstep':
@@ -450,14 +474,23 @@ class PlantNode(Node):
             self.get_logger().warning(f'command {msg.data!r} rejected ({verdict.reason})',
                                       throttle_duration_sec=1.0)
             u = self.u
-        if self.unanswered:
-            self.stats.latency(now - self.unanswered.popleft())
+        latency = self.unanswered.answer(now, source_ns=source_ns, seq=seq)
+        if latency is not None:
+            self.stats.latency(latency)
         elif self.started and not self.finished and cfg.mode == 'lockstep':
             # a second command for the same step: keep the first (documented rule)
             self.stats.rejected += 1
             return
         if cfg.mode != 'lockstep':
             self.u = u
+            if latency is not None and not self.unanswered.pending and self.started \
+                    and not self.finished and not self.advanced:
+                # the answer to the newest state: step now, publish at the tick; the tick
+                # then only publishes, so the controller has the whole period to answer
+                start = time.perf_counter()
+                self._advance()
+                self.advanced = True
+                self.stats.computed(start)
             return
         if not self.started or self.finished:
             return
@@ -474,13 +507,9 @@ class PlantNode(Node):
             self.finished = True
             wall = time.perf_counter() - self.t_first_step
             rate = self.k / wall if wall > 0 else float('nan')
-            self.stats.extra['step'] = self.k
-            self.stats.extra['plant_time_s'] = self.k * self.dt
+            self._update_stats()
             self.stats.extra['stepping_wall_s'] = wall
             self.stats.extra['steps_per_s'] = rate
-            for key, value in self.inputs.counts.items():
-                self.stats.extra[f'input_{key}'] = value
-            self.stats.extra['fault'] = self.trips.fault.kind if self.trips.fault else 'none'
             self.get_logger().info(f'reached stop_time: {self.k} steps, t = '
                                    f'{self.k * self.dt:g} s, {wall:.3f} s wall, '
                                    f'steps_per_s={rate:.1f}')
@@ -500,24 +529,38 @@ class PlantNode(Node):
             self.done.set_result(True)
 
     # -- real time --------------------------------------------------------------------------
+    def _realtime_ready(self):
+        """Whether the first real-time step may go (the graph is complete and has settled)."""
+        cfg = self.node_params.value
+        if cfg.realtime_wait_subscribers == 0:
+            return True
+        now = time.monotonic()
+        if (self.state_pub.get_subscription_count() < cfg.realtime_wait_subscribers
+                or self.count_publishers(cfg.command_topic) < 1):
+            self._ready_since = None
+            return False
+        if self._ready_since is None:
+            self._ready_since = now
+        # discovery is two-way: let the controller's writer match this reader as well
+        return now - self._ready_since >= cfg.lockstep.start_delay
+
     def _realtime_tick(self):
         if self.finished:
             return
-        if not self.started and self.state_pub.get_subscription_count() < \
-                self.node_params.value.realtime_wait_subscribers:
+        if not self.started and not self._realtime_ready():
             return
         now = self.stats.tick()
         if self._take_node is not None:
             self._drain()
-        if self.unanswered and self.started:
-            # the command for the previous state is late: hold the last one (a miss)
-            self.stats.missed_deadlines += 1
-        if self.started:
-            self._advance()
-        else:
+        if not self.started:
             self.t_first_step = now
+        elif not self.advanced:
+            # the command for the previous state is late: step with the last one (a miss)
+            self.stats.missed_deadlines += 1
+            self._advance()
+            self.stats.computed(now)
         self.started = True
-        self.stats.computed(now)
+        self.advanced = False
         self._publish_state(self.get_clock().now().nanoseconds)
         self._check_stop()
 
