@@ -36,18 +36,7 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 101))
 from ehservo_ros.cli.run import Experiment, recorder_available, run_experiment  # noqa: E402,I100
 from ehservo_ros.core.plant import PlantSimulator  # noqa: E402
 from ehservo_ros.core.plant_params import load_plant_params  # noqa: E402
-from ehservo_ros.nodes.pingpong import ping  # noqa: E402
-from ehservo_ros.nodes.procs import NodeProcess  # noqa: E402
-
-
-def pingpong(count, executor='single'):
-    """Return the round trips of ``count`` pings against a pong process [s]."""
-    env = {'EHSERVO_PONG_EVENTS': '1'} if executor == 'events' else None
-    pong = NodeProcess('pingpong', env=env)
-    try:
-        return ping(count, executor=executor)
-    finally:
-        pong.stop()
+from ehservo_ros.nodes.pingpong import measure as pingpong  # noqa: E402
 
 
 def plant_step_us(n=300):

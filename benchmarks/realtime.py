@@ -37,27 +37,27 @@ ensure_loopback()
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 101))
 
 from ehservo_ros.cli.run import Experiment, recorder_available, run_experiment  # noqa: E402,I100
-from ehservo_ros.nodes.pingpong import ping  # noqa: E402
-from ehservo_ros.nodes.procs import NodeProcess  # noqa: E402
+from ehservo_ros.nodes.pingpong import measure as pingpong  # noqa: E402
 import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 
 
-def pingpong(count, executor):
-    """Return the round trips of ``count`` pings [s] (pong in a child process)."""
-    env = {'EHSERVO_PONG_EVENTS': '1'} if executor == 'events' else None
-    pong = NodeProcess('pingpong', env=env)
-    try:
-        return ping(count, executor=executor)
-    finally:
-        pong.stop()
+STEP = 0.001
 
 
-def stack(duration, executor, out, controller):
+def stack(duration, executor, out, controller, priority=0, sets=()):
     """Run the stack in real time; return the run summary."""
     overrides = {n: {'node.executor': executor}
-                 for n in ('plant_node', 'controller_node', 'command_node')}
+                 for n in ('plant_node', 'controller_node', 'command_node', 'recorder_node')}
+    del overrides['recorder_node']['node.executor']
+    for node in ('plant_node', 'controller_node'):
+        overrides[node]['node.sched_priority'] = priority
+    for item in sets:
+        name, _, value = item.partition('=')
+        node, _, key = name.partition(':')
+        overrides[node][key] = yaml.safe_load(value)
     exp = Experiment({'name': f'bench_realtime_{executor}', 'mode': 'realtime',
-                      'duration': duration, 'step': 0.001, 'controller': controller,
+                      'duration': duration, 'step': STEP, 'controller': controller,
                       'profile': 'sine',
                       'signal': {'amplitude': math.radians(1.0), 'frequency': 13.0},
                       'record': True, 'timeout': 60 + 5 * duration, 'overrides': overrides})
@@ -67,28 +67,77 @@ def stack(duration, executor, out, controller):
     return summary
 
 
+def controller_stats(summary):
+    """Return the controller's last diagnostics recorded in the run's bag ({} if none)."""
+    if not summary.get('bag'):
+        return {}
+    from ehservo_ros.analysis.bagdata import read_bag
+    last = {}
+    for _, name, _, values in read_bag(summary['bag']).diagnostics:
+        if name == 'ehservo/controller_node':
+            last = values
+    out = {}
+    for key, value in last.items():
+        try:
+            out[key] = float(value)
+        except (TypeError, ValueError):
+            out[key] = value
+    return out
+
+
 def measure(executor, args, tmp):
     """Return the metrics of one executor kind."""
-    # the baseline before and after the stack run (the load of a shared machine drifts)
-    rtts = pingpong(args.pingpong, executor)
-    summary = stack(args.duration, executor, Path(tmp) / executor, args.controller)
-    rtts = np.array(rtts + pingpong(args.pingpong, executor))
+    # the baselines before and after the stack run (the load of a shared machine drifts):
+    # paced at the stack's rate with its executor and priority (like for like), and
+    # back to back at normal priority (the middleware's best case)
+    paced = pingpong(args.pingpong, executor, period=STEP, priority=args.priority)
+    b2b = pingpong(args.pingpong, executor)
+    summary = stack(args.duration, executor, Path(tmp) / executor, args.controller,
+                    args.priority, args.set)
+    paced = np.array(paced + pingpong(args.pingpong, executor, period=STEP,
+                                      priority=args.priority))
+    b2b = np.array(b2b + pingpong(args.pingpong, executor))
     st = summary['plant_stats'] or {}
+    ctl = controller_stats(summary)
     steps = st.get('steps') or 0
     return {
         'deadline_miss_pct': 100.0 * st.get('missed_deadlines', 0) / steps if steps else None,
         'latency_p50_us': st.get('latency_p50_us'),
         'latency_p99_us': st.get('latency_p99_us'),
-        'pingpong_p50_us': float(np.percentile(rtts, 50) * 1e6),
-        'pingpong_p99_us': float(np.percentile(rtts, 99) * 1e6),
+        'pingpong_p50_us': float(np.percentile(paced, 50) * 1e6),
+        'pingpong_p99_us': float(np.percentile(paced, 99) * 1e6),
+        'pingpong_b2b_p50_us': float(np.percentile(b2b, 50) * 1e6),
+        'pingpong_b2b_p99_us': float(np.percentile(b2b, 99) * 1e6),
         'period_jitter_us': st.get('period_jitter_us'),
         'period_mean_us': st.get('period_mean_us'),
         'plant_compute_mean_us': st.get('compute_mean_us'),
         'steps': steps,
         # a loop this late can destabilise the axis: a trip ends the meaningful part
         'plant_fault': st.get('fault'),
+        'controller_compute_mean_us': ctl.get('compute_mean_us'),
+        'controller_compute_p99_us': ctl.get('compute_p99_us'),
+        'controller_late_states': ctl.get('late_states'),
         'commands_received': st.get('input_ok'),
     }
+
+
+def combine(rounds):
+    """Return the median of every numeric key over the rounds, with the rounds' key figures."""
+    out = {}
+    for key, value in rounds[0].items():
+        values = [r[key] for r in rounds if isinstance(r.get(key), (int, float))
+                  and not isinstance(r.get(key), bool)]
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and values:
+            out[key] = float(np.median(values))
+        else:
+            out[key] = value
+    for r in rounds:
+        r['p99_ratio'] = r['latency_p99_us'] / r['pingpong_p99_us']
+    out['p99_ratio'] = float(np.median([r['p99_ratio'] for r in rounds]))
+    out['plant_faults'] = [r['plant_fault'] for r in rounds]
+    out['rounds'] = [{k: r[k] for k in ('deadline_miss_pct', 'latency_p99_us',
+                                        'pingpong_p99_us', 'p99_ratio')} for r in rounds]
+    return out
 
 
 def main(argv=None):
@@ -96,30 +145,38 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--json', action='store_true', help='print JSON only')
     parser.add_argument('--duration', type=float, default=5.0, help='run time [s]')
-    parser.add_argument('--pingpong', type=int, default=3000, help='round trips')
-    parser.add_argument('--controller', default='pid', help='controller kind')
+    parser.add_argument('--rounds', type=int, default=3,
+                        help='baseline + stack rounds per executor (medians reported)')
+    parser.add_argument('--pingpong', type=int, default=2000, help='round trips per baseline')
+    parser.add_argument('--controller', default='smc_plus', help='controller kind')
     parser.add_argument('--executor', choices=('single', 'events', 'both'), default='both')
+    parser.add_argument('--priority', type=int, default=50,
+                        help='SCHED_FIFO priority of plant, controller and ping-pong '
+                        '(0: normal scheduling)')
+    parser.add_argument('--set', action='append', default=[], metavar='NODE:PARAM=VALUE',
+                        help='a further parameter, e.g. plant_node:node.realtime_take=poll')
     parser.add_argument('--out', help='keep the runs (logs, bags) in this folder')
     args = parser.parse_args(argv)
     kinds = ['single', 'events'] if args.executor == 'both' else [args.executor]
     with tempfile.TemporaryDirectory() as tmp:
-        results = {k: measure(k, args, args.out or tmp) for k in kinds}
+        results = {k: combine([measure(k, args, Path(args.out or tmp) / f'round{r}')
+                               for r in range(args.rounds)]) for k in kinds}
     if len(kinds) == 1:
         result = results[kinds[0]]
     else:
         result = dict(results['single'])
         result['events'] = results['events']
-    result['recorder'] = recorder_available()
-    result['controller'] = args.controller
+    result.update(recorder=recorder_available(), controller=args.controller,
+                  priority=args.priority, rounds_per_executor=args.rounds)
     if args.json:
         print(json.dumps(result))
     else:
         for kind in kinds:
-            print(f'[{kind}]')
+            print(f'[{kind}] (median of {args.rounds} rounds)')
             for key, value in results[kind].items():
-                print(f'  {key:24s} {value:.4g}' if isinstance(value, float) else
-                      f'  {key:24s} {value}')
-        print(f'recorder: {result["recorder"]}')
+                print(f'  {key:28s} {value:.4g}' if isinstance(value, float) else
+                      f'  {key:28s} {value}')
+        print(f'recorder: {result["recorder"]}, priority: {args.priority}')
     return 0
 
 
