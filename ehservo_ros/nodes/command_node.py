@@ -27,11 +27,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from ehservo_ros.core import signals as core_signals
 from ehservo_ros.core.paramspec import param, ParameterError
 from ehservo_ros.core.validation import check_setpoint, InputCounters, Verdict
-from ehservo_ros.nodes.common import data_qos, EXECUTORS, MODES, ns_from_stamp, run_node, step_ns
+from ehservo_ros.nodes.common import (data_qos, LOOP_READ_ONLY, LoopNodeParams, MODES,
+                                      ns_from_stamp, run_node, step_ns)
 from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
 from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
 from ehservo_ros.nodes.refmsg import encode_reference, PREVIEWS
-from ehservo_ros.nodes.rtsched import PRIORITY_MAX
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -82,7 +82,7 @@ class SetpointParams:
 
 
 @dataclass(frozen=True)
-class CommandNodeParams:
+class CommandNodeParams(LoopNodeParams):
     """Node-level parameters of command_node (``node.*``)."""
 
     mode: str = param('lockstep', 'time mode', '-', choices=MODES)
@@ -98,14 +98,6 @@ class CommandNodeParams:
     setpoint_topic: str = param('/setpoint', 'target angle topic (std_msgs/Float64, rad)')
     wait_subscribers: int = param(1, 'subscriptions on the reference topic required before '
                                   'the first reference is published', '-', low=0, high=100)
-    qos_depth: int = param(1000, 'keep-last depth of every topic', '-', low=1, high=100000)
-    diagnostics_period: float = param(1.0, 'wall-clock period of /diagnostics', 's',
-                                      low=0.01, high=3600.0)
-    executor: str = param('events', 'rclpy executor (events: rclpy.experimental.EventsExecutor, '
-                          'about twice the lockstep rate of single)', '-', choices=EXECUTORS)
-    sched_priority: int = param(0, 'SCHED_FIFO priority of every thread of the process '
-                                '(0: normal scheduling; needs CAP_SYS_NICE, see rtsched)', '-',
-                                low=0, high=PRIORITY_MAX)
 
 
 class CommandNode(Node):
@@ -116,7 +108,7 @@ class CommandNode(Node):
         self.node_params = ParamBinding(
             self, CommandNodeParams, prefix='node.',
             read_only=('mode', 'step', 'joint_name', 'reference_topic', 'setpoint_topic',
-                       'qos_depth', 'executor', 'sched_priority', 'position_only'))
+                       'position_only') + LOOP_READ_ONLY)
         self.profile = ParamBinding(self, ProfileParams, on_change=self._changed)
         self.setpoint_params = ParamBinding(self, SetpointParams, prefix='setpoint.',
                                             on_change=self._changed)

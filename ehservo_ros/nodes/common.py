@@ -6,11 +6,12 @@ default 1000), volatile; the reference topic is transient-local as well so that 
 that joins late still receives the references already published (docs/interface.md).
 """
 
+from dataclasses import dataclass
 import sys
 
 from builtin_interfaces.msg import Time
-from ehservo_ros.core.paramspec import ParameterError
-from ehservo_ros.nodes.rtsched import apply_scheduling
+from ehservo_ros.core.paramspec import param, ParameterError
+from ehservo_ros.nodes.rtsched import apply_scheduling, PRIORITY_MAX
 from ehservo_ros.rosenv import ensure_loopback
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -18,6 +19,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 __all__ = [
     'EXECUTORS',
+    'LOOP_READ_ONLY',
+    'LoopNodeParams',
     'MODES',
     'data_qos',
     'stamp_from_ns',
@@ -30,6 +33,24 @@ __all__ = [
 
 MODES = ('lockstep', 'realtime')
 EXECUTORS = ('single', 'events')
+
+
+@dataclass(frozen=True)
+class LoopNodeParams:
+    """The ``node.*`` parameters every loop node (plant, controller, command) has."""
+
+    qos_depth: int = param(1000, 'keep-last depth of every topic', '-', low=1, high=100000)
+    diagnostics_period: float = param(1.0, 'wall-clock period of /diagnostics', 's',
+                                      low=0.01, high=3600.0)
+    executor: str = param('events', 'rclpy executor (events: rclpy.experimental.EventsExecutor, '
+                          'about twice the lockstep rate of single)', '-', choices=EXECUTORS)
+    sched_priority: int = param(0, 'SCHED_FIFO priority of every thread of the process '
+                                '(0: normal scheduling; needs CAP_SYS_NICE, see rtsched)', '-',
+                                low=0, high=PRIORITY_MAX)
+
+
+# the parameters of LoopNodeParams fixed once the node runs
+LOOP_READ_ONLY = ('qos_depth', 'executor', 'sched_priority')
 
 
 def data_qos(depth=1000, *, transient_local=False):

@@ -34,11 +34,11 @@ from ehservo_ros.core.plant_params import load_plant_params
 from ehservo_ros.core.safety import SafetyParams, TripMonitor
 from ehservo_ros.core.validation import (check_joint_sample, check_reference, InputCounters,
                                          Verdict)
-from ehservo_ros.nodes.common import data_qos, EXECUTORS, MODES, ns_from_stamp, run_node
+from ehservo_ros.nodes.common import (data_qos, LOOP_READ_ONLY, LoopNodeParams, MODES,
+                                      ns_from_stamp, run_node)
 from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
 from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
 from ehservo_ros.nodes.refmsg import decode_reference, PositionOnlyEstimator
-from ehservo_ros.nodes.rtsched import PRIORITY_MAX
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -52,7 +52,7 @@ TRIGGERS = ('state', 'timer')
 
 
 @dataclass(frozen=True)
-class ControllerNodeParams:
+class ControllerNodeParams(LoopNodeParams):
     """Node-level parameters of controller_node (``node.*``)."""
 
     mode: str = param('lockstep', 'time mode', '-', choices=MODES)
@@ -72,14 +72,6 @@ class ControllerNodeParams:
         'references return', 's', low=0.0, high=3600.0, low_open=True)
     estimator_window: int = param(8, 'samples of the position-only derivative estimator',
                                   '-', low=4, high=1000)
-    qos_depth: int = param(1000, 'keep-last depth of every topic', '-', low=1, high=100000)
-    diagnostics_period: float = param(1.0, 'wall-clock period of /diagnostics', 's',
-                                      low=0.01, high=3600.0)
-    executor: str = param('events', 'rclpy executor (events: rclpy.experimental.EventsExecutor, '
-                          'about twice the lockstep rate of single)', '-', choices=EXECUTORS)
-    sched_priority: int = param(0, 'SCHED_FIFO priority of every thread of the process '
-                                '(0: normal scheduling; needs CAP_SYS_NICE, see rtsched)', '-',
-                                low=0, high=PRIORITY_MAX)
 
 
 class ControllerNode(Node):
@@ -90,8 +82,7 @@ class ControllerNode(Node):
         self.node_params = ParamBinding(
             self, ControllerNodeParams, prefix='node.',
             read_only=('mode', 'trigger', 'plant_file', 'joint_name', 'state_topic',
-                       'reference_topic', 'command_topic', 'qos_depth', 'executor',
-                       'sched_priority'))
+                       'reference_topic', 'command_topic') + LOOP_READ_ONLY)
         cfg = self.node_params.value
         self.model = load_plant_params(cfg.plant_file or None, 'plant_node',
                                        extra_keys=('node',))

@@ -32,11 +32,10 @@ from ehservo_ros.core.plant_model import OMEGA, P_L, THETA, XV
 from ehservo_ros.core.plant_params import PlantParams
 from ehservo_ros.core.safety import CommandWatchdog, SafetyParams, TripMonitor
 from ehservo_ros.core.validation import check_command, InputCounters
-from ehservo_ros.nodes.common import (data_qos, EXECUTORS, MODES, run_node, stamp_from_ns,
-                                      step_ns)
+from ehservo_ros.nodes.common import (data_qos, LOOP_READ_ONLY, LoopNodeParams, MODES,
+                                      run_node, stamp_from_ns, step_ns)
 from ehservo_ros.nodes.loopstats import AnswerTracker, diagnostics_array, LoopStats
 from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
-from ehservo_ros.nodes.rtsched import PRIORITY_MAX
 import rclpy
 from rclpy.clock import Clock, ClockType
 import rclpy.duration
@@ -81,25 +80,17 @@ class LockstepParams:
 
 
 @dataclass(frozen=True)
-class PlantNodeParams:
+class PlantNodeParams(LoopNodeParams):
     """Node-level parameters of plant_node (``node.*`` in config/plant.yaml)."""
 
     mode: str = param('lockstep', 'time mode', '-', choices=MODES)
     joint_name: str = param('axis', 'JointState name of the shaft')
     command_topic: str = param('/valve_command', 'valve command topic (std_msgs/Float64, V)')
     state_topic: str = param('/joint_states', 'joint state topic (sensor_msgs/JointState)')
-    qos_depth: int = param(1000, 'keep-last depth of every topic', '-', low=1, high=100000)
     stop_time: float = param(0.0, 'plant time at which stepping stops; 0 runs forever', 's',
                              low=0.0, high=1e7)
     exit_when_done: bool = param(False, 'exit (code 0) once stop_time is reached and every '
                                  'subscriber has acknowledged')
-    diagnostics_period: float = param(1.0, 'wall-clock period of /diagnostics', 's',
-                                      low=0.01, high=3600.0)
-    executor: str = param('events', 'rclpy executor (events: rclpy.experimental.EventsExecutor, '
-                          'about twice the lockstep rate of single)', '-', choices=EXECUTORS)
-    sched_priority: int = param(0, 'SCHED_FIFO priority of every thread of the process '
-                                '(0: normal scheduling; needs CAP_SYS_NICE, see rtsched)', '-',
-                                low=0, high=PRIORITY_MAX)
     realtime_take: str = param('callback', 'real time: take each command in a callback and '
                                'step at once when it answers the newest state (callback), or '
                                'take the waiting commands at each tick and step then (poll)',
@@ -118,8 +109,8 @@ class PlantNode(Node):
         super().__init__('plant_node', **kwargs)
         self.node_params = ParamBinding(
             self, PlantNodeParams, prefix='node.',
-            read_only=('mode', 'joint_name', 'command_topic', 'state_topic', 'qos_depth',
-                       'executor', 'sched_priority', 'lockstep.'))
+            read_only=('mode', 'joint_name', 'command_topic', 'state_topic', 'lockstep.')
+            + LOOP_READ_ONLY)
         self.plant_params = ParamBinding(self, PlantParams, read_only=('integrator.',),
                                          on_change=self._plant_params_changed)
         self.safety = ParamBinding(self, SafetyParams, prefix='safety.',
