@@ -60,8 +60,18 @@ class Watcher:
     def wait(self, cond, timeout, what):
         deadline = time.monotonic() + timeout
         while not cond():
-            assert time.monotonic() < deadline, f'timed out waiting for {what}'
+            assert time.monotonic() < deadline, f'timed out waiting for {what}; {self.last()}'
             time.sleep(0.02)
+
+    def last(self):
+        """Return what a failure message needs: the newest diagnostics of every node."""
+        newest = {}
+        for d in self.diags:
+            newest[d[1]] = d
+        now = time.monotonic()
+        return (f'{len(self.states)} states, {len(self.commands)} commands; newest '
+                'diagnostics: ' + '; '.join(f'{name} ({now - d[0]:.1f} s ago): {d[3]} {d[4]}'
+                                            for name, d in newest.items()))
 
     def t_last(self):
         """Return the plant time of the newest joint state [s]."""

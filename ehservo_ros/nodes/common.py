@@ -8,6 +8,7 @@ that joins late still receives the references already published (docs/interface.
 
 from dataclasses import dataclass
 import sys
+import time
 
 from builtin_interfaces.msg import Time
 from ehservo_ros.core.paramspec import param, ParameterError
@@ -32,6 +33,8 @@ __all__ = [
 ]
 
 MODES = ('lockstep', 'realtime')
+# wall time for a shutdown under way to show in the context [s] (see spin_until_done)
+SHUTDOWN_SETTLE = 1.0
 EXECUTORS = ('single', 'events')
 
 
@@ -121,7 +124,11 @@ def spin_until_done(node, kind='single', *, priority=0):
     except RuntimeError:  # rclpy's RCLError is a RuntimeError
         # SIGINT/SIGTERM shut the context down while a callback was publishing, or while the
         # executor was taking a message (pybind11 then fails to convert the destroyed
-        # handle and raises a bare RuntimeError): a clean stop either way
+        # handle and raises a bare RuntimeError): a clean stop either way. rclpy's signal
+        # handler may destroy the handles a moment before the context reads as shut down
+        deadline = time.monotonic() + SHUTDOWN_SETTLE
+        while node.context.ok() and time.monotonic() < deadline:
+            time.sleep(0.01)
         if node.context.ok():
             raise
         raise ExternalShutdownException() from None
