@@ -1,30 +1,13 @@
-"""Helpers the multi-process node tests share: a private rclpy context and spinning."""
+"""
+Helpers the multi-process node tests share: a private rclpy context, spinning, test benches.
+
+rclpy and the message packages are imported where they are used, not here: ``conftest.py``
+imports this module before it sets the loopback and domain environment.
+"""
 
 import time
 
-__all__ = ['private_node', 'spin_until']
-
-
-def private_node(name):
-    """
-    Yield ``(node, executor)`` in a private rclpy context; clean up afterwards.
-
-    A generator, for use as the body of a pytest fixture.
-    """
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = Node(name, context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    try:
-        yield node, executor
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+__all__ = ['Children', 'held', 'Peer', 'PlantBench', 'private_node', 'spin_until']
 
 
 def spin_until(executor, cond, timeout, period=0.02):
@@ -33,3 +16,209 @@ def spin_until(executor, cond, timeout, period=0.02):
     while not cond() and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=period)
     return cond()
+
+
+def held(closable):
+    """
+    Yield ``closable`` and close it afterwards.
+
+    A generator, for use as the body of a pytest fixture.
+    """
+    try:
+        yield closable
+    finally:
+        closable.close()
+
+
+def private_node(name):
+    """
+    Yield ``(node, executor)`` in a private rclpy context; clean up afterwards.
+
+    A generator, for use as the body of a pytest fixture.
+    """
+    peer = Peer(name)
+    try:
+        yield peer.node, peer.executor
+    finally:
+        peer.close()
+
+
+class Children(list):
+    """
+    The child processes of one test, in the order started; :meth:`close` stops each.
+
+    Parameters
+    ----------
+    stop : callable
+        ``stop(proc)`` ends one child.
+    start : callable, optional
+        ``start(*args, **kwargs)`` returns a new child; used by :meth:`start`.
+
+    """
+
+    def __init__(self, stop, start=None):
+        super().__init__()
+        self._stop, self._start = stop, start
+
+    def start(self, *args, **kwargs):
+        """Start a child with the ``start`` given to the constructor; keep and return it."""
+        proc = self._start(*args, **kwargs)
+        self.append(proc)
+        return proc
+
+    def close(self):
+        """Stop every child."""
+        for proc in self:
+            self._stop(proc)
+
+
+class Peer:
+    """
+    A test-side node in a private rclpy context with its own executor.
+
+    Parameters
+    ----------
+    name : str
+        The node's name.
+    diagnostics : bool
+        Collect ``/diagnostics`` in :attr:`diagnostics`: per status name, the list of
+        ``(level, message, values)`` received, ``values`` a dict.
+    period : float
+        How long :meth:`wait_for` waits for work in one spin [s].
+
+    """
+
+    def __init__(self, name, diagnostics=False, period=0.02):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = Node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.period = period
+        self.diagnostics = {}
+        if diagnostics:
+            from diagnostic_msgs.msg import DiagnosticArray
+            from ehservo_ros.nodes.common import data_qos
+            self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                          data_qos())
+
+    def _on_diagnostics(self, msg):
+        for st in msg.status:
+            self.diagnostics.setdefault(st.name, []).append(
+                (st.level, st.message, {kv.key: kv.value for kv in st.values}))
+
+    def last_diag(self, node):
+        """Return the values of the newest status of ``ehservo/<node>``, ``{}`` before one."""
+        statuses = self.diagnostics.get(f'ehservo/{node}')
+        return statuses[-1][2] if statuses else {}
+
+    def record(self, msg_type, topic, then=None):
+        """
+        Subscribe to ``topic``; return the list that every message received is appended to.
+
+        ``then(msg)``, if given, is called after each append.
+        """
+        from ehservo_ros.nodes.common import data_qos
+        received = []
+        if then is None:
+            callback = received.append
+        else:
+            def callback(msg):
+                received.append(msg)
+                then(msg)
+        self.node.create_subscription(msg_type, topic, callback, data_qos())
+        return received
+
+    def spin(self, seconds, *, period=0.005):
+        """Spin for ``seconds``, waiting at most ``period`` [s] for work at a time."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=period)
+
+    def wait_for(self, cond, timeout, what=None):
+        """
+        Spin until ``cond()`` holds or ``timeout`` [s] passes; return ``cond()``.
+
+        Given ``what``, a timeout fails the test: 'timed out waiting for <what>'.
+        """
+        done = spin_until(self.executor, cond, timeout, self.period)
+        assert done or what is None, f'timed out waiting for {what}'
+        return done
+
+    def call(self, srv_type, service, request, timeout=10.0):
+        """Call ``service`` and return the response; fail the test if it does not answer."""
+        client = self.node.create_client(srv_type, service)
+        assert client.wait_for_service(timeout_sec=timeout), service
+        future = client.call_async(request)
+        self.wait_for(future.done, timeout, service)
+        return future.result()
+
+    def close(self):
+        """Shut the executor down, destroy the node and shut the context down."""
+        import rclpy
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+class PlantBench(Peer):
+    """
+    The test process as the controller of a plant_node: joint states in, valve commands out.
+
+    :attr:`states` holds the joint states received, :attr:`diags` the plant_node's
+    diagnostics as ``(level, message, values)``, :attr:`cmd` publishes the commands.
+
+    Parameters
+    ----------
+    name : str
+        The node's name.
+    answer : bool
+        Lockstep: answer every joint state with one command :attr:`u`. Otherwise the
+        test commands through :meth:`spin` (a real-time plant).
+    period : float
+        As for :class:`Peer`.
+
+    """
+
+    def __init__(self, name, answer=False, period=0.02):
+        from ehservo_ros.nodes.common import data_qos
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64
+        super().__init__(name, diagnostics=True, period=period)
+        self._float64 = Float64
+        self.u = 0.0
+        self.diags = self.diagnostics.setdefault('ehservo/plant_node', [])
+        self.cmd = self.node.create_publisher(Float64, '/valve_command', data_qos())
+        self.states = self.record(JointState, '/joint_states',
+                                  (lambda msg: self.command(self.u)) if answer else None)
+
+    def command(self, value):
+        """Publish the valve command ``value`` [V]."""
+        self.cmd.publish(self._float64(data=value))
+
+    def spin(self, seconds, command=None, *, period=0.001):
+        """Spin for ``seconds``; publish ``command`` every millisecond if given."""
+        deadline = time.monotonic() + seconds
+        last = 0.0
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=period)
+            now = time.monotonic()
+            if command is not None and now - last >= 1e-3:
+                last = now
+                self.command(command)
+
+    def catch_up(self, command=None, timeout=10.0):
+        """Spin until the newest joint state received was sampled after this call."""
+        from ehservo_ros.nodes.common import ns_from_stamp
+        now_ns = time.time_ns()
+        deadline = time.monotonic() + timeout
+        while not (self.states and ns_from_stamp(self.states[-1].header.stamp) >= now_ns):
+            assert time.monotonic() < deadline, 'the test process does not keep up'
+            self.spin(0.01, command)
+
+    def fault(self):
+        """Return the fault the plant_node last reported, ``None`` before any diagnostics."""
+        return self.diags[-1][2]['fault'] if self.diags else None

@@ -4,19 +4,16 @@ import math
 from pathlib import Path
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from ehservo_ros.core.plant_model import OMEGA
-from ehservo_ros.nodes.common import data_qos
 from ehservo_ros.nodes.plant_node import PlantNode
 from ehservo_ros.nodes.procs import NodeProcess
 import pytest
 from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from rosutil import held, PlantBench
 from std_srvs.srv import Trigger
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,59 +21,10 @@ PLANT_YAML = ROOT / 'config' / 'plant.yaml'
 pytestmark = pytest.mark.timeout(120)
 
 
-class Answerer:
-    """The test process as a lockstep controller: one command ``u`` per joint state."""
-
-    def __init__(self):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = Node('test_trips', context=self.context)
-        self.u = 0.0
-        self.states, self.diags = [], []
-        self.cmd = self.node.create_publisher(Float64, '/valve_command', data_qos())
-        self.node.create_subscription(JointState, '/joint_states', self._on_state, data_qos())
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diag, data_qos())
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def _on_state(self, msg):
-        self.states.append(msg)
-        self.cmd.publish(Float64(data=self.u))
-
-    def _diag(self, msg):
-        for st in msg.status:
-            if st.name == 'ehservo/plant_node':
-                self.diags.append((st.level, st.message,
-                                   {kv.key: kv.value for kv in st.values}))
-
-    def wait_for(self, cond, timeout, what):
-        deadline = time.monotonic() + timeout
-        while not cond():
-            assert time.monotonic() < deadline, f'timed out waiting for {what}'
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def call(self, srv_type, name, request):
-        client = self.node.create_client(srv_type, name)
-        assert client.wait_for_service(timeout_sec=10), name
-        future = client.call_async(request)
-        self.wait_for(future.done, 10, name)
-        return future.result()
-
-    def fault(self):
-        return self.diags[-1][2]['fault'] if self.diags else None
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-
-
 @pytest.fixture
 def bench():
-    """Yield the answering test controller."""
-    b = Answerer()
-    yield b
-    b.close()
+    """Yield the answering test controller: one command ``bench.u`` per joint state."""
+    yield from held(PlantBench('test_trips', answer=True, period=0.01))
 
 
 def start_plant(tmp_path, *extra):

@@ -1,16 +1,11 @@
 """plant_node under faults: command loss (watchdog), bad commands, latched trips and reset."""
 
 from pathlib import Path
-import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from ehservo_ros.nodes.common import data_qos, ns_from_stamp
+from diagnostic_msgs.msg import DiagnosticStatus
 from ehservo_ros.nodes.procs import NodeProcess
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
+from rosutil import held, PlantBench
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
@@ -19,64 +14,10 @@ PLANT_YAML = ROOT / 'config' / 'plant.yaml'
 pytestmark = pytest.mark.timeout(120)
 
 
-class Bench:
-    """The test process as a (faulty) controller of a real-time plant."""
-
-    def __init__(self):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = Node('test_safety', context=self.context)
-        self.states, self.diags = [], []
-        self.node.create_subscription(JointState, '/joint_states', self.states.append,
-                                      data_qos())
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diag, data_qos())
-        self.cmd = self.node.create_publisher(Float64, '/valve_command', data_qos())
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def _diag(self, msg):
-        for st in msg.status:
-            if st.name == 'ehservo/plant_node':
-                self.diags.append((st.level, st.message,
-                                   {kv.key: kv.value for kv in st.values}))
-
-    def spin(self, seconds, command=None):
-        """Spin for ``seconds``; publish ``command`` every millisecond if given."""
-        deadline = time.monotonic() + seconds
-        last = 0.0
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.001)
-            now = time.monotonic()
-            if command is not None and now - last >= 1e-3:
-                last = now
-                self.cmd.publish(Float64(data=command))
-
-    def catch_up(self, command=None, timeout=10.0):
-        """Spin until the newest joint state received was sampled after this call."""
-        now_ns = time.time_ns()
-        deadline = time.monotonic() + timeout
-        while not (self.states and ns_from_stamp(self.states[-1].header.stamp) >= now_ns):
-            assert time.monotonic() < deadline, 'the test process does not keep up'
-            self.spin(0.01, command)
-
-    def wait_for(self, cond, timeout):
-        deadline = time.monotonic() + timeout
-        while not cond() and time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.02)
-        return cond()
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-
-
 @pytest.fixture
 def bench():
-    """Yield a test bench in a private rclpy context."""
-    b = Bench()
-    yield b
-    b.close()
+    """Yield a test bench in a private rclpy context: the test commands a real-time plant."""
+    yield from held(PlantBench('test_safety'))
 
 
 def start_plant(tmp_path, *extra):
