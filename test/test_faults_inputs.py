@@ -4,16 +4,13 @@ import math
 from pathlib import Path
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
 from ehservo_ros.core.reference import Reference
 from ehservo_ros.nodes.common import data_qos, stamp_from_ns
 from ehservo_ros.nodes.procs import NodeProcess
 from ehservo_ros.nodes.refmsg import encode_reference
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
+from rosutil import Children, held, Peer
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -25,62 +22,21 @@ MS = 1_000_000
 NAN, INF = float('nan'), float('inf')
 
 
-class Peer:
-    """The test process: publishes bad messages, records what the node under test says."""
-
-    def __init__(self):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = Node('test_bad_input', context=self.context)
-        self.diags = {}
-        self.commands, self.states = [], []
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diag, data_qos())
-        self.node.create_subscription(Float64, '/valve_command', self.commands.append,
-                                      data_qos())
-        self.node.create_subscription(JointState, '/joint_states', self.states.append,
-                                      data_qos())
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def _diag(self, msg):
-        for st in msg.status:
-            self.diags.setdefault(st.name, []).append({kv.key: kv.value for kv in st.values})
-
-    def spin(self, seconds):
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.005)
-
-    def wait_for(self, cond, timeout, what):
-        deadline = time.monotonic() + timeout
-        while not cond():
-            assert time.monotonic() < deadline, f'timed out waiting for {what}'
-            self.executor.spin_once(timeout_sec=0.02)
-
-    def last_diag(self, node):
-        return self.diags.get(f'ehservo/{node}', [{}])[-1]
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-
-
 @pytest.fixture
 def peer():
-    """Yield a peer in a private rclpy context."""
-    p = Peer()
-    yield p
-    p.close()
+    """Yield the test process: it publishes bad messages, records what the nodes say."""
+    p = Peer('test_bad_input', diagnostics=True)
+    p.commands = p.record(Float64, '/valve_command')
+    p.states = p.record(JointState, '/joint_states')
+    yield from held(p)
 
 
 @pytest.fixture
-def children():
-    """Collect node processes; every one is stopped after the test."""
-    procs = []
-    yield procs
-    for proc in procs:
-        proc.stop()
+def children(tmp_path):
+    """Start node processes: ``children.start(node, yaml, *params)``; each is stopped after."""
+    def start(node, yaml, *params):
+        return NodeProcess(node, [CONFIG / yaml], list(params), log_dir=tmp_path)
+    yield from held(Children(NodeProcess.stop, start))
 
 
 def joint_state(stamp_ns, names=('axis',), position=(0.0,), velocity=(0.0,), effort=(0.0,)):
@@ -98,16 +54,20 @@ def counts_equal(diag, expected):
     return all(diag.get(f'input_{k}') == str(v) for k, v in expected.items())
 
 
-def test_controller_rejects_bad_joint_states_and_references(peer, children, tmp_path):
-    ctrl = NodeProcess('controller_node', [CONFIG / 'controller.yaml'],
-                       ['-p', 'kind:=pid', '-p', 'node.diagnostics_period:=0.2'],
-                       log_dir=tmp_path)
-    children.append(ctrl)
+def controller_inputs(peer):
+    """Return publishers of joint states and references, once the controller is up."""
     states = peer.node.create_publisher(JointState, '/joint_states', data_qos())
     refs = peer.node.create_publisher(JointTrajectory, '/reference',
                                       data_qos(transient_local=True))
     peer.wait_for(lambda: states.get_subscription_count() and refs.get_subscription_count()
                   and peer.node.count_publishers('/valve_command'), 60, 'the controller')
+    return states, refs
+
+
+def test_controller_rejects_bad_joint_states_and_references(peer, children, tmp_path):
+    ctrl = children.start('controller_node', 'controller.yaml',
+                          '-p', 'kind:=pid', '-p', 'node.diagnostics_period:=0.2')
+    states, refs = controller_inputs(peer)
     peer.spin(0.5)
 
     def send(pub, msg):
@@ -156,14 +116,12 @@ def test_controller_rejects_bad_joint_states_and_references(peer, children, tmp_
 
 def test_command_node_rejects_bad_setpoints_and_a_clock_running_back(
         peer, children, tmp_path):
-    cmd = NodeProcess('command_node', [CONFIG / 'command.yaml'],
-                      ['-p', 'profile:=setpoint', '-p', 'node.diagnostics_period:=0.2'],
-                      log_dir=tmp_path)
-    children.append(cmd)
+    cmd = children.start('command_node', 'command.yaml',
+                         '-p', 'profile:=setpoint', '-p', 'node.diagnostics_period:=0.2')
     setpoint = peer.node.create_publisher(Float64, '/setpoint', data_qos())
     clock = peer.node.create_publisher(ClockMsg, '/clock', data_qos())
     peer.wait_for(lambda: setpoint.get_subscription_count() and clock.get_subscription_count()
-                  and peer.diags.get('ehservo/command_node'), 60, 'the command node')
+                  and peer.diagnostics.get('ehservo/command_node'), 60, 'the command node')
     for value in (NAN, INF, -INF, 1e6, -2e3, 0.5):
         setpoint.publish(Float64(data=value))
         peer.spin(0.05)
@@ -178,10 +136,8 @@ def test_command_node_rejects_bad_setpoints_and_a_clock_running_back(
 
 
 def test_lockstep_plant_survives_bad_commands_with_a_finite_state(peer, children, tmp_path):
-    plant = NodeProcess('plant_node', [CONFIG / 'plant.yaml'],
-                        ['-p', 'node.diagnostics_period:=0.2', '-p', 'node.stop_time:=0.2'],
-                        log_dir=tmp_path)
-    children.append(plant)
+    plant = children.start('plant_node', 'plant.yaml',
+                           '-p', 'node.diagnostics_period:=0.2', '-p', 'node.stop_time:=0.2')
     cmd = peer.node.create_publisher(Float64, '/valve_command', data_qos())
     bad = [NAN, INF, -INF, 1e9, 12.0, -50.0]
     answered = [0]
@@ -206,16 +162,11 @@ def test_lockstep_plant_survives_bad_commands_with_a_finite_state(peer, children
 
 def test_realtime_controller_commands_null_on_stale_inputs_and_recovers(
         peer, children, tmp_path):
-    ctrl = NodeProcess('controller_node', [CONFIG / 'controller.yaml'],
-                       ['-p', 'kind:=pid', '-p', 'node.mode:=realtime', '-p',
-                        'node.trigger:=timer', '-p', 'node.stale_timeout:=0.05', '-p',
-                        'node.diagnostics_period:=0.1'], log_dir=tmp_path)
-    children.append(ctrl)
-    states = peer.node.create_publisher(JointState, '/joint_states', data_qos())
-    refs = peer.node.create_publisher(JointTrajectory, '/reference',
-                                      data_qos(transient_local=True))
-    peer.wait_for(lambda: states.get_subscription_count() and refs.get_subscription_count()
-                  and peer.node.count_publishers('/valve_command'), 60, 'the controller')
+    ctrl = children.start('controller_node', 'controller.yaml',
+                          '-p', 'kind:=pid', '-p', 'node.mode:=realtime', '-p',
+                          'node.trigger:=timer', '-p', 'node.stale_timeout:=0.05', '-p',
+                          'node.diagnostics_period:=0.1')
+    states, refs = controller_inputs(peer)
     clock = peer.node.get_clock()
 
     def feed(seconds, state=True, ref=True):
