@@ -15,10 +15,10 @@ from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 import pytest
-import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import get_typestore, Stores
+from rosutil import Children, held, Peer
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -51,15 +51,15 @@ def stop(proc, sig=signal.SIGINT, timeout=20):
     return proc.returncode, out, err
 
 
-class Peer:
-    """A test-side rclpy node in its own context: publishers and the stats client."""
+def reap(proc):
+    """Kill ``proc`` if it still runs, and collect it."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.communicate()
 
-    def __init__(self, name='peer'):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node(name, context=self.context)
-        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+
+class RecorderPeer(Peer):
+    """A test-side rclpy node in its own context: publishers and the stats client."""
 
     def publisher(self, msg_type, topic, subscribers=1, timeout=15.0):
         """Return a reliable publisher once ``subscribers`` matched it."""
@@ -94,28 +94,15 @@ class Peer:
                 return stats
             time.sleep(0.1)
 
-    def close(self):
-        """Destroy the node and shut the context down."""
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-
 
 @pytest.fixture
 def peer():
-    p = Peer()
-    yield p
-    p.close()
+    yield from held(RecorderPeer('peer'))
 
 
 @pytest.fixture
 def children():
-    procs = []
-    yield procs
-    for proc in procs:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+    yield from held(Children(reap))
 
 
 def joint_state(i):
