@@ -10,10 +10,15 @@ Lockstep throughput of the full stack against a bare rclpy ping-pong, measured i
    plant's stepping phase (start-up excluded), from the plant's own log.
 3. Context: the cost of one core plant step (``PlantSimulator.step``) in this process.
 
+The ping-pong uses the stack's executor (rclpy.experimental.EventsExecutor, every node's
+default) and ``--priority`` (SCHED_FIFO for plant, controller and both ping-pong sides; 0:
+normal scheduling, the default, as ``ehservo run`` runs lockstep).
+
 JSON keys: ``steps_per_s``, ``pingpong_rt_per_s``, ``ratio`` (= steps_per_s /
 pingpong_rt_per_s; target >= 0.5; the ping-pong runs before and after the stack and
-``pingpong_rt_per_s`` pools both), and ``pingpong_before_rt_per_s``,
-``pingpong_after_rt_per_s``, ``plant_step_us``, ``recorder``, ``controller``.
+``pingpong_rt_per_s`` pools both), ``pingpong_single_rt_per_s`` and ``ratio_vs_single``
+(the same against a SingleThreadedExecutor ping-pong), and ``pingpong_before_rt_per_s``,
+``pingpong_after_rt_per_s``, ``plant_step_us``, ``recorder``, ``controller``, ``priority``.
 """
 
 import argparse
@@ -48,12 +53,14 @@ def plant_step_us(n=300):
     return (time.perf_counter() - start) / n * 1e6
 
 
-def stack(duration, controller, out):
+def stack(duration, controller, out, priority=0):
     """Run the stack in lockstep; return the run summary."""
     exp = Experiment({'name': 'bench_lockstep', 'mode': 'lockstep', 'duration': duration,
                       'step': 0.001, 'controller': controller, 'profile': 'sine',
                       'signal': {'amplitude': math.radians(1.0), 'frequency': 13.0},
-                      'record': True, 'timeout': 60 + 200 * duration})
+                      'record': True, 'timeout': 60 + 200 * duration,
+                      'overrides': {n: {'node.sched_priority': priority}
+                                    for n in ('plant_node', 'controller_node')}})
     code, summary = run_experiment(exp, out, log=lambda *a: None)
     if code != 0:
         raise SystemExit(f'stack run failed: {summary["failure"]} (logs in {out})')
@@ -67,15 +74,23 @@ def main(argv=None):
     parser.add_argument('--duration', type=float, default=2.0, help='plant time [s]')
     parser.add_argument('--pingpong', type=int, default=3000, help='round trips')
     parser.add_argument('--controller', default='pid', help='controller kind')
+    parser.add_argument('--priority', type=int, default=0,
+                        help='SCHED_FIFO priority of plant, controller and ping-pong '
+                        '(0: normal scheduling)')
     parser.add_argument('--out', help='folder for the stack run (default: a temp folder)')
     args = parser.parse_args(argv)
     # the baseline before and after the stack run: on a shared machine the load drifts
-    before = pingpong(args.pingpong)
+    # with the stack's executor (EventsExecutor, the nodes' default) and, for reference, rclpy's
+    # default SingleThreadedExecutor
+    before = pingpong(args.pingpong, 'events', priority=args.priority)
+    single = pingpong(args.pingpong, 'single', priority=args.priority)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(args.out) if args.out else Path(tmp) / 'run'
-        summary = stack(args.duration, args.controller, out)
-    after = pingpong(args.pingpong)
+        summary = stack(args.duration, args.controller, out, args.priority)
+    after = pingpong(args.pingpong, 'events', priority=args.priority)
+    single += pingpong(args.pingpong, 'single', priority=args.priority)
     rt_per_s = (len(before) + len(after)) / (sum(before) + sum(after))
+    single_rt_per_s = len(single) / sum(single)
     steps = summary['steps_per_s']
     result = {
         'steps_per_s': steps,
@@ -83,9 +98,12 @@ def main(argv=None):
         'pingpong_before_rt_per_s': len(before) / sum(before),
         'pingpong_after_rt_per_s': len(after) / sum(after),
         'ratio': steps / rt_per_s if steps else None,
+        'pingpong_single_rt_per_s': single_rt_per_s,
+        'ratio_vs_single': steps / single_rt_per_s if steps else None,
         'plant_step_us': plant_step_us(),
         'recorder': recorder_available(),
         'controller': args.controller,
+        'priority': args.priority,
         'steps': summary['steps'],
         'plant_compute_mean_us': (summary.get('plant_stats') or {}).get('compute_mean_us'),
         'plant_latency_p50_us': (summary.get('plant_stats') or {}).get('latency_p50_us'),

@@ -1,23 +1,36 @@
 """
 Real-time mode at 1 kHz: deadline misses and command latency against a bare ping-pong.
 
-``python benchmarks/realtime.py [--json] [--duration S] [--executor single|events|both]``
+``python benchmarks/realtime.py [--json] [--duration S] [--rounds N] [--priority P]
+[--executor single|events|both] [--controller KIND] [--set NODE:PARAM=VALUE]``
 
-1. Ping-pong baseline (two processes, the stack's QoS): p50/p99 round trip.
-2. The stack in real time (plant and controller at 1 kHz on wall-clock timers, command node,
-   recorder when installed) for ``--duration`` s. The plant measures, for every step, the
-   time from publishing the joint state to receiving the command computed from it (the
-   command latency: plant -> controller -> plant, a round trip through the control law), and
-   counts a missed deadline when that command has not arrived by the next 1 kHz tick (the
-   plant then holds the previous command).
+Per round, for each executor kind:
 
-Run once per executor kind (``--executor both``: the default SingleThreadedExecutor, then
-rclpy.experimental.EventsExecutor in every node and in the ping-pong).
+1. Ping-pong baselines (two processes, the stack's QoS and executor): paced at the stack's
+   1 kHz from a timer with the stack's SCHED_FIFO priority (like for like: each ping leaves a
+   waiting process, as each joint state does), and back to back at normal priority (the
+   middleware's best case, ``pingpong_b2b_*``). Both run before and after the stack; their
+   samples are pooled.
+2. The stack in real time (plant and controller at 1 kHz on wall-clock timers at SCHED_FIFO
+   ``--priority`` where permitted, command node, recorder when installed) for ``--duration``
+   s. The plant measures, for every step, the time from publishing the joint state to
+   receiving the command computed from it (the command latency: plant -> controller ->
+   plant, a round trip through the control law; commands are paired with states by
+   :class:`ehservo_ros.nodes.loopstats.AnswerTracker`), and counts a missed deadline when
+   that command has not arrived by the next 1 kHz tick (the plant then steps with the
+   previous command).
+
+Each key is the median over ``--rounds`` (default 3) rounds; ``rounds`` lists the key figures
+of every round. ``--executor both`` runs the SingleThreadedExecutor, then
+rclpy.experimental.EventsExecutor, in every node and in the ping-pong.
 
 JSON keys (per executor under its name when both are run, else top level):
 ``deadline_miss_pct`` (target < 1), ``latency_p50_us``, ``latency_p99_us``,
-``pingpong_p99_us`` (target latency_p99_us <= 1.5 * pingpong_p99_us), ``pingpong_p50_us``,
-``period_jitter_us``, ``steps``.
+``pingpong_p99_us`` (target latency_p99_us <= 1.5 * pingpong_p99_us; ``p99_ratio`` is that
+quotient), ``pingpong_p50_us``, ``pingpong_b2b_p50_us``, ``pingpong_b2b_p99_us``,
+``state_age_p50_us``/``p99_us`` (joint state on arrival at the controller: the first half of
+the round trip), ``controller_compute_mean_us``, ``period_jitter_us``, ``steps``,
+``plant_faults``; top level also ``priority``, ``recorder``, ``controller``.
 """
 
 import argparse
@@ -117,6 +130,8 @@ def measure(executor, args, tmp):
         'controller_compute_mean_us': ctl.get('compute_mean_us'),
         'controller_compute_p99_us': ctl.get('compute_p99_us'),
         'controller_late_states': ctl.get('late_states'),
+        'state_age_p50_us': ctl.get('latency_p50_us'),
+        'state_age_p99_us': ctl.get('latency_p99_us'),
         'commands_received': st.get('input_ok'),
     }
 

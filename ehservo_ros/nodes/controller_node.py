@@ -194,6 +194,8 @@ class ControllerNode(Node):
         self.latest_state = (stamp, meas, time.monotonic())
         if cfg.trigger == 'state':
             age = self.get_clock().now().nanoseconds - stamp
+            # the first half of the plant's round trip (the stamp is the plant's wall clock)
+            self.stats.latency(age * 1e-9)
             if age > 1.5 * self.dt * 1e9 and self.last_command is not None:
                 # a backlog after a hiccup: answer the old state at once with the last
                 # command (one per state keeps the plant's pairing) instead of computing

@@ -24,12 +24,24 @@ import numpy as np
 from ..friction import friction_torque
 from ..linear import linearize
 
-__all__ = ['ModelBasedController', 'ModelTerms', 'sign']
+__all__ = ['ModelBasedController', 'ModelTerms', 'clip', 'sign']
 
 
 def sign(x):
-    """Return sgn(x) as float (0 at 0), for floats and arrays."""
-    return np.sign(x) if isinstance(x, np.ndarray) else float(np.sign(x))
+    """Return sgn(x) as float (0 at 0, NaN at NaN), for floats and arrays."""
+    if isinstance(x, np.ndarray):
+        return np.sign(x)
+    # plain float arithmetic: a numpy call per scalar costs the 1 kHz loop several us
+    x = float(x)
+    return x if x == 0.0 or x != x else math.copysign(1.0, x)
+
+
+def clip(x, low, high):
+    """Return ``x`` clipped to ``[low, high]``, for floats and arrays (NaN stays NaN)."""
+    if isinstance(x, np.ndarray):
+        return np.clip(x, low, high)
+    x = float(x)
+    return x if x != x else min(max(x, low), high)
 
 
 class ModelTerms:

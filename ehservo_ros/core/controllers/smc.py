@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import EstimatorParams, FrictionFfParams, SmcParams
-from .model import ModelBasedController
+from .model import clip, ModelBasedController, sign
 
 __all__ = ['SmcTerms', 'SlidingModeController']
 
@@ -113,13 +113,14 @@ class SlidingModeController(ModelBasedController):
         e, ed, edd = ref.r - x1, ref.rd - x2, ref.rdd - x3
         s = p.c1 * e + p.c2 * ed + edd  # seed eq. 28
         if p.switching == 'sign':
-            sw = np.sign(s)
+            sw = sign(s)
         else:
-            sw = np.clip(s / p.boundary_layer, -1.0, 1.0)
-        s_abs = np.abs(s)
+            sw = clip(s / p.boundary_layer, -1.0, 1.0)
+        s_abs = abs(s)
         if p.reaching_clamp > 0.0:
-            s_abs = np.minimum(s_abs, p.reaching_clamp)
-        x = np.abs(x1 if p.switching_state == 'angle' else e)
+            s_abs = np.minimum(s_abs, p.reaching_clamp) if isinstance(s_abs, np.ndarray) \
+                else clip(s_abs, 0.0, p.reaching_clamp)
+        x = abs(x1 if p.switching_state == 'angle' else e)
         # seed eq. 21 (the reaching law's s' = -reach), used in eq. 31
         reach = p.k1 * s_abs ** p.alpha * sw + p.k2 * x / (x + 1.0) * sw
         # seed eq. 31 minus its reference part (r''' - f(r', r'')), which is u_ff below
