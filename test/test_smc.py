@@ -123,3 +123,14 @@ def test_batch_equals_scalar_columns():
         one = SlidingModeController(SmcPlusParams(), PLANT, dt=DT)
         ui = one.update(0.0, Measurement(angle[i], meas.speed[i], meas.torque[i]), REF)
         assert ub[i] == pytest.approx(ui, rel=1e-12)
+
+
+def test_scalar_helpers_match_numpy_on_floats():
+    from ehservo_ros.core.controllers.model import clip, sign
+    values = [-3.5, -0.0, 0.0, 1e-300, 2.0, float('inf'), float('-inf'), float('nan')]
+    for v in values:
+        assert np.array_equal(sign(v), np.sign(v), equal_nan=True), v
+        assert np.array_equal(clip(v, -1.0, 1.0), np.clip(v, -1.0, 1.0), equal_nan=True), v
+    arr = np.array(values)
+    assert np.array_equal(sign(arr), np.sign(arr), equal_nan=True)
+    assert np.array_equal(clip(arr, -1.0, 1.0), np.clip(arr, -1.0, 1.0), equal_nan=True)
