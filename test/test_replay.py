@@ -14,7 +14,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
-from test_recorder import Peer, QOS, ROOT, start_recorder, stop
+from test_recorder import QOS, RecorderPeer as Peer, ROOT, start_recorder, stop
 
 T0 = 1_700_000_000 * 10 ** 9  # bag start [ns]
 STEP = 10_000_000  # 10 ms between samples
