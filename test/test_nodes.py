@@ -161,7 +161,8 @@ def test_realtime_reports_statistics(ros, tmp_path):
     node.create_subscription(JointState, '/joint_states', echo, data_qos())
     plant = NodeProcess('plant_node', [PLANT_YAML],
                         ['-p', 'node.mode:=realtime', '-p', 'node.diagnostics_period:=0.5',
-                         '-p', 'node.stop_time:=3.0', '-p', 'node.exit_when_done:=true'],
+                         '-p', 'node.stop_time:=3.0', '-p', 'node.exit_when_done:=true',
+                         '-p', 'node.sched_priority:=20'],
                         log_dir=tmp_path)
     try:
         assert spin_until(executor, lambda: plant.poll() is not None, 30), plant.output()
@@ -173,9 +174,13 @@ def test_realtime_reports_statistics(ros, tmp_path):
     values = {kv.key: kv.value for kv in diags[-1].status[0].values}
     assert diags[-1].status[0].name == 'ehservo/plant_node'
     for key in ('steps', 'missed_deadlines', 'period_jitter_us', 'compute_mean_us',
-                'latency_p50_us', 'latency_p99_us', 'stale_inputs'):
+                'latency_p50_us', 'latency_p99_us', 'stale_inputs', 'commands_lost',
+                'commands_unpaired', 'states_dropped'):
         assert key in values
     assert int(values['steps']) == 3001
+    # the priority is applied, or the node says why not and runs on (exit code 0 above)
+    out = plant.output()
+    assert 'SCHED_FIFO priority 20 on every thread' in out or 'not permitted' in out, out
     assert math.isfinite(float(values['latency_p50_us']))
     # wall-clock stamps, strictly increasing
     stamps = [ns_from_stamp(m.header.stamp) for m in states]
