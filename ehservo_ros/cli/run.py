@@ -43,7 +43,7 @@ experiment file (config/experiments/*.yaml), one experiment per file:
       controller: config/controller.yaml
       command: config/command.yaml
     overrides:                   # further ROS parameters per node (dotted names)
-      plant_node: {}
+      plant_node: {}             # e.g. {node.sched_priority: 50}: SCHED_FIFO in real time
       controller_node: {}
       command_node: {}
       recorder_node: {}
