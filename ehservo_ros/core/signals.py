@@ -463,19 +463,24 @@ def _peak_up(p, v, a, amax, jmax, dt):
     return _advance(p, v, -amax, jmax, amax / jmax)[0]
 
 
-def _largest(pred, lo, hi, iters=48):
-    """Return the largest j in [lo, hi] with pred(j) (pred true below, false above), or lo."""
-    if pred(hi):
-        return hi
-    if not pred(lo):
-        return lo
+def _bisect(pred, lo, hi, iters):
+    """Halve ``[lo, hi]`` ``iters`` times around the point where pred turns false; return it."""
     for _ in range(iters):
         mid = 0.5 * (lo + hi)
         if pred(mid):
             lo = mid
         else:
             hi = mid
-    return lo
+    return lo, hi
+
+
+def _largest(pred, lo, hi, iters=48):
+    """Return the largest j in [lo, hi] with pred(j) (pred true below, false above), or lo."""
+    if pred(hi):
+        return hi
+    if not pred(lo):
+        return lo
+    return _bisect(pred, lo, hi, iters)[0]
 
 
 def _smallest(pred, lo, hi, iters=48):
@@ -484,6 +489,7 @@ def _smallest(pred, lo, hi, iters=48):
         return lo
     if not pred(hi):
         return hi
+    return _bisect(lambda j: not pred(j), lo, hi, iters)[1]
     for _ in range(iters):
         mid = 0.5 * (lo + hi)
         if pred(mid):
