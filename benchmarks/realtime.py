@@ -12,7 +12,8 @@ Per round, for each executor kind:
    middleware's best case, ``pingpong_b2b_*``). Both run before and after the stack; their
    samples are pooled.
 2. The stack in real time (plant and controller at 1 kHz on wall-clock timers at SCHED_FIFO
-   ``--priority`` where permitted, command node, recorder when installed) for ``--duration``
+   ``--priority`` where permitted, command node 10 below, recorder at normal priority when
+   installed) for ``--duration``
    s. The plant measures, for every step, the time from publishing the joint state to
    receiving the command computed from it (the command latency: plant -> controller ->
    plant, a round trip through the control law; commands are paired with states by
@@ -65,6 +66,8 @@ def stack(duration, executor, out, controller, priority=0, sets=()):
     del overrides['recorder_node']['node.executor']
     for node in ('plant_node', 'controller_node'):
         overrides[node]['node.sched_priority'] = priority
+    # the reference is on the data path too: below the loop, above everything else
+    overrides['command_node']['node.sched_priority'] = max(0, priority - 10)
     for item in sets:
         name, _, value = item.partition('=')
         node, _, key = name.partition(':')
@@ -166,8 +169,8 @@ def main(argv=None):
     parser.add_argument('--controller', default='smc_plus', help='controller kind')
     parser.add_argument('--executor', choices=('single', 'events', 'both'), default='both')
     parser.add_argument('--priority', type=int, default=50,
-                        help='SCHED_FIFO priority of plant, controller and ping-pong '
-                        '(0: normal scheduling)')
+                        help='SCHED_FIFO priority of plant, controller and ping-pong, command '
+                        'node 10 below (0: normal scheduling)')
     parser.add_argument('--set', action='append', default=[], metavar='NODE:PARAM=VALUE',
                         help='a further parameter, e.g. plant_node:node.realtime_take=poll')
     parser.add_argument('--out', help='keep the runs (logs, bags) in this folder')

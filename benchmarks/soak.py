@@ -119,10 +119,14 @@ def recorded_counts(bag):
             for t in info['topics_with_message_count']}
 
 
-def soak(seconds, controller, executor, out):
+def soak(seconds, controller, executor, out, priority=0):
     """Run the soak; return the result dict."""
     overrides = {n: {'node.executor': executor}
                  for n in ('plant_node', 'controller_node', 'command_node')}
+    for node in ('plant_node', 'controller_node'):
+        overrides[node]['node.sched_priority'] = priority
+    # the reference is on the data path too: below the loop, above everything else
+    overrides['command_node']['node.sched_priority'] = max(0, priority - 10)
     # no step before controller and recorder listen: every state published can be recorded
     overrides['plant_node']['node.realtime_wait_subscribers'] = 2
     exp = Experiment({'name': 'soak', 'mode': 'realtime', 'duration': seconds,
@@ -183,12 +187,16 @@ def main(argv=None):
     parser.add_argument('--seconds', type=float, default=180.0, help='run time [s]')
     parser.add_argument('--controller', default='pid', help='controller kind')
     parser.add_argument('--executor', choices=('single', 'events'), default='events')
+    parser.add_argument('--priority', type=int, default=0,
+                        help='SCHED_FIFO priority of plant and controller, command node 10 '
+                        'below (0: normal)')
     parser.add_argument('--out', help='keep the run (logs, bag) in this folder')
     args = parser.parse_args(argv)
     quiet_domain()
     with tempfile.TemporaryDirectory() as tmp:
         result = soak(args.seconds, args.controller, args.executor,
-                      Path(args.out) if args.out else Path(tmp) / 'soak')
+                      Path(args.out) if args.out else Path(tmp) / 'soak', args.priority)
+    result['priority'] = args.priority
     if args.json:
         print(json.dumps(result))
         return 0

@@ -10,3 +10,4 @@ experiment:
   overrides:                           # real-time priority where permitted (else a warning)
     plant_node: {node.sched_priority: 50}
     controller_node: {node.sched_priority: 50}
+    command_node: {node.sched_priority: 40}
