@@ -230,7 +230,9 @@ def test_setpoint_by_topic_moves_the_axis_there(tmp_path):
     from ehservo_ros.cli.setpoint import publish_setpoint
     target, max_speed = 0.3, 1.0
     sent = []
-    w, _ = run_stack(tmp_path, 'setpoint', 'smc_plus', 1.5, {},
+    # the setpoint is published while the stack starts; its publisher's discovery took up to
+    # 3.4 s on this machine, so the run lasts long enough for it to arrive and act
+    w, _ = run_stack(tmp_path, 'setpoint', 'smc_plus', 5.0, {},
                      {'command_node': {'setpoint.max_speed': max_speed}}, profile='setpoint',
                      during=lambda: sent.append(publish_setpoint(target, wait=30.0)))
     assert sent == [1]

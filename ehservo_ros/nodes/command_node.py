@@ -11,8 +11,9 @@ its t = 0.
 
 The message is a ``trajectory_msgs/JointTrajectory`` (:mod:`ehservo_ros.nodes.refmsg`).
 
-* ``lockstep``: on every ``/clock`` tick t_k the node makes sure the references up to
-  step k + ``node.lookahead`` are published (signals are known ahead; the controller then never
+* ``lockstep``: on every ``/clock`` tick t_k (and before the first one as at k = 0: the plant
+  starts at step 0) the node makes sure the references up to step k + ``node.lookahead`` are
+  published (signals are known ahead; the controller then never
   waits for the reference). Stamps are k * step exactly. A setpoint therefore acts
   ``lookahead`` steps after it arrives (1 step = ``node.step``).
 * ``realtime``: a wall-clock timer at ``1 / node.step`` publishes the reference at the current
@@ -240,8 +241,6 @@ class CommandNode(Node):
 
     def _flush(self):
         """Lockstep: publish every reference up to clock step + lookahead."""
-        if self.clock_k is None:
-            return
         cfg = self.node_params.value
         if self.ref_pub.get_subscription_count() < cfg.wait_subscribers:
             now = time.monotonic()
@@ -251,7 +250,9 @@ class CommandNode(Node):
                     f'waiting for {cfg.wait_subscribers} subscriptions on the reference topic '
                     f'(have {self.ref_pub.get_subscription_count()})')
             return
-        last = self.clock_k + cfg.lookahead
+        # before the first /clock: the plant starts at step 0, so the references of the first
+        # steps are ready (transient-local) even when this reader missed /clock 0
+        last = (self.clock_k or 0) + cfg.lookahead
         while self.next_k <= last:
             self._publish(self.next_k, self.next_k * self.dt_ns)
             self.next_k += 1

@@ -49,6 +49,8 @@ from trajectory_msgs.msg import JointTrajectory
 __all__ = ['ControllerNodeParams', 'ControllerNode', 'TRIGGERS', 'main']
 
 TRIGGERS = ('state', 'timer')
+# lockstep: wall time a command waits for the plant's reader to match [s] (see _send)
+MATCH_TIMEOUT = 2.0
 
 
 @dataclass(frozen=True)
@@ -201,9 +203,22 @@ class ControllerNode(Node):
                 # command (one per state keeps the plant's pairing) instead of computing
                 self.late_states += 1
                 self.cmd.data = self.last_command
-                self.cmd_pub.publish(self.cmd)
+                self._send()
                 return
             self._realtime_command()
+
+    def _send(self):
+        """Publish ``self.cmd``; in lockstep not before the plant's reader has matched."""
+        if self.node_params.value.mode == 'lockstep' and \
+                self.cmd_pub.get_subscription_count() == 0:
+            # discovery is two-way: a state can arrive before this writer knows the plant's
+            # reader, and a command written then is lost (the plant would wait for its
+            # resend time-out). Matching runs in the middleware's threads, so waiting here
+            # lets it finish.
+            deadline = time.monotonic() + MATCH_TIMEOUT
+            while self.cmd_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+                time.sleep(0.001)
+        self.cmd_pub.publish(self.cmd)
 
     def _reject(self, what, verdict):
         """Count a rejected input by its reason and say so (throttled)."""
@@ -231,7 +246,7 @@ class ControllerNode(Node):
         self.pending = None
         self.stats.stale_inputs += 1
         self.cmd.data = 0.0
-        self.cmd_pub.publish(self.cmd)
+        self._send()
         self.last_command = 0.0
 
     def _lockstep_stale_watch(self):
@@ -273,7 +288,7 @@ class ControllerNode(Node):
                                         f'{self.trips.fault.message}; null command (latched, '
                                         'call ~/reset_fault)')
             self.cmd.data = 0.0
-            self.cmd_pub.publish(self.cmd)
+            self._send()
             self.last_command = 0.0
             self.stats.computed(start)
             return
@@ -289,7 +304,7 @@ class ControllerNode(Node):
             self.stats.rejected += 1
             u = 0.0
         self.cmd.data = u
-        self.cmd_pub.publish(self.cmd)
+        self._send()
         self.last_command = u
         self.stats.computed(start)
 
@@ -306,7 +321,7 @@ class ControllerNode(Node):
             if self.latest_ref is not None:
                 self._stale_start('joint_state' if now - arrived > timeout else 'reference')
             self.cmd.data = 0.0
-            self.cmd_pub.publish(self.cmd)
+            self._send()
             return
         if self.stale is not None:
             self._stale_over()

@@ -60,7 +60,7 @@ class LockstepParams:
     wait_command_subscribers: int = param(1, 'subscriptions on the command topic (this node '
                                           'included) required before step 0', '-', low=0,
                                           high=100)
-    wait_command_publishers: int = param(1, 'publishers on the command topic required before '
+    wait_command_publishers: int = param(1, 'publishers matched on the command topic before '
                                          'step 0', '-', low=0, high=100)
     start_delay: float = param(0.3, 'wall time to wait after the graph is complete, so that '
                                'every reader is matched', 's', low=0.0, high=60.0)
@@ -306,7 +306,7 @@ class PlantNode(Node):
         gate = cfg.lockstep
         return (self.state_pub.get_subscription_count() >= gate.wait_subscribers
                 and self.clock_pub.get_subscription_count() >= gate.wait_clock_subscribers
-                and self.count_publishers(cfg.command_topic) >= gate.wait_command_publishers
+                and self.cmd_sub.get_publisher_count() >= gate.wait_command_publishers
                 and self.count_subscribers(cfg.command_topic) >= gate.wait_command_subscribers)
 
     def _gate(self):
@@ -323,7 +323,7 @@ class PlantNode(Node):
                     f'{self.state_pub.get_subscription_count()}/{gate.wait_subscribers}, '
                     f'/clock subscriptions {self.clock_pub.get_subscription_count()}/'
                     f'{gate.wait_clock_subscribers}, command publishers '
-                    f'{self.count_publishers(cfg.command_topic)}/'
+                    f'{self.cmd_sub.get_publisher_count()}/'
                     f'{gate.wait_command_publishers}, command subscriptions '
                     f'{self.count_subscribers(cfg.command_topic)}/'
                     f'{gate.wait_command_subscribers}')
@@ -527,7 +527,7 @@ class PlantNode(Node):
             return True
         now = time.monotonic()
         if (self.state_pub.get_subscription_count() < cfg.realtime_wait_subscribers
-                or self.count_publishers(cfg.command_topic) < 1):
+                or self.cmd_sub.get_publisher_count() < 1):
             self._ready_since = None
             return False
         if self._ready_since is None:
