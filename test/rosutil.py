@@ -164,6 +164,28 @@ class Peer:
         rclpy.try_shutdown(context=self.context)
 
 
+class ThreadedPeer(Peer):
+    """A :class:`Peer` whose executor spins in a thread of its own once :meth:`start` ran."""
+
+    def start(self):
+        """Spin from now on (create the subscriptions first)."""
+        import threading
+        self._stop_spin = threading.Event()
+        self._thread = threading.Thread(target=self._spin_thread, daemon=True)
+        self._thread.start()
+
+    def _spin_thread(self):
+        while not self._stop_spin.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self):
+        """Stop the spinning thread, then close as a :class:`Peer`."""
+        if getattr(self, '_thread', None) is not None:
+            self._stop_spin.set()
+            self._thread.join(5)
+        super().close()
+
+
 class PlantBench(Peer):
     """
     The test process as the controller of a plant_node: joint states in, valve commands out.

@@ -2,16 +2,13 @@
 
 import math
 from pathlib import Path
-import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from ehservo_ros.nodes.common import data_qos, ns_from_stamp
 from ehservo_ros.nodes.procs import NodeProcess, stop_all
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
+from rosutil import ThreadedPeer
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
@@ -23,13 +20,11 @@ SIGNAL = {'amplitude': AMPLITUDE, 'frequency': 3.0}
 GRACE = 1.0               # node.lockstep.command_grace [s wall]
 
 
-class Watcher:
+class Watcher(ThreadedPeer):
     """Record joint states, commands and every node's diagnostics (own context, own thread)."""
 
     def __init__(self):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = Node('test_fault_watcher', context=self.context)
+        super().__init__('test_fault_watcher')
         self.states, self.commands, self.diags = [], [], []
         self.node.create_subscription(JointState, '/joint_states', self.states.append,
                                       data_qos(100000))
@@ -38,20 +33,12 @@ class Watcher:
                                           (time.monotonic(), m.data)), data_qos(100000))
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diag,
                                       data_qos(1000))
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
+        self.start()
 
     def _diag(self, msg):
         for st in msg.status:
             self.diags.append((time.monotonic(), st.name, st.level, st.message,
                                {kv.key: kv.value for kv in st.values}))
-
-    def _spin(self):
-        while not self.stop.is_set():
-            self.executor.spin_once(timeout_sec=0.05)
 
     def diag(self, node, since=0.0):
         """Return the diagnostics of ``node`` received after ``since`` (monotonic)."""
@@ -76,13 +63,6 @@ class Watcher:
     def t_last(self):
         """Return the plant time of the newest joint state [s]."""
         return ns_from_stamp(self.states[-1].header.stamp) * 1e-9
-
-    def close(self):
-        self.stop.set()
-        self.thread.join(5)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 @pytest.fixture

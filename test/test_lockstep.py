@@ -12,9 +12,7 @@ from ehservo_ros.nodes.common import data_qos, ns_from_stamp
 from ehservo_ros.nodes.refmsg import (decode_reference, encode_reference, hermite_jerk,
                                       PositionOnlyEstimator)
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
+from rosutil import ThreadedPeer
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
@@ -93,35 +91,18 @@ def test_position_only_estimator_exact_on_cubics():
 
 
 # -- the stack ----------------------------------------------------------------------------------
-class Watcher:
+class Watcher(ThreadedPeer):
     """Record every joint state and valve command the stack publishes."""
 
     def __init__(self):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = Node('test_watcher', context=self.context)
+        super().__init__('test_watcher')
         self.states = []
         self.commands = []
         self.node.create_subscription(JointState, '/joint_states', self.states.append,
                                       data_qos(100000, transient_local=True))
         self.node.create_subscription(Float64, '/valve_command', self.commands.append,
                                       data_qos(100000, transient_local=True))
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self):
-        while not self.stop.is_set():
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def close(self):
-        self.stop.set()
-        self.thread.join(5)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        self.start()
 
 
 def run_stack(tmp_path, name, controller, duration, signal, overrides=None, profile='sine',
