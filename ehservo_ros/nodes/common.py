@@ -6,7 +6,10 @@ default 1000), volatile; the reference topic is transient-local as well so that 
 that joins late still receives the references already published (docs/interface.md).
 """
 
+import contextlib
 from dataclasses import dataclass
+import os
+from pathlib import Path
 import sys
 import time
 
@@ -36,6 +39,8 @@ MODES = ('lockstep', 'realtime')
 # wall time for a shutdown under way to show in the context [s] (see spin_until_done)
 SHUTDOWN_SETTLE = 1.0
 EXECUTORS = ('single', 'events')
+# a folder: every node spun by spin_until_done writes ``<node name>.prof`` (cProfile) there
+PROFILE_ENV = 'EHSERVO_PROFILE_DIR'
 
 
 @dataclass(frozen=True)
@@ -111,16 +116,8 @@ def spin_until_done(node, kind='single', *, priority=0):
         if not problems:
             node.get_logger().info(f'SCHED_FIFO priority {priority} on every thread')
     try:
-        done = getattr(node, 'done', None)
-        if kind == 'events':
-            # rclpy 7.1.6 (PyPI): EventsExecutor.spin() and spin_until_future_complete()
-            # dispatch nothing here; spin_once() does (measured in benchmarks/realtime.py)
-            while node.context.ok() and (done is None or not done.done()):
-                executor.spin_once(timeout_sec=0.1)
-        elif done is None:
-            executor.spin()
-        else:
-            executor.spin_until_future_complete(done)
+        with _profiled(node.get_name()):
+            _spin(node, executor, kind)
     except RuntimeError:  # rclpy's RCLError is a RuntimeError
         # SIGINT/SIGTERM shut the context down while a callback was publishing, or while the
         # executor was taking a message (pybind11 then fails to convert the destroyed
@@ -135,6 +132,37 @@ def spin_until_done(node, kind='single', *, priority=0):
     finally:
         executor.remove_node(node)
         executor.shutdown()
+
+
+def _spin(node, executor, kind):
+    done = getattr(node, 'done', None)
+    if kind == 'events':
+        # rclpy 7.1.6 (PyPI): EventsExecutor.spin() and spin_until_future_complete()
+        # dispatch nothing here; spin_once() does (measured in benchmarks/realtime.py)
+        while node.context.ok() and (done is None or not done.done()):
+            executor.spin_once(timeout_sec=0.1)
+    elif done is None:
+        executor.spin()
+    else:
+        executor.spin_until_future_complete(done)
+
+
+@contextlib.contextmanager
+def _profiled(name):
+    """Profile the block with cProfile when ``EHSERVO_PROFILE_DIR`` names a folder."""
+    folder = os.environ.get(PROFILE_ENV)
+    if not folder:
+        yield
+        return
+    import cProfile
+    profile = cProfile.Profile()
+    profile.enable()
+    try:
+        yield
+    finally:
+        profile.disable()
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        profile.dump_stats(str(Path(folder) / f'{name}.prof'))
 
 
 def run_node(name, factory, args=None):
