@@ -264,9 +264,13 @@ class ControllerNode(Node):
         if ref is None:
             return
         self.pending = None
-        # references of earlier steps will never be used
-        for old in [s for s in self.refs if s < stamp]:
-            del self.refs[old]
+        # references of earlier steps will never be used; they were accepted in stamp order
+        # only (_on_reference), so they are the first keys: no scan of a long lookahead
+        while self.refs:
+            first = next(iter(self.refs))
+            if first >= stamp:
+                break
+            del self.refs[first]
         self._command(stamp * 1e-9, meas, ref)
 
     def _reset_fault(self, request, response):
