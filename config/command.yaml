@@ -19,7 +19,7 @@ command_node:
     node:
       mode: lockstep                   # lockstep | realtime
       step: 0.001                      # reference period = plant step [s]
-      lookahead: 50                    # lockstep: references published ahead of /clock
+      lookahead: 50                    # lockstep: references ahead of /clock (>= plant clock_every)
       preview: taylor                  # taylor (exact jerk) | sampled
       position_only: false             # true: positions only, as a flight-sim host sends
       reference_topic: /reference

@@ -47,4 +47,6 @@ plant_node:
       state_topic: /joint_states       # sensor_msgs/JointState
       stop_time: 0.0                   # plant time to stop at [s]; 0 runs forever
       realtime_take: callback          # real time: step when the answer comes (callback) | poll
+      lockstep:
+        clock_every: 10                # /clock at every 10th step (each wakes every sim-time node)
       sched_priority: 0                # SCHED_FIFO priority (0: normal scheduling); docs/nodes.md

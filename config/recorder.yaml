@@ -13,6 +13,8 @@ recorder_node:
     compression: none             # none | zstd | lz4 (MCAP chunk compression)
     qos_depth: 1000               # reliable keep-last depth: 1 s of backlog at 1 kHz
     time_source: receive          # receive (node clock; sim time with use_sim_time) | header
+    clock_topics: [/clock, /joint_states]  # sim time: log time = newest /clock or state stamp
+    reorder_window: 0.05          # [s] sim time: written in publication order, held this long
     config_files: ['']            # parameter files of the run to store ('' entries are ignored)
     command_line: ''              # '' = this process's command line
     diagnostics_period: 1.0       # [s]

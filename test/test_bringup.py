@@ -71,6 +71,31 @@ def test_run_smoke_experiment_leaves_summary_and_no_process(tmp_path):
                   meta['rosbag2_bagfile_information']['topics_with_message_count']}
         for topic, expected in summary['messages_expected'].items():
             assert counts[topic] == expected == 201, (topic, counts)
+        _check_lockstep_times(out / 'bag')
+
+
+def _check_lockstep_times(bag):
+    """/clock at every 10th step and the last; log times exact (docs/bags.md)."""
+    from ehservo_ros.bag import BagReader
+    from rclpy.serialization import deserialize_message
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    ms = 1_000_000
+    clocks, states, commands = [], [], []
+    for m in BagReader(bag):
+        if m.topic == '/clock':
+            c = deserialize_message(m.data, Clock).clock
+            clocks.append(c.sec * 10 ** 9 + c.nanosec)
+        elif m.topic == '/joint_states':
+            h = deserialize_message(m.data, JointState).header.stamp
+            states.append((h.sec * 10 ** 9 + h.nanosec, m.log_time_ns))
+        elif m.topic == '/valve_command':
+            commands.append(m.log_time_ns)
+    assert clocks == [k * ms for k in range(0, 201, 10)]
+    # each state is logged at its own stamp, the command answering state k at t_k
+    assert [log for _, log in states] == [stamp for stamp, _ in states] == \
+        [k * ms for k in range(201)]
+    assert commands == [k * ms for k in range(201)]
 
 
 def test_failing_node_gives_nonzero_exit_and_no_process(tmp_path):

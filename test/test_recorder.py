@@ -357,6 +357,37 @@ def test_log_time_is_sim_time(tmp_path, peer, children):
     assert times == [(100 + k) * 10 ** 9 for k in range(1, 6)]
 
 
+def test_sim_log_time_follows_the_state_stamps_between_clocks(tmp_path, peer, children):
+    """Between two /clock messages a joint state's stamp moves the log time on, never back."""
+    from rosgraph_msgs.msg import Clock
+    proc = start_recorder(tmp_path, 'use_sim_time:=true',
+                          'topics:=[/clock,/joint_states,/valve_command]', name='sim')
+    children.append(proc)
+    clock = peer.publisher(Clock, '/clock', subscribers=2)  # recording + the time source
+    state = peer.publisher(JointState, '/joint_states')
+    cmd = peer.publisher(Float64, '/valve_command')
+    sent = {'/clock': 0, '/joint_states': 0, '/valve_command': 0}
+
+    def send(pub, topic, msg):
+        pub.publish(msg)
+        sent[topic] += 1
+        peer.wait_counts(dict(sent))
+
+    send(clock, '/clock', Clock(clock=Time(sec=100)))
+    send(cmd, '/valve_command', Float64(data=1.0))  # at 100 s
+    for stamp in (Time(sec=100, nanosec=5), Time(sec=99)):  # forward, then back: ignored
+        msg = JointState(name=['axis'], position=[0.0])
+        msg.header.stamp = stamp
+        send(state, '/joint_states', msg)
+        send(cmd, '/valve_command', Float64(data=2.0))
+    send(clock, '/clock', Clock(clock=Time(sec=50)))  # /clock sets it, even backwards
+    send(cmd, '/valve_command', Float64(data=3.0))
+    assert stop(proc)[0] == 0
+    # (the reader yields log-time order)
+    times = [m.log_time_ns for m in BagReader(tmp_path / 'sim') if m.topic == '/valve_command']
+    assert times == [50 * 10 ** 9, 100 * 10 ** 9, 100 * 10 ** 9 + 5, 100 * 10 ** 9 + 5]
+
+
 def _limit_file_size():
     """Child setup: a 64 KiB file-size limit, and EFBIG errors instead of SIGXFSZ."""
     import resource

@@ -8,8 +8,11 @@ Subscribes the valve command (``std_msgs/Float64`` [V]) and publishes
 
 Two modes (``node.mode``):
 
-* ``lockstep``: the plant publishes ``/clock`` and the state of step k, then waits for exactly
-  one command; when it arrives it advances one control period and publishes step k + 1. Before
+* ``lockstep``: the plant publishes the state of step k, then waits for exactly one command;
+  when it arrives it advances one control period and publishes step k + 1. ``/clock`` = t_k
+  goes out after the state at every ``node.lockstep.clock_every``-th step (and at step 0, at
+  ``stop_time`` and with every resend): each /clock message wakes every sim-time node, so
+  fewer of them leave more of the machine to the loop (benchmarks/lockstep.py). Before
   step 0 it waits until ``node.wait_subscribers`` subscriptions listen on the state topic and a
   publisher is on the command topic, so nothing is lost at start-up.
 * ``realtime``: a wall-clock timer at ``1 / integrator.step`` steps the plant with the last
@@ -77,6 +80,9 @@ class LockstepParams:
                                  'collect the answers to the states published while coasting '
                                  'before lockstep resumes with the newest one', 's',
                                  low=0.0, high=60.0)
+    clock_every: int = param(10, 'publish /clock at every n-th step (and at step 0, at '
+                             'stop_time and with a resend); keep the command node '
+                             'node.lookahead at least this', 'steps', low=1, high=10000)
 
 
 @dataclass(frozen=True)
@@ -244,10 +250,13 @@ class PlantNode(Node):
         self.state_pub.publish(msg)
         return msg.header.stamp
 
-    def _publish_step(self):
-        """Lockstep: publish the state of step k, then /clock = t_k."""
+    def _publish_step(self, *, clock=False):
+        """Lockstep: publish the state of step k, then /clock = t_k when it is due."""
         stamp = self._publish_state(self.k * self.dt_ns)
-        self.clock_pub.publish(ClockMsg(clock=stamp))
+        cfg = self.node_params.value
+        if clock or self.k % cfg.lockstep.clock_every == 0 or (
+                cfg.stop_time > 0.0 and self.k >= int(round(cfg.stop_time / self.dt))):
+            self.clock_pub.publish(ClockMsg(clock=stamp))
 
     def _update_stats(self):
         """Bring the node's counters into the loop statistics."""
@@ -340,7 +349,7 @@ class PlantNode(Node):
         self.started = True
         self._last_command_wall = now
         self.t_first_step = self.stats.tick()
-        self._publish_step()
+        self._publish_step(clock=True)
         self._check_stop()
 
     def _resend(self):
@@ -357,7 +366,7 @@ class PlantNode(Node):
                                   'republishing its state', throttle_duration_sec=5.0)
         # the state is the same sample: one pending entry, refreshed
         self.unanswered.clear()
-        self._publish_step()
+        self._publish_step(clock=True)
 
     # -- lockstep without a controller: coasting --------------------------------------------
     def _coast_watch(self):

@@ -5,7 +5,11 @@ Subscriptions are raw (serialised CDR bytes are written as received, no decode/e
 reliable, keep-last ``qos_depth`` (default 1000: at 1 kHz that is one second of messages the
 recorder may fall behind before the middleware drops any). Log time is the node clock at
 reception (sim time with ``use_sim_time``, as rosbag2 does) or, with ``time_source: header``,
-the message's own header stamp for stamped types.
+the message's own header stamp for stamped types. In sim time the log time of a message is
+the newest time seen on ``clock_topics`` before it, in reception order: a ``/clock`` message
+sets it, the header stamp of the others (default ``/joint_states``, the plant's time in
+lockstep) only moves it forward. That keeps the log time of every step exact when the plant
+publishes ``/clock`` only at every n-th step (``node.lockstep.clock_every``).
 
 The run's configuration goes into the bag: every ``config_files`` entry and every
 ``--params-file`` of this process as an attachment, the command line and the recorder's
@@ -83,6 +87,14 @@ class RecorderConfig:
                            low=1, high=100000)
     time_source: str = param('receive', 'log time: receive (node clock, sim time if '
                              'use_sim_time) or header stamp', choices=('receive', 'header'))
+    clock_topics: tuple = param(('/clock', '/joint_states'), 'with use_sim_time: recorded '
+                                'topics whose time (of /clock; else the header stamp) is the '
+                                "log time of what follows ('' entries ignored)", item=str,
+                                drop_empty=True)
+    reorder_window: float = param(0.05, 'sim time, poll mode: messages are written in the '
+                                  'order they were published (source timestamps), each held '
+                                  'this long so that a delivery that came late falls in place',
+                                  's', low=0.0, high=10.0)
     config_files: tuple = param((), 'parameter files of the run, stored in the bag as '
                                 "attachments ('' entries ignored)", item=str, drop_empty=True)
     command_line: str = param('', "command line of the run to store ('' = this process's)")
@@ -186,10 +198,12 @@ class RecorderNode(Node):
                                reliability=ReliabilityPolicy.RELIABLE,
                                durability=DurabilityPolicy.VOLATILE)
         self._sim_time = bool(self.get_parameter('use_sim_time').value)
+        self._clock_topics = frozenset(self.config.clock_topics if self._sim_time else ())
         # timers on the steady clock: with use_sim_time a sim clock that stops (the end of a
         # lockstep run) must not stop the recorder taking messages or seeing a signal
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._sim_now = None
+        self._held = []  # sim time: taken, not yet written (reorder_window)
         self._take_node = None
         if self.config.take_mode == 'poll':
             # subscriptions on a node no executor spins: the poll timer takes their messages
@@ -244,7 +258,8 @@ class RecorderNode(Node):
                                     and has_header_stamp(msg_type))
 
         def callback(data, info, topic=topic):
-            self._on_message(topic, data, info)
+            self._on_message(topic, data, info, self._sim_log_time(topic, data)
+                             if self._clock_topics & self._subs.keys() else None)
 
         owner = self._take_node or self
         sub = owner.create_subscription(cls, topic, callback, self._qos, raw=True)
@@ -260,8 +275,17 @@ class RecorderNode(Node):
         profiles = [bag_qos_from_rclpy(i.qos_profile) for i in infos]
         return profiles or [bag_qos_from_rclpy(self._qos)]
 
-    def _poll(self):
-        """Take every waiting message, write them in the order the middleware got them."""
+    def _poll(self, *, flush=False):
+        """
+        Take every waiting message and write it.
+
+        Without sim time, in the order the middleware received them. With it, in the order
+        they were published: a publisher serves its readers one after the other, so this
+        recorder can receive the command answering state k after the plant has already
+        published state k + 1 (measured: about one run in three of 200 steps). The source
+        timestamps keep that order, and the log time then comes out t_k. ``flush`` writes
+        what is still held (the stop).
+        """
         batch = []
         limit = self.config.qos_depth
         for topic, (_, sub) in list(self._subs.items()):
@@ -272,21 +296,46 @@ class RecorderNode(Node):
                         break
                     batch.append((taken[1].get('received_timestamp', 0), topic, taken[0],
                                   taken[1]))
-        if not batch:
-            return
-        batch.sort(key=lambda item: item[0])
-        clock_topic = self._sim_time and '/clock' in self._subs
+        sim_clock = bool(self._clock_topics & self._subs.keys())
+        if sim_clock:
+            batch = self._release(batch, flush)
+        else:
+            batch.sort(key=lambda item: item[0])
+        self._write_batch(batch, sim_clock)
+
+    def _write_batch(self, batch, sim_clock):
         for received, topic, data, info in batch:
             log_time = None
-            if clock_topic:
-                if topic == '/clock' and len(data) >= 12:
-                    self._sim_now = _stamp_ns(data)
-                if self._sim_now is None:
-                    self._sim_now = self.get_clock().now().nanoseconds
-                log_time = self._sim_now
+            if sim_clock:
+                log_time = self._sim_log_time(topic, data)
             elif not self._sim_time:
                 log_time = received
             self._on_message(topic, data, info, log_time)
+
+    def _release(self, batch, flush):
+        """Sim time: return what may be written now, in publication order; hold the rest."""
+        held = self._held + batch
+        held.sort(key=lambda item: item[3].get('source_timestamp') or item[0])
+        if flush:
+            self._held = []
+            return held
+        cutoff = time.time_ns() - int(self.config.reorder_window * 1e9)
+        n = 0
+        while n < len(held) and (held[n][3].get('source_timestamp') or held[n][0]) <= cutoff:
+            n += 1
+        self._held = held[n:]
+        return held[:n]
+
+    def _sim_log_time(self, topic, data):
+        """Sim time: the newest time of the clock topics so far (``clock_topics``)."""
+        if topic in self._clock_topics and len(data) >= 12:
+            stamp = _stamp_ns(data)
+            # /clock sets the time (a replay may start it again); a stamp only moves it on
+            if topic == '/clock' or self._sim_now is None or stamp > self._sim_now:
+                self._sim_now = stamp
+        if self._sim_now is None:
+            self._sim_now = self.get_clock().now().nanoseconds
+        return self._sim_now
 
     def _on_message(self, topic, data, info, log_time=None):
         if self.failed is not None:
@@ -364,6 +413,8 @@ class RecorderNode(Node):
         if self.bag.closed:
             return 0 if self.failed is None else 2
         try:
+            if self.failed is None and self._held:
+                self._write_batch(self._release([], True), True)
             if self.failed is None:
                 # subscribed topics that got nothing are listed too, as rosbag2 does
                 for topic, msg_type in list(self._pending.items()):
@@ -429,7 +480,7 @@ def main(args=None):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
             if node.context.ok() and node.failed is None:
-                node._poll()  # what arrived before the stop
+                node._poll(flush=True)  # what arrived before the stop
             code = node.close() or code
             if node._take_node is not None:
                 node._take_node.destroy_node()
