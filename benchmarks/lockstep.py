@@ -8,7 +8,9 @@ Lockstep throughput of the full stack against a bare rclpy ping-pong, measured i
 2. The stack: ``ehservo run`` machinery in lockstep (plant, controller, command node, and the
    recorder when it is installed) for ``--duration`` s of plant time; steps per second of the
    plant's stepping phase (start-up excluded), from the plant's own log.
-3. Context: the cost of one core plant step (``PlantSimulator.step``) in this process.
+3. Context: the cost of one core plant step (``PlantSimulator.step``) in this process; the
+   same ping-pong with the stack's recorder_node recording both topics (what recording alone
+   costs a round trip); the stack once more without the recorder.
 
 The ping-pong uses the stack's executor (rclpy.experimental.EventsExecutor, every node's
 default) and ``--priority`` (SCHED_FIFO for plant, controller and both ping-pong sides; 0:
@@ -17,8 +19,11 @@ normal scheduling, the default, as ``ehservo run`` runs lockstep).
 JSON keys: ``steps_per_s``, ``pingpong_rt_per_s``, ``ratio`` (= steps_per_s /
 pingpong_rt_per_s; target >= 0.5; the ping-pong runs before and after the stack and
 ``pingpong_rt_per_s`` pools both), ``pingpong_single_rt_per_s`` and ``ratio_vs_single``
-(the same against a SingleThreadedExecutor ping-pong), and ``pingpong_before_rt_per_s``,
-``pingpong_after_rt_per_s``, ``plant_step_us``, ``recorder``, ``controller``, ``priority``.
+(the same against a SingleThreadedExecutor ping-pong), ``pingpong_recorded_rt_per_s`` and
+``ratio_vs_recorded`` (against the recorded ping-pong, before and after pooled),
+``steps_per_s_unrecorded`` and ``ratio_unrecorded`` (the stack without the recorder, against
+the bare ping-pong), and ``pingpong_before_rt_per_s``, ``pingpong_after_rt_per_s``,
+``plant_step_us``, ``recorder``, ``controller``, ``priority``.
 """
 
 import argparse
@@ -53,12 +58,12 @@ def plant_step_us(n=300):
     return (time.perf_counter() - start) / n * 1e6
 
 
-def stack(duration, controller, out, priority=0):
+def stack(duration, controller, out, priority=0, *, record=True):
     """Run the stack in lockstep; return the run summary."""
     exp = Experiment({'name': 'bench_lockstep', 'mode': 'lockstep', 'duration': duration,
                       'step': 0.001, 'controller': controller, 'profile': 'sine',
                       'signal': {'amplitude': math.radians(1.0), 'frequency': 13.0},
-                      'record': True, 'timeout': 60 + 200 * duration,
+                      'record': record, 'timeout': 60 + 200 * duration,
                       'overrides': {n: {'node.sched_priority': priority}
                                     for n in ('plant_node', 'controller_node')}})
     code, summary = run_experiment(exp, out, log=lambda *a: None)
@@ -83,15 +88,21 @@ def main(argv=None):
     # with the stack's executor (EventsExecutor, the nodes' default) and, for reference, rclpy's
     # default SingleThreadedExecutor
     before = pingpong(args.pingpong, 'events', priority=args.priority)
+    recorded = pingpong(args.pingpong, 'events', priority=args.priority, recorded=True)
     single = pingpong(args.pingpong, 'single', priority=args.priority)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(args.out) if args.out else Path(tmp) / 'run'
         summary = stack(args.duration, args.controller, out, args.priority)
+        bare = stack(args.duration, args.controller, Path(tmp) / 'unrecorded', args.priority,
+                     record=False)
     after = pingpong(args.pingpong, 'events', priority=args.priority)
+    recorded += pingpong(args.pingpong, 'events', priority=args.priority, recorded=True)
     single += pingpong(args.pingpong, 'single', priority=args.priority)
     rt_per_s = (len(before) + len(after)) / (sum(before) + sum(after))
     single_rt_per_s = len(single) / sum(single)
+    recorded_rt_per_s = len(recorded) / sum(recorded)
     steps = summary['steps_per_s']
+    unrecorded = bare['steps_per_s']
     result = {
         'steps_per_s': steps,
         'pingpong_rt_per_s': rt_per_s,
@@ -100,6 +111,10 @@ def main(argv=None):
         'ratio': steps / rt_per_s if steps else None,
         'pingpong_single_rt_per_s': single_rt_per_s,
         'ratio_vs_single': steps / single_rt_per_s if steps else None,
+        'pingpong_recorded_rt_per_s': recorded_rt_per_s,
+        'ratio_vs_recorded': steps / recorded_rt_per_s if steps else None,
+        'steps_per_s_unrecorded': unrecorded,
+        'ratio_unrecorded': unrecorded / rt_per_s if unrecorded else None,
         'plant_step_us': plant_step_us(),
         'recorder': recorder_available(),
         'controller': args.controller,
@@ -112,8 +127,8 @@ def main(argv=None):
         print(json.dumps(result))
     else:
         for key, value in result.items():
-            print(f'{key:24s} {value:.4g}' if isinstance(value, float) else
-                  f'{key:24s} {value}')
+            print(f'{key:28s} {value:.4g}' if isinstance(value, float) else
+                  f'{key:28s} {value}')
     return 0
 
 

@@ -5,7 +5,8 @@ The baseline of the benchmarks: a bare rclpy ping-pong between two processes.
 ``/bench_pong``, ``std_msgs/Float64``, the stack's QoS); :func:`ping` runs the ping side in
 the calling process and returns the round-trip times; :func:`measure` runs both sides in
 child processes. Same QoS, executor kinds and scheduling as the stack, so a ratio against it
-measures what the stack adds.
+measures what the stack adds. ``measure(..., recorded=True)`` runs the stack's recorder_node
+on both topics beside the two sides: what recording alone costs the same round trip.
 
 Environment of the child processes: ``EHSERVO_PONG_EVENTS=1`` (pong on the EventsExecutor),
 ``EHSERVO_PING`` (a JSON object of :func:`ping`'s keywords: this process is the ping side and
@@ -15,6 +16,7 @@ prints ``rtts=[...]``), ``EHSERVO_PINGPONG_PRIORITY`` (SCHED_FIFO priority of ei
 
 import json
 import os
+from pathlib import Path
 import re
 import sys
 import tempfile
@@ -46,7 +48,8 @@ class PongNode(Node):
         self.pub.publish(msg)
 
 
-def ping(count=2000, *, warmup=200, executor='single', timeout=60.0, period=0.0, priority=0):
+def ping(count=2000, *, warmup=200, executor='single', timeout=60.0, period=0.0, priority=0,
+         readers=1):
     """
     Send ``count`` pings one after the other; return the round-trip times [s].
 
@@ -54,7 +57,8 @@ def ping(count=2000, *, warmup=200, executor='single', timeout=60.0, period=0.0,
     ``'events'``. ``period`` > 0 sends a ping every ``period`` seconds from a timer (the
     stack's 1 kHz rhythm, each ping from a waiting process) instead of as soon as the previous
     pong is back; a ping whose pong has not come by the next tick is sent anyway and its round
-    trip still measured. ``priority`` > 0 runs every thread under SCHED_FIFO.
+    trip still measured. ``priority`` > 0 runs every thread under SCHED_FIFO. ``readers``:
+    subscriptions on each topic (the pong side, observers) to wait for before the first ping.
     """
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -90,8 +94,8 @@ def ping(count=2000, *, warmup=200, executor='single', timeout=60.0, period=0.0,
             for line in apply_scheduling(priority):
                 print(f'ping: {line}', file=sys.stderr)
         deadline = time.monotonic() + timeout
-        while (pub.get_subscription_count() == 0 or node.count_publishers(PONG) == 0) and \
-                time.monotonic() < deadline:
+        while (pub.get_subscription_count() < readers or node.count_publishers(PONG) == 0
+               or node.count_subscribers(PONG) < readers) and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
         t_end = time.monotonic() + 0.5
         while time.monotonic() < t_end:
@@ -110,30 +114,54 @@ def ping(count=2000, *, warmup=200, executor='single', timeout=60.0, period=0.0,
     return rtts
 
 
-def measure(count, executor='single', *, period=0.0, priority=0, timeout=120.0):
+def measure(count, executor='single', *, period=0.0, priority=0, timeout=120.0,
+            recorded=False):
     """
     Run pong and ping in two child processes; return the ping side's round trips [s].
 
     Both sides use ``executor`` and ``priority`` (see :func:`ping`); the calling process keeps
-    its own scheduling.
+    its own scheduling. ``recorded``: a recorder_node (the stack's defaults, normal
+    scheduling) records both topics into a temporary bag meanwhile.
     """
     env = {'EHSERVO_PINGPONG_PRIORITY': str(int(priority))}
     if executor == 'events':
         env['EHSERVO_PONG_EVENTS'] = '1'
+    with tempfile.TemporaryDirectory(prefix='ehservo-ping-') as log_dir:
+        recorder = _recorder(log_dir) if recorded else None
+        try:
+            return _measure(count, executor, period, priority, timeout, env, log_dir,
+                            readers=2 if recorded else 1)
+        finally:
+            if recorder is not None:
+                recorder.stop()
+
+
+def _recorder(folder):
+    """Start a recorder_node on the ping-pong topics; return its process."""
+    params = Path(folder) / 'recorder.yaml'
+    params.write_text(
+        'recorder_node:\n  ros__parameters:\n'
+        f'    output_dir: {json.dumps(str(Path(folder) / "bag"))}\n'
+        f'    topics: {json.dumps([PING, PONG])}\n'
+        f'    types: {json.dumps(["std_msgs/msg/Float64"] * 2)}\n')
+    return NodeProcess('recorder_node', [params], log_dir=folder)
+
+
+def _measure(count, executor, period, priority, timeout, env, log_dir, readers):
+    """Run the pong side, then the ping side; return the ping side's round trips [s]."""
     pong = NodeProcess('pingpong', env=env)
     try:
         opts = {'count': int(count), 'executor': executor, 'period': float(period),
-                'priority': int(priority)}
+                'priority': int(priority), 'readers': int(readers)}
         env = dict(env, EHSERVO_PING=json.dumps(opts))
-        with tempfile.TemporaryDirectory(prefix='ehservo-ping-') as log_dir:
-            pinger = NodeProcess('pingpong', env=env, log_dir=log_dir)
-            code = pinger.wait(timeout)
-            if code is None:
-                pinger.stop()
-            found = re.findall(r'^rtts=(\[.*\])$', pinger.output(), re.MULTILINE)
-            if code != 0 or not found:
-                raise RuntimeError(f'ping side failed (exit {code}): {pinger.output()[-2000:]}')
-            return json.loads(found[-1])
+        pinger = NodeProcess('pingpong', env=env, log_dir=log_dir)
+        code = pinger.wait(timeout)
+        if code is None:
+            pinger.stop()
+        found = re.findall(r'^rtts=(\[.*\])$', pinger.output(), re.MULTILINE)
+        if code != 0 or not found:
+            raise RuntimeError(f'ping side failed (exit {code}): {pinger.output()[-2000:]}')
+        return json.loads(found[-1])
     finally:
         pong.stop()
 
