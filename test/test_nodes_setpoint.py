@@ -117,7 +117,13 @@ def test_stamps_follow_clock_with_lookahead(ros, tmp_path):
         assert spin_until(executor, lambda: len(refs) >= 21, 10)
         clock.publish(Clock(clock=stamp_from_ns(5_000_000)))
         assert spin_until(executor, lambda: len(refs) >= 26, 10)
+        # a jump beyond the lookahead (a plant clock_every above it) is said, once
+        for k in (30, 60):
+            clock.publish(Clock(clock=stamp_from_ns(k * 1_000_000)))
+        assert spin_until(executor, lambda: len(refs) >= 81, 10)
         spin_until(executor, lambda: False, 0.3)
     finally:
         cmd.stop()
-    assert refs == [k * 1_000_000 for k in range(26)]
+    assert refs == [k * 1_000_000 for k in range(81)]
+    log = cmd.output()
+    assert log.count('more than node.lookahead = 20') == 1, log

@@ -14,7 +14,8 @@ The message is a ``trajectory_msgs/JointTrajectory`` (:mod:`ehservo_ros.nodes.re
 * ``lockstep``: on every ``/clock`` tick t_k (and before the first one as at k = 0: the plant
   starts at step 0) the node makes sure the references up to step k + ``node.lookahead`` are
   published (signals are known ahead; the controller then never
-  waits for the reference). Stamps are k * step exactly. A setpoint therefore acts
+  waits for the reference). The plant sends /clock at every ``node.lockstep.clock_every``-th
+  step (10), so ``lookahead`` must be at least that; a larger jump is logged once. Stamps are k * step exactly. A setpoint therefore acts
   ``lookahead`` steps after it arrives (1 step = ``node.step``).
 * ``realtime``: a wall-clock timer at ``1 / node.step`` publishes the reference at the current
   time, stamped with the wall clock.
@@ -123,6 +124,7 @@ class CommandNode(Node):
         self.dt_ns = step_ns(cfg.step)
         self.next_k = 0
         self.clock_k = None
+        self._gap_warned = False
         self.last_ref = None
         self.origin_k = 0
         self.restart = True
@@ -236,6 +238,15 @@ class CommandNode(Node):
             self.get_logger().warning(f'/clock went back to step {k} from {self.clock_k}: '
                                       'ignored', throttle_duration_sec=1.0)
             return
+        lookahead = self.node_params.value.lookahead
+        gap = 0 if self.clock_k is None else k - self.clock_k
+        if gap > lookahead and not self._gap_warned:
+            # the plant's /clock comes every node.lockstep.clock_every steps: with fewer
+            # references ahead the controller runs out of them and waits (stale reference)
+            self._gap_warned = True
+            self.get_logger().warning(
+                f'/clock advanced {gap} steps at once, more than node.lookahead = {lookahead}: '
+                'raise node.lookahead to at least the plant node.lockstep.clock_every')
         self.clock_k = k
         self._flush()
 
