@@ -13,10 +13,11 @@ The message is a ``trajectory_msgs/JointTrajectory`` (:mod:`ehservo_ros.nodes.re
 
 * ``lockstep``: on every ``/clock`` tick t_k (and before the first one as at k = 0: the plant
   starts at step 0) the node makes sure the references up to step k + ``node.lookahead`` are
-  published (signals are known ahead; the controller then never
-  waits for the reference). The plant sends /clock at every ``node.lockstep.clock_every``-th
-  step (10), so ``lookahead`` must be at least that; a larger jump is logged once. Stamps are k * step exactly. A setpoint therefore acts
-  ``lookahead`` steps after it arrives (1 step = ``node.step``).
+  published (signals are known ahead; the controller then never waits for the reference).
+  Stamps are k * step exactly. A setpoint therefore acts ``lookahead`` steps after it
+  arrives (1 step = ``node.step``). The plant sends /clock at every
+  ``node.lockstep.clock_every``-th step (10), so ``lookahead`` must be at least that; a
+  larger jump is logged once.
 * ``realtime``: a wall-clock timer at ``1 / node.step`` publishes the reference at the current
   time, stamped with the wall clock.
 """
