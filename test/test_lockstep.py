@@ -142,13 +142,16 @@ def test_lockstep_deterministic_and_equal_to_offline(tmp_path, controller):
     from ehservo_ros.core.signals import make_signal
     duration = 0.3
     steps = int(round(duration / 1e-3))
-    a, _ = run_stack(tmp_path, 'a', controller, duration, SIGNAL)
-    b, _ = run_stack(tmp_path, 'b', controller, duration, SIGNAL)
-    # nothing lost: one state per step (0..steps) and one command per state
-    assert len(a.states) == steps + 1
-    assert len(a.commands) == steps + 1
-    assert [ns_from_stamp(m.header.stamp) for m in a.states] == \
-        [k * 1_000_000 for k in range(steps + 1)]
+    a, summary_a = run_stack(tmp_path, 'a', controller, duration, SIGNAL)
+    b, summary_b = run_stack(tmp_path, 'b', controller, duration, SIGNAL)
+    # nothing lost: one state per step (0..steps) and one command per state; on a failure
+    # the plant's own counters (resends, missing commands, input counts) say what happened
+    for w, summary in ((a, summary_a), (b, summary_b)):
+        context = (len(w.states), len(w.commands), summary.get('plant_stats'))
+        assert len(w.states) == steps + 1, context
+        assert len(w.commands) == steps + 1, context
+        assert [ns_from_stamp(m.header.stamp) for m in w.states] == \
+            [k * 1_000_000 for k in range(steps + 1)], context
 
     def rows(w):
         return [(m.position[0], m.velocity[0], m.effort[0]) for m in w.states]
