@@ -335,13 +335,19 @@ def test_types_from_the_graph(tmp_path, peer, children):
             if m.topic == '/custom'] == [f'm{i}' for i in range(20)]
 
 
+def _sim_recorder(tmp_path, peer, children, topics):
+    """Start a sim-time recorder of ``topics`` (bag ``sim``); return it and a /clock writer."""
+    from rosgraph_msgs.msg import Clock
+    proc = start_recorder(tmp_path, 'use_sim_time:=true', f'topics:=[{",".join(topics)}]',
+                          name='sim')
+    children.append(proc)
+    return proc, peer.publisher(Clock, '/clock', subscribers=2)  # recording + the time source
+
+
 def test_log_time_is_sim_time(tmp_path, peer, children):
     """With use_sim_time the log time is the /clock time (lockstep)."""
     from rosgraph_msgs.msg import Clock
-    proc = start_recorder(tmp_path, 'use_sim_time:=true',
-                          'topics:=[/clock,/valve_command]', name='sim')
-    children.append(proc)
-    clock = peer.publisher(Clock, '/clock', subscribers=2)  # recording + the time source
+    proc, clock = _sim_recorder(tmp_path, peer, children, ['/clock', '/valve_command'])
     cmd = peer.publisher(Float64, '/valve_command')
     # rclpy's time source subscribes best effort: a first sample may go before it matches
     clock.publish(Clock(clock=Time(sec=100)))
@@ -360,10 +366,8 @@ def test_log_time_is_sim_time(tmp_path, peer, children):
 def test_sim_log_time_follows_the_state_stamps_between_clocks(tmp_path, peer, children):
     """Between two /clock messages a joint state's stamp moves the log time on, never back."""
     from rosgraph_msgs.msg import Clock
-    proc = start_recorder(tmp_path, 'use_sim_time:=true',
-                          'topics:=[/clock,/joint_states,/valve_command]', name='sim')
-    children.append(proc)
-    clock = peer.publisher(Clock, '/clock', subscribers=2)  # recording + the time source
+    proc, clock = _sim_recorder(tmp_path, peer, children,
+                                ['/clock', '/joint_states', '/valve_command'])
     state = peer.publisher(JointState, '/joint_states')
     cmd = peer.publisher(Float64, '/valve_command')
     sent = {'/clock': 0, '/joint_states': 0, '/valve_command': 0}
