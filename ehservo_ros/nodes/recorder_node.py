@@ -6,9 +6,9 @@ reliable, keep-last ``qos_depth`` (default 1000: at 1 kHz that is one second of 
 recorder may fall behind before the middleware drops any). Log time is the node clock at
 reception (sim time with ``use_sim_time``, as rosbag2 does) or, with ``time_source: header``,
 the message's own header stamp for stamped types. In sim time the log time of a message is
-the newest time seen on ``clock_topics`` before it, in reception order: a ``/clock`` message
-sets it, the header stamp of the others (default ``/joint_states``, the plant's time in
-lockstep) only moves it forward. That keeps the log time of every step exact when the plant
+the newest time seen on ``clock_topics`` before it, in publication order (``_poll``): a
+``/clock`` message sets it, the header stamp of the others (default ``/joint_states``, the
+plant's time in lockstep) only moves it forward. That keeps the log time of every step exact when the plant
 publishes ``/clock`` only at every n-th step (``node.lockstep.clock_every``).
 
 The run's configuration goes into the bag: every ``config_files`` entry and every
