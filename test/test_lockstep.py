@@ -109,13 +109,14 @@ def run_stack(tmp_path, name, controller, duration, signal, overrides=None, prof
               during=None):
     """Run the stack through ``ehservo run``'s machinery with the test as a second reader."""
     from ehservo_ros.cli.run import Experiment, run_experiment
+    merged = {'plant_node': {'node.lockstep.wait_subscribers': 2,
+                             'node.lockstep.wait_command_subscribers': 2}}
+    for node, values in (overrides or {}).items():
+        merged[node] = {**merged.get(node, {}), **values}
     exp = Experiment({
         'name': name, 'mode': 'lockstep', 'duration': duration, 'step': 0.001,
         'controller': controller, 'profile': profile, 'signal': signal, 'record': False,
-        'timeout': 120,
-        'overrides': {'plant_node': {'node.lockstep.wait_subscribers': 2,
-                                     'node.lockstep.wait_command_subscribers': 2},
-                      **(overrides or {})}})
+        'timeout': 120, 'overrides': merged})
     watcher = Watcher()
     helper = threading.Thread(target=during, daemon=True) if during else None
     if helper:
@@ -215,9 +216,12 @@ def test_setpoint_by_topic_moves_the_axis_there(tmp_path):
     target, max_speed = 0.3, 1.0
     sent = []
     # the setpoint is published while the stack starts; its publisher's discovery took up to
-    # 3.4 s on this machine, so the run lasts long enough for it to arrive and act
+    # 3.4 s on this machine, and 5 s of plant time now take about 3.5 s of wall time (once
+    # the axis never moved: the run ended first), so the plant also waits 4 s more at its
+    # start gate
     w, _ = run_stack(tmp_path, 'setpoint', 'smc_plus', 5.0, {},
-                     {'command_node': {'setpoint.max_speed': max_speed}}, profile='setpoint',
+                     {'command_node': {'setpoint.max_speed': max_speed},
+                      'plant_node': {'node.lockstep.start_delay': 4.0}}, profile='setpoint',
                      during=lambda: sent.append(publish_setpoint(target, wait=30.0)))
     assert sent == [1]
     angle = [m.position[0] for m in w.states]

@@ -8,8 +8,9 @@ reception (sim time with ``use_sim_time``, as rosbag2 does) or, with ``time_sour
 the message's own header stamp for stamped types. In sim time the log time of a message is
 the newest time seen on ``clock_topics`` before it, in publication order (``_poll``): a
 ``/clock`` message sets it, the header stamp of the others (default ``/joint_states``, the
-plant's time in lockstep) only moves it forward. That keeps the log time of every step exact when the plant
-publishes ``/clock`` only at every n-th step (``node.lockstep.clock_every``).
+plant's time in lockstep) only moves it forward. That keeps the log time of every step
+exact when the plant publishes ``/clock`` only at every n-th step
+(``node.lockstep.clock_every``).
 
 The run's configuration goes into the bag: every ``config_files`` entry and every
 ``--params-file`` of this process as an attachment, the command line and the recorder's
