@@ -23,7 +23,7 @@ pingpong_rt_per_s; target >= 0.5; the ping-pong runs before and after the stack 
 ``ratio_vs_recorded`` (against the recorded ping-pong, before and after pooled),
 ``steps_per_s_unrecorded`` and ``ratio_unrecorded`` (the stack without the recorder, against
 the bare ping-pong), and ``pingpong_before_rt_per_s``, ``pingpong_after_rt_per_s``,
-``plant_step_us``, ``recorder``, ``controller``, ``priority``.
+``plant_step_us``, ``recorder``, ``controller``, ``priority``, ``executor``.
 """
 
 import argparse
@@ -58,14 +58,18 @@ def plant_step_us(n=300):
     return (time.perf_counter() - start) / n * 1e6
 
 
-def stack(duration, controller, out, priority=0, *, record=True):
+def stack(duration, controller, out, priority=0, *, record=True, executor='events'):
     """Run the stack in lockstep; return the run summary."""
     exp = Experiment({'name': 'bench_lockstep', 'mode': 'lockstep', 'duration': duration,
                       'step': 0.001, 'controller': controller, 'profile': 'sine',
                       'signal': {'amplitude': math.radians(1.0), 'frequency': 13.0},
                       'record': record, 'timeout': 60 + 200 * duration,
-                      'overrides': {n: {'node.sched_priority': priority}
-                                    for n in ('plant_node', 'controller_node')}})
+                      'overrides': {
+                          'plant_node': {'node.sched_priority': priority,
+                                         'node.executor': executor},
+                          'controller_node': {'node.sched_priority': priority,
+                                              'node.executor': executor},
+                          'command_node': {'node.executor': executor}}})
     code, summary = run_experiment(exp, out, log=lambda *a: None)
     if code != 0:
         raise SystemExit(f'stack run failed: {summary["failure"]} (logs in {out})')
@@ -79,6 +83,9 @@ def main(argv=None):
     parser.add_argument('--duration', type=float, default=2.0, help='plant time [s]')
     parser.add_argument('--pingpong', type=int, default=3000, help='round trips')
     parser.add_argument('--controller', default='pid', help='controller kind')
+    parser.add_argument('--executor', choices=('events', 'single'), default='events',
+                        help="the stack's executor (node.executor of plant, controller and "
+                        'command node); the ping-pongs stay as they are')
     parser.add_argument('--priority', type=int, default=0,
                         help='SCHED_FIFO priority of plant, controller and ping-pong '
                         '(0: normal scheduling)')
@@ -92,9 +99,10 @@ def main(argv=None):
     single = pingpong(args.pingpong, 'single', priority=args.priority)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(args.out) if args.out else Path(tmp) / 'run'
-        summary = stack(args.duration, args.controller, out, args.priority)
+        summary = stack(args.duration, args.controller, out, args.priority,
+                        executor=args.executor)
         bare = stack(args.duration, args.controller, Path(tmp) / 'unrecorded', args.priority,
-                     record=False)
+                     executor=args.executor, record=False)
     after = pingpong(args.pingpong, 'events', priority=args.priority)
     recorded += pingpong(args.pingpong, 'events', priority=args.priority, recorded=True)
     single += pingpong(args.pingpong, 'single', priority=args.priority)
@@ -119,6 +127,7 @@ def main(argv=None):
         'recorder': recorder_available(),
         'controller': args.controller,
         'priority': args.priority,
+        'executor': args.executor,
         'steps': summary['steps'],
         'plant_compute_mean_us': (summary.get('plant_stats') or {}).get('compute_mean_us'),
         'plant_latency_p50_us': (summary.get('plant_stats') or {}).get('latency_p50_us'),

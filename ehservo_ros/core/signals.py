@@ -490,13 +490,6 @@ def _smallest(pred, lo, hi, iters=48):
     if not pred(hi):
         return hi
     return _bisect(lambda j: not pred(j), lo, hi, iters)[1]
-    for _ in range(iters):
-        mid = 0.5 * (lo + hi)
-        if pred(mid):
-            hi = mid
-        else:
-            lo = mid
-    return hi
 
 
 class SetpointShaper:

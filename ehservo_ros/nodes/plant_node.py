@@ -254,8 +254,7 @@ class PlantNode(Node):
         """Lockstep: publish the state of step k, then /clock = t_k when it is due."""
         stamp = self._publish_state(self.k * self.dt_ns)
         cfg = self.node_params.value
-        if clock or self.k % cfg.lockstep.clock_every == 0 or (
-                cfg.stop_time > 0.0 and self.k >= int(round(cfg.stop_time / self.dt))):
+        if clock or self.k % cfg.lockstep.clock_every == 0 or self._at_stop():
             self.clock_pub.publish(ClockMsg(clock=stamp))
 
     def _update_stats(self):
@@ -501,9 +500,13 @@ class PlantNode(Node):
         self._publish_step()
         self._check_stop()
 
-    def _check_stop(self):
+    def _at_stop(self):
+        """Whether step k is at or past ``node.stop_time`` (never with stop_time 0)."""
         stop = self.node_params.value.stop_time
-        if stop > 0.0 and self.k >= int(round(stop / self.dt)) and not self.finished:
+        return stop > 0.0 and self.k >= int(round(stop / self.dt))
+
+    def _check_stop(self):
+        if self._at_stop() and not self.finished:
             self.finished = True
             wall = time.perf_counter() - self.t_first_step
             rate = self.k / wall if wall > 0 else float('nan')
