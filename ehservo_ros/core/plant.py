@@ -46,9 +46,9 @@ _ZONE_WIDTHS = 5.0
 # relative speed change per implicit step inside the stiff band, in band widths 1/|k3|
 _BAND_RESOLUTION = 0.5
 # largest load-pressure change per implicit step, as a fraction of the supply pressure
-_DP_MAX = 1e-3
+_DP_MAX = 2e-4
 # ... or this fraction of the load pressure itself, whichever is larger
-_DP_REL = 0.02
+_DP_REL = 0.004
 # pressure zone: |p_L| within this fraction of P_s of the supply pressure, where the orifice
 # flow's sqrt(P_s - sign(xv) p_L) has an unbounded slope and then cuts off
 _P_ZONE = 0.05
@@ -357,6 +357,30 @@ class _Core:
                 first = hz
         return first
 
+    def cut_at_kink(self, r, e, de, h):
+        """
+        Return ``h``, shortened to the spool's first crossing of 0 or +-1 inside it.
+
+        With the target held, the valve's energy ``w^2 e^2 + de^2`` does not grow (its
+        derivative is ``-4 z w de^2``), so ``|dxv| <= sqrt(w^2 e^2 + de^2)`` over the step: a
+        spool farther than that times ``h`` from every kink cannot reach one, and the exact
+        search is skipped (most inner steps).
+        """
+        x0 = r + e
+        reach = h * math.sqrt(self.w * self.w * e * e + de * de)
+        if reach == 0.0 or (abs(x0) > reach and abs(x0 - 1.0) > reach
+                            and abs(x0 + 1.0) > reach):
+            return h
+        a11, a12, a21, a22 = valve_transition(0.5 * h, self.w, self.z)
+        em, dem = a11 * e + a12 * de, a21 * e + a22 * de
+        xm, x1 = r + em, r + a11 * em + a12 * dem
+        if x0 * x1 < 0.0 or x0 * xm < 0.0 or not (
+                -1.0 < x0 < 1.0 and -1.0 < xm < 1.0 and -1.0 < x1 < 1.0):
+            hz = self.valve_kink(r, e, de, h, xm, x1)
+            if hz is not None and hz < h:
+                return hz
+        return h
+
     def advance(self, x, u, t0, extra=0.0):
         """Advance state list ``x`` over one plant step with command ``u`` held."""
         if not all(map(math.isfinite, x)):
@@ -428,11 +452,16 @@ class _Core:
             if abs(dw) * h > scale:
                 h = scale / abs(dw)
             acut = abs(cut)
-            if acut < self.p_zone:
-                pscale = self.res * max(acut, self.p_floor)
-                if abs(dpl) * h > pscale:
-                    h = pscale / abs(dpl)
+            # also on the way in: a grid step that would run deep into the pressure zone
+            # lands here from outside it, and must approach the supply pressure gradually
+            pscale = self.res * max(acut, self.p_floor)
+            if abs(dpl) * h > pscale:
+                h = pscale / abs(dpl)
             h = max(h, 1e-12 * dt)
+            # the spool's zero crossing (and its stops) inside the zones too: near supply
+            # the orifice's gain jumps there by sqrt((P_s + |p_L|) / (P_s - |p_L|)), 8x at
+            # 0.97 P_s, which costs the stage order as much as the friction flip (issue 13)
+            h = self.cut_at_kink(r, e, de, h)
             while True:
                 if implicit:
                     if h == hs:
