@@ -12,10 +12,12 @@ import inspect
 import math
 
 from ehservo_ros.core import plant_model
+from ehservo_ros.core.closed_loop import simulate as closed_loop
 from ehservo_ros.core.paramspec import update
 from ehservo_ros.core.plant import PlantSimulator
 from ehservo_ros.core.plant_model import plant_jacobian, plant_rhs
 from ehservo_ros.core.plant_params import PlantParams
+from ehservo_ros.core.signals import Sine
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -40,19 +42,29 @@ def square_command(k):
     return 10.0 if (k // 100) % 2 == 0 else -10.0
 
 
+def pid_13hz_commands():
+    """Return the valve commands of sine_13hz_pid's first second in the offline loop."""
+    signal = Sine(amplitude=math.radians(1.0), frequency=13.0, fade_in=3.0)
+    u = closed_loop(PlantParams(), 'pid', signal, N * DT).u[0]
+    return lambda k: float(u[k])
+
+
 CASES = {
-    'sine': ({}, sine_command),
-    'creep': ({'load.constant': -CREEP_DRIVE}, zero_command),
-    'square': ({}, square_command),
+    'sine': ({}, lambda: sine_command),
+    'creep': ({'load.constant': -CREEP_DRIVE}, lambda: zero_command),
+    'square': ({}, lambda: square_command),
+    'pid_13hz': ({}, pid_13hz_commands),
 }
 
 
 def reference(case, cache, steps=N):
-    overrides, command = CASES[case]
+    overrides, make_command = CASES[case]
+    command = make_command()
     params = update(PlantParams(), overrides)
+    # the commands themselves are part of the key (the PID case's come from the loop)
     key = hashlib.sha256((inspect.getsource(plant_model) + repr(sorted(overrides.items()))
-                          + case + repr((DT, steps, SINE_V, SINE_HZ, ATOL))).encode()
-                         ).hexdigest()
+                          + case + repr((DT, steps, ATOL))
+                          + repr([command(k) for k in range(steps)])).encode()).hexdigest()
     name = f'ehservo/plant_reference/{case}/{key[:16]}'
     stored = cache.get(name, None)
     if stored is not None:
@@ -123,6 +135,26 @@ def test_full_valve_square_wave_saturated_regime(cache):
     assert np.abs(ref[:, 3]).max() > 1.0
     err = np.abs(got[:, 0] - ref[:, 0]).max()
     assert err < 1e-5, f'angle error {err:.3g} rad'
+
+
+def test_pid_13hz_saturated_bang_bang_matches_stiff_reference(cache):
+    """
+    The recorded-command case of issue 13: sine_13hz_pid's saturated +-10 V cycle.
+
+    The spool overshoots its stop and reverses while ``|p_L|`` is above 0.95 P_s, where
+    the orifice's gain jumps (about 8x) at its zero crossing: the step control must locate
+    the crossing inside the pressure zone too (before: 5.5e-5 rad after 1 s).
+    """
+    params, command, ref = reference('pid_13hz', cache)
+    got = simulate(params, command)
+    ps = params.hydraulics.supply_pressure
+    assert max(abs(command(k)) for k in range(N)) == params.hydraulics.command_limit
+    assert np.abs(ref[:, 3]).max() > 1.0
+    flips = np.flatnonzero(np.diff(np.sign(ref[:, 3])) != 0)
+    near_supply = np.count_nonzero(np.abs(ref[flips, 2]) > 0.95 * ps)
+    assert near_supply >= 10, f'{near_supply} spool reversals near supply pressure'
+    err = np.abs(got[:, 0] - ref[:, 0]).max()
+    assert err < 1e-6, f'angle error {err:.3g} rad'
 
 
 def test_classic_rk4_at_10khz_creeps_too_fast():
