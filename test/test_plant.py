@@ -7,6 +7,7 @@ from pathlib import Path
 from ehservo_ros.core.friction import friction_torque
 from ehservo_ros.core.paramspec import ParameterError, update
 from ehservo_ros.core.plant import PlantSimulator, valve_transition
+from ehservo_ros.core.plant_model import plant_jacobian, plant_rhs, relief_flow
 from ehservo_ros.core.plant_params import PlantParams
 import numpy as np
 import pytest
@@ -129,6 +130,50 @@ def test_batch_of_one_params_and_extra_load():
         one.step(u)
     assert np.allclose(batch.x[:, 1], one.x, rtol=1e-12, atol=1e-18)
     assert batch.x[1, 0] != batch.x[1, 1]
+
+
+def test_relief_flow_opens_at_the_cracking_pressure_both_ways():
+    hyd = PlantParams().hydraulics
+    pc, kr = hyd.relief_pressure, hyd.relief_flow_gain
+    assert pc > hyd.supply_pressure
+    p = np.array([-pc - 1e6, -pc, -hyd.supply_pressure, 0.0, pc, pc + 2e6])
+    assert relief_flow(p, hyd).tolist() == pytest.approx([-kr * 1e6, 0, 0, 0, 0, kr * 2e6])
+    off = update(PlantParams(), {'hydraulics.relief_pressure': 0.0}).hydraulics
+    assert relief_flow(30e6, off) == 0.0
+
+
+def test_relief_below_supply_is_refused_naming_both():
+    with pytest.raises(ParameterError, match='relief_pressure.*supply_pressure'):
+        update(PlantParams(), {'hydraulics.relief_pressure': 20e6})
+
+
+def test_jacobian_includes_the_open_relief():
+    params = PlantParams()
+    x = np.array([0.1, 3.0, 1.15 * params.hydraulics.supply_pressure, 0.4, 2.0])
+    jac = plant_jacobian(0.0, x, 1.0, params)
+    h = 1.0
+    num = (plant_rhs(0.0, x + [0, 0, h, 0, 0], 1.0, params)
+           - plant_rhs(0.0, x - [0, 0, h, 0, 0], 1.0, params)) / (2 * h)
+    assert jac[2, 2] == pytest.approx(num[2], rel=1e-6)
+    cp = 4 * params.hydraulics.bulk_modulus / params.hydraulics.oil_volume
+    assert jac[2, 2] < -cp * params.hydraulics.relief_flow_gain
+
+
+def test_relief_limits_a_reversal_at_full_speed_and_batch_equals_scalar():
+    """+-10 V reversals: the shaft pumps against the reversing spool, the relief opens."""
+    on, off = PlantParams(), update(PlantParams(), {'hydraulics.relief_pressure': 0.0})
+    ps, pc = on.hydraulics.supply_pressure, on.hydraulics.relief_pressure
+    batch = PlantSimulator.from_params_list([on, off])
+    one = PlantSimulator(on)
+    peak = np.zeros(2)
+    for k in range(260):
+        u = 10.0 if k < 130 else -10.0
+        batch.step(u)
+        one.step(u)
+        peak = np.maximum(peak, np.abs(batch.x[2]))
+    assert pc < peak[0] < 1.25 * ps        # cracked, then held near the setting
+    assert peak[1] > 2.0 * ps              # without relief valves the pressure runs away
+    assert np.all(np.abs(batch.x[:, 0] - one.x) <= 1e-12 * (np.abs(one.x) + 1e-300))
 
 
 def test_batch_refuses_mixed_integrators():

@@ -53,6 +53,7 @@ CASES = {
     'sine': ({}, lambda: sine_command),
     'creep': ({'load.constant': -CREEP_DRIVE}, lambda: zero_command),
     'square': ({}, lambda: square_command),
+    'square_no_relief': ({'hydraulics.relief_pressure': 0.0}, lambda: square_command),
     'pid_13hz': ({}, pid_13hz_commands),
 }
 
@@ -120,21 +121,28 @@ def test_creep_0p001_deg_s_matches_stiff_reference(cache):
     assert err < 1e-7, f'angle error {err:.3g} rad'
 
 
-def test_full_valve_square_wave_saturated_regime(cache):
+@pytest.mark.parametrize('case', ['square', 'square_no_relief'])
+def test_full_valve_square_wave_saturated_regime(cache, case):
     """
-    Saturated regime: +-10 V reversals every 0.1 s, spool at its stop, |p_L| beyond P_s.
+    Saturated regime: +-10 V reversals every 0.1 s for 1 s, spool at its stop.
 
-    Here the orifice's sqrt(P_s - sign(xv) p_L) has an unbounded slope and cuts off, and
-    the start from rest sticks while the pressure builds; the scheme localises the kinks
-    but stays at about 5e-6 rad (relative 5e-6 of the 1.3 rad travel), the accuracy of
-    this regime, not the 1e-7 of the normal operating range tested above.
+    Each reversal at full speed makes the shaft pump against the reversing spool: with the
+    cross-port relief valves (default) the load pressure goes beyond P_s until they crack
+    and hold it near their setting; without them it runs to 2.65 P_s. The start from rest
+    sticks while the pressure builds (implicit steps), and the orifice's sqrt(P_s -
+    sign(xv) p_L) has an unbounded slope and cuts off near supply.
     """
-    params, command, ref = reference('square', cache, steps=300)
-    got = simulate(params, command, steps=300)
-    assert np.abs(ref[:, 2]).max() > 2.0 * params.hydraulics.supply_pressure
+    params, command, ref = reference(case, cache)
+    got = simulate(params, command)
+    ps = params.hydraulics.supply_pressure
+    peak = np.abs(ref[:, 2]).max()
+    if case == 'square':
+        assert params.hydraulics.relief_pressure < peak < 1.25 * ps
+    else:
+        assert peak > 2.0 * ps
     assert np.abs(ref[:, 3]).max() > 1.0
     err = np.abs(got[:, 0] - ref[:, 0]).max()
-    assert err < 1e-5, f'angle error {err:.3g} rad'
+    assert err < 1e-6, f'angle error {err:.3g} rad'
 
 
 def test_pid_13hz_saturated_bang_bang_matches_stiff_reference(cache):

@@ -2,8 +2,12 @@
 
 import math
 
+from ehservo_ros.core.closed_loop import simulate
+from ehservo_ros.core.controllers.config import ControllerConfig
 from ehservo_ros.core.paramspec import from_mapping, ParameterError
-from ehservo_ros.core.safety import CommandWatchdog, SafetyParams, TripMonitor
+from ehservo_ros.core.plant_params import PlantParams
+from ehservo_ros.core.safety import CommandWatchdog, pressure_limit, SafetyParams, TripMonitor
+from ehservo_ros.core.signals import Sine, Step
 from ehservo_ros.core.validation import (check_command, check_joint_sample, check_reference,
                                          check_setpoint, InputCounters)
 import pytest
@@ -29,8 +33,8 @@ def test_watchdog_can_be_forced_to_expire():
 
 @pytest.mark.parametrize('omega, p_load, kind', [
     (25.0, 0.0, 'overspeed'),
-    (0.0, 22.0e6, 'overpressure'),
-    (0.0, -22.0e6, 'overpressure'),
+    (0.0, 24.0e6, 'overpressure'),
+    (0.0, -24.0e6, 'overpressure'),
     (float('nan'), 0.0, 'non_finite_state'),
     (0.0, float('inf'), 'non_finite_state'),
     (5.0e3, 0.0, 'diverging_state'),
@@ -49,6 +53,54 @@ def test_healthy_state_does_not_trip():
     mon = TripMonitor(SafetyParams())
     assert mon.check_state(0.0, 1.6, 5.0e6, 0.01, 0.3) is None
     assert not mon.tripped
+
+
+def test_pressure_trip_follows_the_relief_setting():
+    hyd = PlantParams().hydraulics
+    assert pressure_limit(SafetyParams()) == hyd.relief_pressure == 23.1e6
+    assert pressure_limit(SafetyParams(), hyd) == hyd.relief_pressure
+    assert pressure_limit(SafetyParams(max_pressure=3e6), hyd) == 3e6
+    none = from_mapping(PlantParams, {'hydraulics': {'relief_pressure': 0.0}}).hydraulics
+    assert pressure_limit(SafetyParams(), none) == none.supply_pressure
+    high = from_mapping(PlantParams, {'hydraulics': {'relief_pressure': 30e6}}).hydraulics
+    mon = TripMonitor(SafetyParams(), hydraulics=high)
+    # between supply and the relief setting: the shaft pumping, not a fault
+    assert mon.check_state(0.0, 1.0, 25e6) is None
+    fault = mon.check_state(0.1, 1.0, -30.5e6)
+    assert fault.kind == 'overpressure' and 'relief setting 3e+07' in fault.message
+
+
+def _first_trip(result, params):
+    mon = TripMonitor(SafetyParams(), hydraulics=params.hydraulics)
+    for k in range(result.t.size):
+        x = result.x[0, :, k]
+        fault = mon.check_state(result.t[k], x[1], x[2], x[0], x[3])
+        if fault is not None:
+            return fault
+    return None
+
+
+def test_pressure_trip_still_fires_on_an_unstable_loop():
+    """
+    The seed's PID without its derivative term cannot damp the hydraulic resonance.
+
+    The oscillation grows until the valve saturates and the shaft pumps against each
+    reversal: the relief valves crack and the trip at their setting fires (offline loop,
+    the plant node's trip logic), before the following-error window would.
+    """
+    params = PlantParams()
+    cfg = from_mapping(ControllerConfig, {'kind': 'pid', 'pid': {'kd': 0.0}})
+    res = simulate(params, cfg, Step(amplitude=math.radians(5.0), time=0.1), 1.0)
+    fault = _first_trip(res, params)
+    assert fault is not None and fault.kind == 'overpressure', fault
+    assert fault.time < 0.5
+
+
+def test_pressure_trip_quiet_on_a_stable_loop_near_the_valve_limits():
+    params = PlantParams()
+    res = simulate(params, 'smc_plus', Sine(amplitude=math.radians(1.0), frequency=16.0,
+                                            fade_in=3.0), 1.5)
+    assert _first_trip(res, params) is None
 
 
 def test_following_error_needs_the_window_and_the_timeout():

@@ -53,6 +53,9 @@ _DP_REL = 0.004
 # flow's sqrt(P_s - sign(xv) p_L) has an unbounded slope and then cuts off
 _P_ZONE = 0.05
 _P_FLOOR = 1e-6
+# while a cross-port relief is open its flow gain K_r makes the pressure stiff
+# (eigenvalue -4 beta_e K_r / V_t): RK4 steps stay below this fraction of its time constant
+_RELIEF_STEP = 0.2
 
 
 @dataclass(frozen=True)
@@ -150,6 +153,13 @@ class _Core:
         self.p_zone = _P_ZONE * hyd.supply_pressure
         self.p_zone_in = 0.8 * self.p_zone
         self.p_floor = _P_FLOOR * hyd.supply_pressure
+        # cross-port relief (plant_model.relief_flow); inf: none. The fixed grid stays a
+        # zone's width below the cracking pressure (its kink), the zone rules do the rest
+        self.pr = hyd.relief_pressure if hyd.relief_pressure > 0.0 else math.inf
+        self.kr = hyd.relief_flow_gain if hyd.relief_pressure > 0.0 else 0.0
+        self.p_fast = self.pr - self.p_zone
+        self.p_fast_in = self.pr - self.p_zone_in
+        self.h_relief = _RELIEF_STEP / (self.cp * self.kr) if self.kr > 0.0 else math.inf
         self.phi_half = valve_transition(self.h / 2.0, self.w, self.z)
         self.phi_gamma = valve_transition(_GAMMA * self.h, self.w, self.z)
         self.phi_full = valve_transition(self.h, self.w, self.z)
@@ -159,6 +169,14 @@ class _Core:
         if self.la != 0.0:
             return self.lc + extra + self.la * math.sin(self.lw * t)
         return self.lc + extra
+
+    def relief(self, p):
+        """Return the cross-port relief flow [m^3/s] (plant_model.relief_flow)."""
+        if p > self.pr:
+            return self.kr * (p - self.pr)
+        if p < -self.pr:
+            return self.kr * (p + self.pr)
+        return 0.0
 
     def flow(self, xv, p):
         """Return the orifice flow Q_L [m^3/s] (reference sec. 1)."""
@@ -179,7 +197,7 @@ class _Core:
               + self.k4 * math.tanh(self.k5 * w) + self.k6 * w)
         # seed eq. 3 and eq. 2
         dw = (self.dm * p - self.bm * w - tf - tl) * self.inv_j
-        dp = self.cp * (self.flow(xv, p) - self.dm * w - self.ctm * p)
+        dp = self.cp * (self.flow(xv, p) - self.dm * w - self.ctm * p - self.relief(p))
         return dw, dp
 
     def rk4(self, th, w, p, t, h, xv0, xvm, xv1, extra):
@@ -205,33 +223,39 @@ class _Core:
         s0 = 1.0 if xv0 > 0.0 else (-1.0 if xv0 < 0.0 else 0.0)
         sm = 1.0 if xvm > 0.0 else (-1.0 if xvm < 0.0 else 0.0)
         s1 = 1.0 if xv1 > 0.0 else (-1.0 if xv1 < 0.0 else 0.0)
+        # cross-port relief (plant_model.relief_flow) of a stage pressure q
+        pr, kr = self.pr, self.kr
+
+        def relief(q):
+            return kr * (q - pr) if q > pr else (kr * (q + pr) if q < -pr else 0.0)
+
         # seed eq. 8, eq. 3 and eq. 2 at the four RK4 stages
         tf = k1 * (tanh(k2 * w) - tanh(k3 * w)) + k4 * tanh(k5 * w) + k6 * w
         a1 = (dm * p - bm * w - tf - tl0) * inv_j
         arg = ps - s0 * p
         b1 = cp * ((gx0 * sqrt(arg) if arg > 0.0 and s0 != 0.0 else 0.0)
-                   - dm * w - ctm * p)
+                   - dm * w - ctm * p - (relief(p) if kr else 0.0))
         w2 = w + 0.5 * h * a1
         p2 = p + 0.5 * h * b1
         tf = k1 * (tanh(k2 * w2) - tanh(k3 * w2)) + k4 * tanh(k5 * w2) + k6 * w2
         a2 = (dm * p2 - bm * w2 - tf - tlm) * inv_j
         arg = ps - sm * p2
         b2 = cp * ((gxm * sqrt(arg) if arg > 0.0 and sm != 0.0 else 0.0)
-                   - dm * w2 - ctm * p2)
+                   - dm * w2 - ctm * p2 - (relief(p2) if kr else 0.0))
         w3 = w + 0.5 * h * a2
         p3 = p + 0.5 * h * b2
         tf = k1 * (tanh(k2 * w3) - tanh(k3 * w3)) + k4 * tanh(k5 * w3) + k6 * w3
         a3 = (dm * p3 - bm * w3 - tf - tlm) * inv_j
         arg = ps - sm * p3
         b3 = cp * ((gxm * sqrt(arg) if arg > 0.0 and sm != 0.0 else 0.0)
-                   - dm * w3 - ctm * p3)
+                   - dm * w3 - ctm * p3 - (relief(p3) if kr else 0.0))
         w4 = w + h * a3
         p4 = p + h * b3
         tf = k1 * (tanh(k2 * w4) - tanh(k3 * w4)) + k4 * tanh(k5 * w4) + k6 * w4
         a4 = (dm * p4 - bm * w4 - tf - tl1) * inv_j
         arg = ps - s1 * p4
         b4 = cp * ((gx1 * sqrt(arg) if arg > 0.0 and s1 != 0.0 else 0.0)
-                   - dm * w4 - ctm * p4)
+                   - dm * w4 - ctm * p4 - (relief(p4) if kr else 0.0))
         h6 = h / 6.0
         return (th + h6 * (w + 2.0 * w2 + 2.0 * w3 + w4),
                 w + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
@@ -266,6 +290,13 @@ class _Core:
                 dq = -sgn * q / (2.0 * arg)
             else:
                 q = dq = 0.0
+            # the relief leaves the high line (plant_model.relief_flow)
+            if p > self.pr:
+                q -= self.kr * (p - self.pr)
+                dq -= self.kr
+            elif p < -self.pr:
+                q -= self.kr * (p + self.pr)
+                dq -= self.kr
             f1 = w - bw - hg * (dm * p - bm * w - tf - tl) * inv_j
             f2 = p - bp - hg * cp * (q - dm * w - ctm * p)
             j11 = 1.0 + hg * (bm + dtf) * inv_j
@@ -401,9 +432,9 @@ class _Core:
                 break
             aw = abs(w)
             cut = self.ps - abs(p)
-            if aw >= self.zone and abs(cut) >= self.p_zone:
-                # away from zero speed and from supply pressure: the fixed grid, identical
-                # to the batch fast path
+            if aw >= self.zone and abs(cut) >= self.p_zone and abs(p) <= self.p_fast:
+                # away from zero speed, from supply pressure and from the relief's cracking
+                # pressure: the fixed grid, identical to the batch fast path
                 h = rem if rem <= hs * (1.0 + 1e-9) else hs
                 if abs(h - hs) <= 1e-12 * hs:
                     a11, a12, a21, a22 = self.phi_half
@@ -428,7 +459,7 @@ class _Core:
                 nth, nw, np_ = self.rk4(th, w, p, t0 + tau, h, r + e, r + em, r + e1, extra)
                 ncut = self.ps - abs(np_)
                 if nw * w > 0.0 and abs(nw) >= self.zone_in and ncut * cut > 0.0 \
-                        and abs(ncut) >= self.p_zone_in:
+                        and abs(ncut) >= self.p_zone_in and abs(np_) <= self.p_fast_in:
                     th, w, p, e, de = nth, nw, np_, e1, de1
                     tau += h
                     k += 1
@@ -452,11 +483,15 @@ class _Core:
             if abs(dw) * h > scale:
                 h = scale / abs(dw)
             acut = abs(cut)
+            rcut = self.pr - abs(p)
             # also on the way in: a grid step that would run deep into the pressure zone
-            # lands here from outside it, and must approach the supply pressure gradually
-            pscale = self.res * max(acut, self.p_floor)
+            # lands here from outside it, and must approach the supply pressure (and the
+            # relief's cracking pressure, the flow's other kink) gradually
+            pscale = self.res * max(min(acut, abs(rcut)), self.p_floor)
             if abs(dpl) * h > pscale:
                 h = pscale / abs(dpl)
+            if rcut < 0.0 and h > self.h_relief:
+                h = self.h_relief
             h = max(h, 1e-12 * dt)
             # the spool's zero crossing (and its stops) inside the zones too: near supply
             # the orifice's gain jumps there by sqrt((P_s + |p_L|) / (P_s - |p_L|)), 8x at
@@ -483,7 +518,9 @@ class _Core:
                     out = self.rk4(th, w, p, t0 + tau, h, r + e, r + em, r + e1, extra)
                     # an explicit step must not dive deep into the stiff band
                     ok = out[1] * w > 0.0 and abs(out[1]) >= 0.5 * self.band and (
-                        acut <= 2.0 * self.p_floor or (self.ps - abs(out[2])) * cut > 0.0)
+                        acut <= 2.0 * self.p_floor or (self.ps - abs(out[2])) * cut > 0.0) \
+                        and (abs(rcut) <= 2.0 * self.p_floor
+                             or (self.pr - abs(out[2])) * rcut > 0.0)
                 if ok or h <= 1e-12 * dt:
                     break
                 h *= 0.25
@@ -551,11 +588,12 @@ class PlantSimulator:
     def _stack(self):
         names = ('ps', 'g', 'cp', 'dm', 'ctm', 'bm', 'inv_j', 'umax', 'ipv', 'k1', 'k2',
                  'k3', 'k4', 'k5', 'k6', 'lc', 'la', 'lw', 'zone', 'zone_in', 'p_zone',
-                 'p_zone_in')
+                 'p_zone_in', 'pr', 'kr', 'p_fast', 'p_fast_in')
         self._v = {n: np.array([getattr(c, n) for c in self._cores]) for n in names}
         self._v['phi_half'] = np.array([c.phi_half for c in self._cores]).T
         self._v['kk'] = np.array([self._v['k2'], self._v['k3'], self._v['k5']])
         self._sine_load = bool(np.any(self._v['la'] != 0.0))
+        self._relief = bool(np.any(self._v['kr'] != 0.0))
 
     def reset(self, x0=None, t0=0.0):
         """Set the state (default: rest, all zeros) and the time; return the state."""
@@ -612,6 +650,10 @@ class PlantSimulator:
         dw = (v['dm'] * p - v['bm'] * w - tf - tl) * v['inv_j']
         q = gx * np.sqrt(np.maximum(v['ps'] - sgn * p, 0.0))
         dp = v['cp'] * (q - v['dm'] * w - v['ctm'] * p)
+        if self._relief:
+            # cross-port relief (plant_model.relief_flow); pr = inf where a plant has none
+            over = np.maximum(np.abs(p) - v['pr'], 0.0)
+            dp -= v['cp'] * v['kr'] * np.sign(p) * over
         return dw, dp
 
     def _load_batch(self, t, extra):
@@ -638,7 +680,8 @@ class PlantSimulator:
         core = self._cores[0]
         hs, dt, n = core.h, core.dt, core.n
         cut = v['ps'] - np.abs(p)
-        fast = (np.abs(w) >= v['zone']) & (np.abs(cut) >= v['p_zone'])
+        fast = (np.abs(w) >= v['zone']) & (np.abs(cut) >= v['p_zone']) \
+            & (np.abs(p) <= v['p_fast'])
         a11, a12, a21, a22 = v['phi_half']
         tau = 0.0
         for k in range(n):
@@ -673,12 +716,13 @@ class PlantSimulator:
             p = p + h6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
             ncut = v['ps'] - np.abs(p)
             fast &= (nw * w > 0.0) & (np.abs(nw) >= v['zone_in']) & (ncut * cut > 0.0) \
-                & (np.abs(ncut) >= v['p_zone_in'])
+                & (np.abs(ncut) >= v['p_zone_in']) & (np.abs(p) <= v['p_fast_in'])
             for level in (0.0, 1.0, -1.0):
                 a0 = xv0 - level
                 fast &= ~(((a0 * (xv1 - level)) < 0.0) | ((a0 * (xvm - level)) < 0.0))
             if k < n - 1:
-                fast &= (np.abs(nw) >= v['zone']) & (np.abs(ncut) >= v['p_zone'])
+                fast &= (np.abs(nw) >= v['zone']) & (np.abs(ncut) >= v['p_zone']) \
+                    & (np.abs(p) <= v['p_fast'])
             w, e, de, cut = nw, e1, de1, ncut
             tau += h
         x = np.stack([th, w, p, r + e, de])

@@ -15,6 +15,8 @@ Modelling choices where the reference leaves room:
   the 4.6 % of a zeta = 0.7 step, so the choice only matters in saturation.
 * The orifice's square-root argument is floored at 0 (no reverse flow through a metering
   edge when the load pressure exceeds supply).
+* Cross-port relief valves (not in the reference; :func:`relief_flow`) limit ``|p_L|``
+  near ``hydraulics.relief_pressure`` when the shaft pumps against a closing spool.
 """
 
 from dataclasses import dataclass
@@ -34,6 +36,7 @@ __all__ = [
     'DXV',
     'load_torque',
     'valve_flow',
+    'relief_flow',
     'plant_rhs',
     'plant_jacobian',
     'PlantConstants',
@@ -78,6 +81,20 @@ def valve_flow(xv, p_load, hyd):
     return hyd.rated_flow * xv * np.sqrt(arg / hyd.rated_pressure_drop)
 
 
+def relief_flow(p_load, hyd):
+    """
+    Return the flow [m^3/s] of the cross-port relief valves from the high to the low line.
+
+    ``Q_r = sign(p_L) K_r max(|p_L| - p_cr, 0)``: closed below the cracking pressure, then the
+    linearised pressure-override characteristic of a direct-acting relief valve; 0 when
+    ``relief_pressure`` is 0 (no relief valves). See docs/plant.md.
+    """
+    if hyd.relief_pressure <= 0.0:
+        return np.zeros_like(p_load) if isinstance(p_load, np.ndarray) else 0.0
+    over = np.maximum(np.abs(p_load) - hyd.relief_pressure, 0.0)
+    return np.sign(p_load) * hyd.relief_flow_gain * over
+
+
 def plant_rhs(t, x, u, params):
     """
     Return dx/dt of the full nonlinear plant (reference sec. 1, seed eqs. 1-6, 8).
@@ -108,9 +125,10 @@ def plant_rhs(t, x, u, params):
     w = hyd.valve_natural_frequency
     ddxv = w * w * (current_ratio - xv) - 2.0 * hyd.valve_damping * w * dxv
     q_load = valve_flow(xv, p_load, hyd)
-    # seed eq. 2: Q_L = D_m omega + C_tm p_L + V_t/(4 beta_e) dp_L/dt
+    # seed eq. 2: Q_L = D_m omega + C_tm p_L + V_t/(4 beta_e) dp_L/dt, the relief flow
+    # leaving the high line like a leakage
     dp = 4.0 * hyd.bulk_modulus / hyd.oil_volume * (
-        q_load - hyd.displacement * omega - hyd.leakage * p_load)
+        q_load - hyd.displacement * omega - hyd.leakage * p_load - relief_flow(p_load, hyd))
     # seed eq. 3 with the friction of eq. 8
     domega = (hyd.displacement * p_load - hyd.viscous_damping * omega
               - friction_torque(omega, params.friction) - load_torque(t, params.load)
@@ -144,7 +162,8 @@ def plant_jacobian(t, x, u, params):
         if abs(xv) < 1.0:
             dq_dxv = g * root
     jac[P_L, OMEGA] = -c_p * hyd.displacement
-    jac[P_L, P_L] = c_p * (dq_dp - hyd.leakage)
+    dqr_dp = hyd.relief_flow_gain if 0.0 < hyd.relief_pressure < abs(p_load) else 0.0
+    jac[P_L, P_L] = c_p * (dq_dp - hyd.leakage - dqr_dp)
     jac[P_L, XV] = c_p * dq_dxv
     jac[XV, DXV] = 1.0
     w = hyd.valve_natural_frequency

@@ -8,7 +8,7 @@ shipped ``config/plant.yaml`` repeats them in ROS parameter-file form. All value
 from dataclasses import dataclass
 
 from .friction import FrictionParams
-from .paramspec import load_params, nested, param
+from .paramspec import load_params, nested, param, ParameterError
 
 __all__ = [
     'HydraulicParams',
@@ -54,6 +54,23 @@ class HydraulicParams:
                            low=1e-2, high=1e6)
     viscous_damping: float = param(1.0, 'viscous damping B_m', 'N*m*s/rad',
                                    low=0.0, high=1e6)
+    # cross-port relief valves (not in the reference's sec. 1; docs/plant.md): a real
+    # valve-controlled motor has them, so that a shaft pumping against a closing spool
+    # cannot raise |p_L| without bound
+    relief_pressure: float = param(23.1e6, 'cross-port relief cracking pressure p_cr (0: no '
+                                   'relief valves); at least the supply pressure', 'Pa',
+                                   low=0.0, high=1e10)
+    relief_flow_gain: float = param(4.0e-10, 'cross-port relief flow per Pa of load pressure '
+                                    'above p_cr (pressure override gradient K_r)',
+                                    'm^3/(s*Pa)', low=0.0, high=1e-6, low_open=True)
+
+    def check(self, prefix=''):
+        """Refuse a relief that would open inside the valve's own working range."""
+        if 0.0 < self.relief_pressure < self.supply_pressure:
+            raise ParameterError(
+                f'parameter {prefix + "relief_pressure"!r} = {self.relief_pressure!r} must be '
+                f'0 (no relief) or >= {prefix}supply_pressure = {self.supply_pressure!r}: a '
+                'cross-port relief below supply would bleed the flow of the valve')
 
 
 @dataclass(frozen=True)

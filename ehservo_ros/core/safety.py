@@ -7,8 +7,9 @@ What a servo drive does, as plain state machines the nodes call once per step:
   valve to null, as a spring-centred spool does on signal loss (CiA 402 / ros2_control
   command time-out). Not latched: a valid command resumes normal operation.
 * :class:`TripMonitor`: following-error window with a time-out (CiA 402), over-speed,
-  load pressure beyond supply, and a non-finite or diverging plant state. A trip puts the
-  axis into a named, latched :class:`Fault`; only :meth:`TripMonitor.reset` clears it.
+  load pressure beyond the cross-port relief's cracking pressure (:func:`pressure_limit`),
+  and a non-finite or diverging plant state. A trip puts the axis into a named, latched
+  :class:`Fault`; only :meth:`TripMonitor.reset` clears it.
 
 No ROS here: the nodes own the clocks, topics, services and diagnostics.
 """
@@ -22,6 +23,7 @@ __all__ = [
     'SafetyParams',
     'Fault',
     'FAULT_KINDS',
+    'pressure_limit',
     'CommandWatchdog',
     'TripMonitor',
 ]
@@ -47,8 +49,8 @@ class SafetyParams:
         20.0, 'over-speed trip |omega| (no-load valve limit of the reference plant: 23 rad/s)',
         'rad/s', low=0.0, high=1e4, low_open=True)
     max_pressure: float = param(
-        21.0e6, 'load pressure trip |p_L| (the supply pressure of the reference plant)', 'Pa',
-        low=0.0, high=1e10, low_open=True)
+        0.0, "load pressure trip |p_L|; 0: the plant's cross-port relief cracking pressure "
+        '(its supply pressure when it has no relief valves)', 'Pa', low=0.0, high=1e10)
     divergence_speed: float = param(
         1.0e3, 'a speed beyond this is a diverging simulation, not a physical over-speed',
         'rad/s', low=0.0, high=1e9, low_open=True)
@@ -59,6 +61,34 @@ class SafetyParams:
             raise ParameterError(
                 f'parameter {prefix + "divergence_speed"!r} = {self.divergence_speed!r} must '
                 f'be >= {prefix}max_speed = {self.max_speed!r}')
+
+
+def pressure_limit(params, hydraulics=None):
+    """
+    Return the over-pressure trip level [Pa] of ``params`` for a plant's ``hydraulics``.
+
+    An explicit ``max_pressure`` wins. Otherwise the trip follows the rig's physics: the
+    valve alone cannot raise ``|p_L|`` beyond the supply pressure, only the shaft pumping
+    against a closing spool can, and the cross-port relief valves open at
+    ``relief_pressure`` to protect the motor; the trip fires where they open (the
+    hydraulics had to protect itself), or at the supply pressure of a plant without them.
+
+    Parameters
+    ----------
+    params : SafetyParams
+        The limits.
+    hydraulics : HydraulicParams, optional
+        The plant's hydraulics (``core.plant_params``); None: the reference plant's.
+
+    """
+    if params.max_pressure > 0.0:
+        return params.max_pressure
+    if hydraulics is None:
+        from .plant_params import HydraulicParams
+        hydraulics = HydraulicParams()
+    if hydraulics.relief_pressure > 0.0:
+        return hydraulics.relief_pressure
+    return hydraulics.supply_pressure
 
 
 @dataclass(frozen=True)
@@ -142,11 +172,15 @@ class TripMonitor:
     ----------
     params : SafetyParams
         The limits.
+    hydraulics : HydraulicParams, optional
+        The plant's hydraulics, for the over-pressure level (:func:`pressure_limit`); the
+        plant node sets :attr:`hydraulics` again when its parameters change.
 
     """
 
-    def __init__(self, params):
+    def __init__(self, params, *, hydraulics=None):
         self.params = params
+        self.hydraulics = hydraulics
         self.fault = None
         self._outside_since = None
 
@@ -194,10 +228,11 @@ class TripMonitor:
         if abs(omega) > p.max_speed:
             return self._trip('overspeed', t,
                               f'speed {omega:.6g} rad/s beyond max_speed {p.max_speed:g} rad/s')
-        if abs(p_load) > p.max_pressure:
+        limit = pressure_limit(p, self.hydraulics)
+        if abs(p_load) > limit:
+            what = 'max_pressure' if p.max_pressure > 0.0 else 'the relief setting'
             return self._trip('overpressure', t,
-                              f'load pressure {p_load:.6g} Pa beyond max_pressure '
-                              f'{p.max_pressure:g} Pa')
+                              f'load pressure {p_load:.6g} Pa beyond {what} {limit:g} Pa')
         return None
 
     def check_following(self, t, error):

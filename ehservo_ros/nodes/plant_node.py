@@ -130,7 +130,8 @@ class PlantNode(Node):
         self.missing_commands = 0
         self.resync_discarded = 0
         self._last_command_wall = time.monotonic()
-        self.trips = TripMonitor(self.safety.value)
+        self.trips = TripMonitor(self.safety.value,
+                                 hydraulics=self.plant_params.value.hydraulics)
         self.inputs = InputCounters()
         self.create_service(Trigger, '~/reset_fault', self._reset_fault)
         cfg = self.node_params.value
@@ -191,6 +192,7 @@ class PlantNode(Node):
         sim = PlantSimulator(new)
         sim.reset(x0=self.sim.x, t0=self.sim.t)
         self.sim = sim
+        self.trips.hydraulics = new.hydraulics
 
     def _safety_changed(self, new, old):
         self.watchdog.timeout_steps = new.cmd_timeout_steps
