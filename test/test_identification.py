@@ -72,10 +72,12 @@ def test_schedules_eqs_12_13():
     assert all(a <= b for a, b in zip(pms, pms[1:]))
 
 
-@pytest.mark.parametrize('coding', ['linear', 'log'])
-def test_ga_vectorised_equals_loop_and_is_seeded(coding):
+@pytest.mark.parametrize('coding, fitness', [('linear', 'inverse'), ('log', 'log'),
+                                             ('linear', 'log')])
+def test_ga_vectorised_equals_loop_and_is_seeded(coding, fitness):
     q, t = prepare_points(*_table2())
-    s = dataclasses.replace(GASettings(), generations=25, rate_coding=coding)
+    s = dataclasses.replace(GASettings(), generations=25, rate_coding=coding,
+                            amplitude_coding=coding, fitness=fitness)
     a = run_ga(q, t, np.random.default_rng(7), s)
     b = run_ga_loop(q, t, np.random.default_rng(7), s)
     c = run_ga(q, t, np.random.default_rng(7), s)
@@ -115,10 +117,32 @@ def test_paper_settings_ga_plus_lsq_beats_table1_on_table2(seed):
 
 def test_ga_alone_is_reported_not_dressed_up():
     r = identify(*_table2(), method='ga', runs=4, seed=0)
-    assert r.params == r.ga_mean.params and r.lsq is None
-    best = identify(*_table2(), method='ga', runs=4, seed=0, ga_pick='best')
-    assert best.params == best.ga_best.params
-    assert best.rmse_nm <= min(run.fit.rmse_nm for run in best.ga_runs)
+    assert r.params == r.ga_best.params and r.lsq is None and r.ga_pick == 'best'
+    assert r.rmse_nm == min(run.fit.rmse_nm for run in r.ga_runs)
+    mean = identify(*_table2(), method='ga', runs=4, seed=0, ga_pick='mean')
+    assert mean.params == mean.ga_mean.params
+
+
+def test_seed_settings_ga_alone_reaches_table1_on_table2():
+    """
+    Issue 16 part 6: the GA alone, the seed's settings, 10 seeds of 10 runs each.
+
+    The median (over seeds) of what ``--method ga`` returns is at or below Table 1's RMSE
+    of 0.033 N*m, and so is the median single run; the old settings (linear coding, 1/J
+    fitness, one elite) stay near 0.12 N*m, the level-and-slope basin.
+    """
+    q, t = _table2()
+    results = [identify(q, t, method='ga', runs=10, seed=s) for s in range(10)]
+    for r in results:
+        assert r.settings.population == 60 and r.settings.generations == 100
+        assert r.runs == 10
+    assert np.median([r.rmse_nm for r in results]) <= PAPER_RMSE
+    single = [run.fit.rmse_nm for r in results for run in r.ga_runs]
+    assert np.median(single) <= PAPER_RMSE
+    old = dataclasses.replace(GASettings(), rate_coding='linear', amplitude_coding='linear',
+                              fitness='inverse', elite=1, rate_floor=0.01)
+    before = identify(q, t, method='ga', runs=10, seed=0, settings=old)
+    assert before.rmse_nm > 0.1
 
 
 def test_lsq_alone_runs_inside_bounds():

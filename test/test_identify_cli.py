@@ -38,13 +38,31 @@ def test_options_reach_the_core(capsys):
                  '--include-zero')
     assert data['method'] == 'ga' and data['runs'] == 3 and data['seed'] == 5
     assert data['n_points'] == 10 and data['settings']['generations'] == 20
-    assert data['lsq'] is None and data['params'] == data['ga_mean']['params']
+    assert data['lsq'] is None and data['params'] == data['ga_best']['params']
     capped = _json(capsys, '--runs', '2', '--rate-span', '5')
     assert capped['settings']['rate_span'] == 5.0
     assert capped['params']['k5'] <= 5 / 0.027 + 1e-9
     again = _json(capsys, '--method', 'ga', '--runs', '3', '--seed', '5', '--generations', '20',
                   '--include-zero')
     assert again['params'] == data['params']
+
+
+def test_ga_json_rmse_recomputable_from_params(capsys):
+    """``--method ga --json``: the keys of issue 16, the settings used, an honest RMSE."""
+    from ehservo_ros.core.friction import friction_torque_deg
+    from ehservo_ros.core.identification import load_friction_csv, prepare_points
+    import numpy as np
+    data = _json(capsys, '--method', 'ga')
+    for key in ('params', 'rmse_nm', 'max_abs_error_nm', 'method', 'runs', 'settings'):
+        assert key in data
+    assert data['method'] == 'ga' and data['runs'] == 10
+    assert data['settings']['population'] == 60 and data['settings']['generations'] == 100
+    q, t = prepare_points(*load_friction_csv(TABLE2))
+    k = [data['params'][f'k{i}'] for i in range(1, 7)]
+    err = friction_torque_deg(q, *k) - t
+    assert data['rmse_nm'] == pytest.approx(float(np.sqrt(np.mean(err ** 2))), rel=1e-12)
+    assert data['max_abs_error_nm'] == pytest.approx(float(np.abs(err).max()), rel=1e-12)
+    assert data['rmse_nm'] <= 0.033
 
 
 def test_at_prints_model_values(capsys):

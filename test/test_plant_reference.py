@@ -1,10 +1,12 @@
 """
 The plant integrator at its default settings against a stiff scipy reference (issue 2).
 
-The reference integrates :func:`plant_rhs` with ``solve_ivp`` (Radau, rtol 1e-10, tight
-atol, analytic Jacobian, ``max_step`` 0.1 ms) one control period at a time with the same
-held command. It takes about half a minute, so it is cached in pytest's cache under a key
-that hashes the model source and the case: changing the model recomputes it.
+The reference (:func:`~ehservo_ros.core.plant_model.stiff_reference`) integrates
+:func:`plant_rhs` with ``solve_ivp`` (Radau, rtol 1e-10, tight atol, analytic Jacobian,
+``max_step`` 0.1 ms) one control period at a time with the same held command. It takes
+about a minute per case, so it is cached in pytest's cache under a key that hashes the
+model source, the case and its commands: changing the model recomputes it.
+``python benchmarks/plant_accuracy.py`` prints the same comparisons as figures.
 """
 
 import hashlib
@@ -15,19 +17,17 @@ from ehservo_ros.core import plant_model
 from ehservo_ros.core.closed_loop import simulate as closed_loop
 from ehservo_ros.core.paramspec import update
 from ehservo_ros.core.plant import PlantSimulator
-from ehservo_ros.core.plant_model import plant_jacobian, plant_rhs
+from ehservo_ros.core.plant_model import REFERENCE_ATOL, stiff_reference
 from ehservo_ros.core.plant_params import PlantParams
 from ehservo_ros.core.signals import Sine
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 DT = 1e-3
 N = 1000
 SINE_V = 0.6       # valve command amplitude [V] that swings the shaft about 1 deg at 15 Hz
 SINE_HZ = 15.0
 CREEP_DRIVE = 10.6  # drive torque [N*m] (a negative load) for creep at 0.001 deg/s
-ATOL = [1e-13, 1e-12, 1e-3, 1e-13, 1e-10]
 
 
 def sine_command(k):
@@ -64,22 +64,13 @@ def reference(case, cache, steps=N):
     params = update(PlantParams(), overrides)
     # the commands themselves are part of the key (the PID case's come from the loop)
     key = hashlib.sha256((inspect.getsource(plant_model) + repr(sorted(overrides.items()))
-                          + case + repr((DT, steps, ATOL))
+                          + case + repr((DT, steps, REFERENCE_ATOL))
                           + repr([command(k) for k in range(steps)])).encode()).hexdigest()
     name = f'ehservo/plant_reference/{case}/{key[:16]}'
     stored = cache.get(name, None)
     if stored is not None:
         return params, command, np.array(stored)
-    x = np.zeros(5)
-    out = [x]
-    for k in range(steps):
-        sol = solve_ivp(plant_rhs, (k * DT, (k + 1) * DT), x, method='Radau',
-                        args=(command(k), params), rtol=1e-10, atol=ATOL, max_step=1e-4,
-                        jac=plant_jacobian)
-        assert sol.status == 0, sol.message
-        x = sol.y[:, -1]
-        out.append(x)
-    out = np.array(out)
+    out = stiff_reference(params, [command(k) for k in range(steps)], dt=DT).T
     cache.set(name, out.tolist())
     return params, command, out
 

@@ -89,7 +89,8 @@ def add_parser(subparsers):
                    help="ga: the seed's GA, parameters averaged over the runs; lsq: least "
                         'squares from a data-scale guess; ga+lsq: least squares started from '
                         "the GA's averaged parameters and each run's best")
-    p.add_argument('--runs', type=int, default=10, help='GA runs (averaged, as the seed does)')
+    p.add_argument('--runs', type=int, default=10,
+                   help='GA runs (the best kept; --ga-pick mean averages them as the seed does)')
     p.add_argument('--seed', type=int, default=0, help='seed of the GA runs')
     p.add_argument('--population', type=int, default=GASettings.population,
                    help='GA population (seed: 60)')
@@ -99,11 +100,16 @@ def add_parser(subparsers):
                    help='individuals kept unchanged per generation (0: no elitism)')
     p.add_argument('--rate-coding', choices=('linear', 'log'), default=GASettings.rate_coding,
                    help='GA gene of the rates k2, k3, k5: the rate itself or log10 |rate|')
+    p.add_argument('--amplitude-coding', choices=('linear', 'log'),
+                   default=GASettings.amplitude_coding,
+                   help='GA gene of k1, k4, k6: the value itself or its log10')
+    p.add_argument('--fitness', choices=('log', 'inverse'), default=GASettings.fitness,
+                   help='roulette fitness of an error J: ln(J_max / J) (scaled) or 1 / J')
     p.add_argument('--rate-span', type=float, default=GASettings.rate_span,
                    help='bound of |k2|, |k3|, k5 as a multiple of 1 / (slowest non-zero speed); '
                         'a rate above ~3 / that speed is saturated at every point, so a smaller '
                         'span caps how stiff the identified model is near 0 speed')
-    p.add_argument('--ga-pick', choices=('mean', 'best'), default='mean',
+    p.add_argument('--ga-pick', choices=('mean', 'best'), default='best',
                    help='result of --method ga: the averaged parameters or the best run')
     p.add_argument('--include-zero', action='store_true',
                    help='also fit zero-speed rows (the model is 0 there)')
@@ -345,7 +351,8 @@ def run(args):
         settings = validate(GASettings(population=args.population,
                                        generations=args.generations, elite=args.elite,
                                        rate_coding=args.rate_coding,
-                                       rate_span=args.rate_span))
+                                       amplitude_coding=args.amplitude_coding,
+                                       fitness=args.fitness, rate_span=args.rate_span))
         speed, torque, source = load_points(args)
         result = identify(speed, torque, method=args.method, runs=args.runs, seed=args.seed,
                           settings=settings, include_zero=args.include_zero,

@@ -30,6 +30,7 @@ Everything is vectorised over the population; :func:`run_ga_loop` is the same al
 plain per-individual loop (same random draws, same result), kept as the benchmark baseline.
 """
 
+import dataclasses
 from dataclasses import dataclass, field
 import math
 from pathlib import Path
@@ -78,6 +79,10 @@ class GASettings:
     ``population``, ``generations``, ``pc0`` and ``pm0`` are the seed's (step 1); the seed
     gives neither the steps nor the floor and cap of eqs. 12 and 13: the defaults here take
     ``P_c`` from 0.9 to 0.6 and ``P_m`` from 0.1 to 0.25 over the first 75 generations.
+    Nor does it give the gene coding or the fitness scaling: every gene is coded as the
+    logarithm of its magnitude (the amplitudes of a fit span decades: Table 1 has k1 = 24
+    N*m, the least-squares fit 0.85) and the roulette runs on log-scaled errors
+    (``fitness``); docs/identification.md has the measurements behind both.
     """
 
     population: int = param(60, 'population size N (seed sec. 3.2, step 1); even', '-',
@@ -96,7 +101,7 @@ class GASettings:
                            '-', low=0.0, high=1.0)
     pm_max: float = param(0.25, 'mutation probability cap P_mmax (seed eq. 13)', '-',
                           low=0.0, high=1.0)
-    elite: int = param(1, 'best individuals copied unchanged to the next generation', '-',
+    elite: int = param(2, 'best individuals copied unchanged to the next generation', '-',
                        low=0, high=100000)
     mutation_shape: float = param(2.0, 'exponent b of the non-uniform mutation step', '-',
                                   low=0.0, high=100.0)
@@ -104,10 +109,17 @@ class GASettings:
                                   low=0.0, high=1e6, low_open=True)
     rate_span: float = param(20.0, 'bound of |k2|, |k3|, k5, as a multiple of 1 / min |qd|',
                              '-', low=0.0, high=1e6, low_open=True)
-    rate_floor: float = param(0.01, 'lower bound of |k2|, |k3|, k5, as a multiple of '
+    rate_floor: float = param(0.5, 'lower bound of |k2|, |k3|, k5, as a multiple of '
                               '1 / max |qd|', '-', low=0.0, high=1e6, low_open=True)
-    rate_coding: str = param('linear', 'gene of a rate k2, k3, k5: k itself or log10 |k|', '-',
+    rate_coding: str = param('log', 'gene of a rate k2, k3, k5: k itself or log10 |k|', '-',
                              choices=('log', 'linear'))
+    amplitude_coding: str = param('log', 'gene of k1, k4, k6: k itself or log10 k', '-',
+                                  choices=('log', 'linear'))
+    amplitude_floor: float = param(1e-4, 'lower bound of log-coded k1, k4, k6, as a fraction '
+                                   'of their upper bound', '-', low=0.0, high=1.0,
+                                   low_open=True)
+    fitness: str = param('log', 'roulette fitness of an objective J: log (ln(J_max / J), '
+                         'scaled) or inverse (1 / J)', '-', choices=('log', 'inverse'))
 
     def check(self, prefix=''):
         """Refuse combinations that the single-field ranges cannot express."""
@@ -189,10 +201,11 @@ class IdentificationResult:
     rmse_nm, max_abs_error_nm : float
         Its fit over the points used [N*m].
     method : str
-        ``'ga'`` (the parameters averaged over the runs, as the seed does, unless
-        ``ga_pick='best'``), ``'lsq'`` (least squares from :func:`lsq_initial_guess`) or
+        ``'ga'`` (the best run, or with ``ga_pick='mean'`` the parameters averaged over the
+        runs as the seed does), ``'lsq'`` (least squares from :func:`lsq_initial_guess`) or
         ``'ga+lsq'`` (least squares started from the GA's averaged parameters and from each
-        run's best, the lowest-error end point kept).
+        run's best, and from the best of as many runs with linear-coded amplitudes; the
+        lowest-error end point kept).
     runs : int
         Number of GA runs (0 for ``'lsq'``).
     n_points : int
@@ -378,28 +391,43 @@ def gene_bounds(speed, torque, settings=GASettings()):
 
 
 _RATES = np.array([False, True, True, False, True, False])
-_RATE_SIGN = np.array([1.0, -1.0, -1.0, 1.0, 1.0, 1.0])
+# the sign of every gene inside the bounds of gene_bounds
+_SIGN = np.array([1.0, -1.0, -1.0, 1.0, 1.0, 1.0])
+
+
+def _log_genes(settings):
+    """Return the mask of the genes coded as ``log10 |k|``."""
+    return np.where(_RATES, settings.rate_coding == 'log', settings.amplitude_coding == 'log')
 
 
 def _gene_space(bounds, settings):
-    """Return the GA's gene bounds: ``log10 |k|`` for the rates with ``rate_coding='log'``."""
+    """
+    Return the GA's gene bounds: ``log10 |k|`` for the log-coded genes.
+
+    A log-coded amplitude (k1, k4, k6, lower bound 0) starts at ``amplitude_floor`` times
+    its upper bound.
+    """
     lo, hi = (np.array(b, dtype=float) for b in bounds)
-    if settings.rate_coding == 'linear':
+    logs = _log_genes(settings)
+    if not logs.any():
         return lo, hi
     mag = np.sort(np.abs(np.vstack([lo, hi])), axis=0)
-    if np.any(mag[0, _RATES] <= 0.0):
+    amp = ~_RATES
+    mag[0, amp] = np.maximum(mag[0, amp], settings.amplitude_floor * mag[1, amp])
+    if np.any(mag[0, logs] <= 0.0):
         raise ParameterError("parameter 'rate_coding' = 'log' needs rate bounds that "
                              'exclude 0: allowed rate_floor > 0')
-    lo[_RATES], hi[_RATES] = np.log10(mag[0, _RATES]), np.log10(mag[1, _RATES])
+    lo[logs], hi[logs] = np.log10(mag[0, logs]), np.log10(mag[1, logs])
     return lo, hi
 
 
 def _decode(genes, settings):
     """Map genes (``(..., 6)``) to ``k1..k6``."""
-    if settings.rate_coding == 'linear':
+    logs = _log_genes(settings)
+    if not logs.any():
         return genes
     k = np.array(genes, dtype=float)
-    k[..., _RATES] = _RATE_SIGN[_RATES] * 10.0 ** k[..., _RATES]
+    k[..., logs] = _SIGN[logs] * 10.0 ** k[..., logs]
     return k
 
 
@@ -454,6 +482,22 @@ def _fitness_eps(speed, torque):
     return 1e-12 * len(speed) * max(float(np.max(np.abs(torque))), 1.0) ** 2
 
 
+def _fitness(j, eps, settings):
+    """
+    Return the roulette fitness of the objectives ``j`` (seed eq. 11 takes ``F_i / sum F``).
+
+    ``'inverse'``: ``F = 1 / (J + eps)``. ``'log'`` (default): ``F = ln((J_max + eps) /
+    (J + eps)) + 1e-12``, a scaling window on ``ln J``: an individual's share grows with the
+    decades its error is below the generation's worst, so that neither a few lucky
+    individuals of a random start (errors spread over 5 decades) take the whole wheel, nor
+    does a converged population (errors within a few %) lose its selection pressure. The
+    worst individual gets (almost) no share; equal errors give a uniform wheel.
+    """
+    if settings.fitness == 'inverse':
+        return 1.0 / (j + eps)
+    return np.log((np.max(j) + eps) / (j + eps)) + 1e-12
+
+
 def run_ga(speed, torque, rng, settings=GASettings(), bounds=None):
     """
     Run the genetic algorithm once, vectorised over the population.
@@ -497,7 +541,7 @@ def run_ga(speed, torque, rng, settings=GASettings(), bounds=None):
         d = _draws(rng, n)
         elites = pop[np.argsort(j, kind='stable')[:ne]]
         # roulette wheel, seed eq. 11: P_i = F_i / sum F
-        cum = np.cumsum(1.0 / (j + eps))
+        cum = np.cumsum(_fitness(j, eps, settings))
         idx = np.minimum(np.searchsorted(cum, d['select'] * cum[-1], side='right'), n - 1)
         p1, p2 = pop[idx[0::2]], pop[idx[1::2]]
         cross = (d['cross'] < crossover_probability(t, settings))[:, None]
@@ -547,9 +591,10 @@ def run_ga_loop(speed, torque, rng, settings=GASettings(), bounds=None):
         order = sorted(range(n), key=lambda i: j[i])
         elites = [pop[i].copy() for i in order[:ne]]
         cum, acc = [], 0.0
+        fit = _fitness(np.array(j), eps, settings)
         for i in range(n):
             # seed eq. 11
-            acc += 1.0 / (j[i] + eps)
+            acc += fit[i]
             cum.append(acc)
         parents = []
         for r in d['select']:
@@ -662,7 +707,7 @@ def lsq_refine(speed, torque, x0, bounds):
 
 
 def identify(speed, torque, method='ga+lsq', runs=10, seed=0, settings=GASettings(),
-             include_zero=False, ga_pick='mean'):
+             include_zero=False, ga_pick='best'):
     """
     Identify ``k1..k6`` of seed eq. 8 from ``(speed [deg/s], torque [N*m])`` arrays.
 
@@ -673,7 +718,7 @@ def identify(speed, torque, method='ga+lsq', runs=10, seed=0, settings=GASetting
     method : str
         ``'ga'``, ``'lsq'`` or ``'ga+lsq'`` (see :class:`IdentificationResult`).
     runs : int
-        GA runs whose parameters are averaged (seed sec. 3.2).
+        GA runs (seed sec. 3.2: repeated; the best is kept unless ``ga_pick='mean'``).
     seed : int
         Seed of the runs' generators.
     settings : GASettings
@@ -681,7 +726,9 @@ def identify(speed, torque, method='ga+lsq', runs=10, seed=0, settings=GASetting
     include_zero : bool
         Keep zero-speed points (break-away values; the model is 0 there).
     ga_pick : str
-        ``'mean'`` (the seed's average) or ``'best'`` (best run) as the ``'ga'`` result.
+        ``'best'`` (the best run, default) or ``'mean'`` (the seed's element-wise average of
+        the runs' parameters, which is not a fit of anything: docs/identification.md) as
+        the ``'ga'`` result.
 
     Returns
     -------
@@ -705,6 +752,13 @@ def identify(speed, torque, method='ga+lsq', runs=10, seed=0, settings=GASetting
         lsq = lsq_refine(q, tq, lsq_initial_guess(q, tq), bounds)
     elif method == 'ga+lsq':
         starts = [ga_mean.params.as_array()] + [r.fit.params.as_array() for r in ga_runs]
+        if settings.amplitude_coding == 'log':
+            # log-coded amplitudes favour small k1 (Table 2's best fits); a narrow basin of
+            # large, nearly cancelling k1 and k4 (Table 1's shape, visible in data down to
+            # 0.002 deg/s) is found more often by linear coding: start from both
+            linear = dataclasses.replace(settings, amplitude_coding='linear')
+            starts += [r.fit.params.as_array()
+                       for r in ga_identify(q, tq, runs, seed, linear, bounds)[2]]
         lsq = min((lsq_refine(q, tq, x0, bounds) for x0 in starts), key=lambda f: f.sse)
     if method == 'ga':
         chosen = ga_mean if ga_pick == 'mean' else ga_best

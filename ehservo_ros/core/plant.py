@@ -19,7 +19,10 @@ plant_rhs` by what makes it hard:
   zero;
 * inside the stiff band (the k3 tanh unsaturated, slope up to 6.5e5 N*m*s/rad) the
   L-stable, stiffly accurate two-stage SDIRK of Alexander (order 2) with a 2x2 Newton on
-  speed and pressure takes over, so that creep at 0.001 deg/s settles at the right speed.
+  speed and pressure takes over, so that creep at 0.001 deg/s settles at the right speed;
+* near the supply pressure and the cross-port relief's cracking pressure (the flow's
+  kinks in ``p_L``) the steps approach the kink gradually, and in every zone they are cut
+  where the spool crosses 0 or its stops (the orifice's gain jumps there near supply).
 
 ``integrator.method = 'rk4'`` keeps the classic fixed-step RK4 on the full model (the
 baseline of ``benchmarks/plant_speed.py``).

@@ -24,6 +24,8 @@ import math
 
 import numpy as np
 
+from scipy.integrate import solve_ivp
+
 from .friction import friction_slope, friction_torque
 
 __all__ = [
@@ -39,6 +41,8 @@ __all__ = [
     'relief_flow',
     'plant_rhs',
     'plant_jacobian',
+    'REFERENCE_ATOL',
+    'stiff_reference',
     'PlantConstants',
 ]
 
@@ -170,3 +174,48 @@ def plant_jacobian(t, x, u, params):
     jac[DXV, XV] = -w * w
     jac[DXV, DXV] = -2.0 * hyd.valve_damping * w
     return jac
+
+
+# absolute tolerances of the stiff reference per state: theta, omega, p_L, xv, dxv
+REFERENCE_ATOL = (1e-13, 1e-12, 1e-3, 1e-13, 1e-10)
+
+
+def stiff_reference(params, commands, *, dt, x0=None, rtol=1e-10, atol=REFERENCE_ATOL,
+                    max_step=1e-4):
+    """
+    Integrate :func:`plant_rhs` with a tight stiff solver, one held command per period.
+
+    The independent check of the fast integrator (``core/plant.py``): ``solve_ivp``
+    (Radau, analytic :func:`plant_jacobian`) restarted at every control instant, so that
+    each command's zero-order hold starts a fresh step sequence.
+
+    Parameters
+    ----------
+    params : PlantParams
+        The plant.
+    commands : array_like, shape (K,)
+        Valve command [V] held over ``[k dt, (k + 1) dt)``.
+    dt : float
+        Control period [s].
+    x0 : array_like, shape (5,), optional
+        Initial state (default rest).
+    rtol, atol, max_step
+        Passed to ``solve_ivp``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (5, K + 1)
+        The state at ``k dt``, ``k = 0..K``.
+
+    """
+    x = np.zeros(N_STATES) if x0 is None else np.array(x0, dtype=float)
+    out = [x]
+    for k, u in enumerate(np.asarray(commands, dtype=float)):
+        sol = solve_ivp(plant_rhs, (k * dt, (k + 1) * dt), x, method='Radau',
+                        args=(float(u), params), rtol=rtol, atol=list(atol),
+                        max_step=max_step, jac=plant_jacobian)
+        if sol.status != 0:
+            raise FloatingPointError(f'stiff reference failed at step {k}: {sol.message}')
+        x = sol.y[:, -1]
+        out.append(x)
+    return np.array(out).T
