@@ -4,8 +4,8 @@ Detect the experiment of a bag: profile and its parameters, controller kind, pla
 First from the configuration the recorder stored in the bag (rosbag2 ``custom_data``, MCAP
 metadata records, attachments: any YAML or JSON text holding a ``profile`` and a controller
 ``kind``), else from the topics: the reference signal is classified as constant, step, ramp
-(linear fit), sine (FFT peak refined by a least-squares sine fit) or chirp (instantaneous
-frequency from zero crossings), and the controller kind is looked for in the diagnostics and
+(linear fit), sine (FFT peak refined by a least-squares sine fit; a faded-in sine by a fit of
+the command node's fade-in envelope) or chirp (instantaneous frequency from zero crossings), and the controller kind is looked for in the diagnostics and
 in the bag's name. Every result says where it came from.
 """
 
@@ -19,7 +19,7 @@ from .bagdata import metadata_texts, parse_text
 from ..core.metrics import sine_fit
 from ..core.paramspec import from_mapping, ParameterError
 from ..core.plant_params import PlantParams
-from ..core.signals import make_signal, SIGNALS
+from ..core.signals import _smooth, make_signal, SIGNALS
 
 __all__ = [
     'CONTROLLER_KINDS',
@@ -259,6 +259,92 @@ def _zero_crossing_freq(t, x):
     return 0.5 * (tc[1:] + tc[:-1]), 0.5 / half
 
 
+def _refine_frequency(t, r, fp):
+    """Return ``(f, fit)``: the sine frequency near ``fp`` [Hz] with the least residual."""
+    best = None
+    df = 1.0 / (t[-1] - t[0])
+    for f in np.linspace(max(fp - df, 0.5 * fp), fp + df, 81):
+        try:
+            fit = sine_fit(t, r, float(f))
+        except ValueError:
+            continue
+        if best is None or fit.residual_rms < best[1].residual_rms:
+            best = (float(f), fit)
+    if best is None:
+        return None, None
+    f, fit = best
+    lo, hi = f - 2.0 * df / 80.0, f + 2.0 * df / 80.0
+    for _ in range(30):
+        m1, m2 = lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0
+        if sine_fit(t, r, m1).residual_rms < sine_fit(t, r, m2).residual_rms:
+            hi = m2
+        else:
+            lo = m1
+    f = 0.5 * (lo + hi)
+    return f, sine_fit(t, r, f)
+
+
+def _faded_fit(t, r, f, periods):
+    """
+    Fit ``offset + e(t) (a sin + b cos)(2 pi f t)`` with the fade-in envelope of core Sine.
+
+    ``e`` is the C3 smooth step over ``periods / f`` seconds from t = 0 (``signals.Sine``
+    with ``fade_in``); linear least squares in ``(a, b, offset)``. Returns ``(residual rms,
+    amplitude, phase, offset)``.
+    """
+    w = 2.0 * math.pi * f
+    env = _smooth(t * f / periods)[0]
+    design = np.column_stack([env * np.sin(w * t), env * np.cos(w * t), np.ones_like(t)])
+    coef, *_ = np.linalg.lstsq(design, r, rcond=None)
+    resid = r - design @ coef
+    a, b, c = (float(v) for v in coef)
+    return float(np.sqrt(np.mean(resid ** 2))), math.hypot(a, b), math.atan2(b, a), c
+
+
+def _faded_sine(t, r, fp):
+    """
+    Return the parameters of a faded-in sine (``Sine`` with ``fade_in`` > 0), or None.
+
+    The frequency comes from the last half (past any fade-in), the fade length in periods
+    from a grid of quarter periods refined by a golden-section search on the residual.
+    """
+    tail = t >= t[0] + 0.5 * (t[-1] - t[0])
+    if np.count_nonzero(tail) < 8 or fp * (t[-1] - t[0]) < 4.0:
+        return None
+    f, tail_fit = _refine_frequency(t[tail], r[tail], fp)
+    if f is None or tail_fit.residual_rms >= 0.02 * tail_fit.amplitude:
+        return None
+    top = 0.9 * f * (t[-1] - t[0])
+    grid = np.arange(0.25, top, 0.25)
+    if grid.size == 0:
+        return None
+    res = [_faded_fit(t, r, f, n)[0] for n in grid]
+    k = int(np.argmin(res))
+    n = _golden(lambda x: _faded_fit(t, r, f, x)[0], grid[max(k - 1, 0)],
+                grid[min(k + 1, grid.size - 1)])
+    # the tail fixes the frequency to ~1e-8: refine it on the whole record, then the fade
+    df = 1.0 / (t[-1] - t[0])
+    f = _golden(lambda x: _faded_fit(t, r, x, n)[0], f - 1e-3 * df, f + 1e-3 * df)
+    n = _golden(lambda x: _faded_fit(t, r, f, x)[0], n - 0.01, n + 0.01)
+    rms, amp, phase, offset = _faded_fit(t, r, f, n)
+    if not rms < 0.02 * amp:
+        return None
+    return {'amplitude': amp, 'frequency': float(f), 'offset': offset, 'phase': phase,
+            'fade_in': float(n)}
+
+
+def _golden(cost, lo, hi, iters=60):
+    """Return the minimiser of a unimodal ``cost`` on ``[lo, hi]`` (golden section)."""
+    golden = (math.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(iters):
+        m1, m2 = hi - golden * (hi - lo), lo + golden * (hi - lo)
+        if cost(m1) < cost(m2):
+            hi = m2
+        else:
+            lo = m1
+    return 0.5 * (lo + hi)
+
+
 def classify_reference(t, r):
     """
     Classify a reference signal from its samples alone.
@@ -312,30 +398,16 @@ def classify_reference(t, r):
     spec[0] = 0.0
     fp = float(freqs[int(np.argmax(spec))])
     if fp > 0.0 and fp * (t[-1] - t[0]) >= 2.0:
-        best = None
-        df = 1.0 / (t[-1] - t[0])
-        for f in np.linspace(max(fp - df, 0.5 * fp), fp + df, 81):
-            try:
-                fit = sine_fit(t, r, float(f))
-            except ValueError:
-                continue
-            if best is None or fit.residual_rms < best[1].residual_rms:
-                best = (float(f), fit)
-        if best is not None:
-            f, fit = best
-            lo, hi = f - 2.0 * df / 80.0, f + 2.0 * df / 80.0
-            for _ in range(30):
-                m1, m2 = lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0
-                if sine_fit(t, r, m1).residual_rms < sine_fit(t, r, m2).residual_rms:
-                    hi = m2
-                else:
-                    lo = m1
-            f = 0.5 * (lo + hi)
-            fit = sine_fit(t, r, f)
-            if fit.residual_rms < 0.02 * fit.amplitude:
-                return 'sine', {'amplitude': float(fit.amplitude), 'frequency': f,
-                                'offset': float(fit.offset)}, \
-                    'FFT peak refined by a least-squares sine fit (residual < 2 %)'
+        f, fit = _refine_frequency(t, r, fp)
+        if f is not None and fit.residual_rms < 0.02 * fit.amplitude:
+            return 'sine', {'amplitude': float(fit.amplitude), 'frequency': f,
+                            'offset': float(fit.offset)}, \
+                'FFT peak refined by a least-squares sine fit (residual < 2 %)'
+        faded = _faded_sine(t, r, fp)
+        if faded is not None:
+            return 'sine', faded, \
+                'faded-in sine: frequency from the last half, fade-in length by least ' \
+                'squares on the smooth-step envelope of core.signals.Sine (residual < 2 %)'
     tc, fi = _zero_crossing_freq(t, x)
     if fi.size >= 8 and fi.max() > 1.3 * fi.min():
         coef = np.polyfit(tc - t[0], fi, 1)
