@@ -214,6 +214,19 @@ def test_classify_reference_shapes():
     assert classify_reference(t, noise)[0] == 'unknown'
 
 
+@pytest.mark.parametrize('frequency, fade_in', [(15.0, 3.0), (13.0, 3.0), (5.0, 1.5)])
+def test_classify_reference_faded_in_sine(frequency, fade_in):
+    """The command node's sine with ``fade_in`` (as every shipped sine experiment)."""
+    from ehservo_ros.core.signals import Sine
+    t = np.arange(1501) / 1000.0
+    sig = Sine(amplitude=math.radians(1.0), frequency=frequency, fade_in=fade_in)
+    prof, p, how = classify_reference(t, sig.evaluate(t).r)
+    assert prof == 'sine' and 'faded-in' in how
+    assert p['frequency'] == pytest.approx(frequency, rel=1e-9)
+    assert p['fade_in'] == pytest.approx(fade_in, rel=1e-6)
+    assert p['amplitude'] == pytest.approx(sig.amplitude, rel=1e-9)
+
+
 def test_stored_plant_configuration_sets_displacement(bags):
     a = analyze_bag(bags['plant_cfg'])
     assert a.sources['plant'].startswith('configuration')

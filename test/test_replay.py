@@ -183,6 +183,53 @@ def test_replay_recorded_by_the_recorder(tmp_path):
         assert a == b
 
 
+def test_replayed_suite_bag_analyses_like_the_original(tmp_path):
+    """
+    Issue 13 part 4: ``ehservo run`` a shipped sine, replay its bag into a fresh recorder.
+
+    The re-recorded bag holds no configuration: its profile (a faded-in sine) is detected
+    from the reference topic alone, and its table row equals the original's.
+    """
+    from ehservo_ros.analysis.analyze import analyze_bag
+    run = subprocess.run(
+        [sys.executable, '-m', 'ehservo_ros.cli', 'run',
+         str(ROOT / 'config' / 'experiments' / 'sine_15hz_smc_plus.yaml'),
+         '--out', str(tmp_path / 'run')],
+        env=child_env({'PYTHONPATH': str(ROOT)}), capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    bag = tmp_path / 'run' / 'bag'
+    # the data topics (/diagnostics also gets the replay's and the new recorder's own)
+    counts = dict.fromkeys(('/joint_states', '/reference', '/valve_command', '/clock'), 0)
+    for m in BagReader(bag):
+        if m.topic in counts:
+            counts[m.topic] += 1
+    rec = start_recorder(tmp_path / 'out', name='again')
+    try:
+        code, err = replay(bag, '--rate', '2', timeout=120)
+        assert code == 0, err
+        peer = Peer('asker')
+        try:
+            stats = peer.wait_counts(counts, timeout=60)
+        finally:
+            peer.close()
+        assert {t: stats['topics'].get(t) for t in counts} == counts
+        assert stop(rec)[0] == 0
+    finally:
+        if rec.poll() is None:
+            rec.kill()
+            rec.communicate()
+    a = analyze_bag(bag)
+    b = analyze_bag(tmp_path / 'out' / 'again')
+    assert a.sources['profile'].startswith('configuration')
+    assert b.sources['profile'].startswith('topics (faded-in sine')
+    assert a.profile == b.profile == 'sine'
+    for key in ('amplitude', 'frequency', 'fade_in'):
+        assert b.params[key] == pytest.approx(a.params[key], rel=1e-6), key
+    for key in ('amplitude_error_pct', 'phase_error_deg', 'frequency_hz', 'double_ten',
+                'passes', 'fit_periods'):
+        assert b.metrics[key] == pytest.approx(a.metrics[key], rel=1e-6, abs=1e-9), key
+
+
 def test_missing_bag_is_a_clear_error(tmp_path):
     code, err = replay(tmp_path / 'nope')
     assert code == 1 and 'no such bag' in err and 'Traceback' not in err
