@@ -51,7 +51,7 @@ _BAND_RESOLUTION = 0.5
 # largest load-pressure change per implicit step, as a fraction of the supply pressure
 _DP_MAX = 2e-4
 # ... or this fraction of the load pressure itself, whichever is larger
-_DP_REL = 0.004
+_DP_REL = 0.02
 # pressure zone: |p_L| within this fraction of P_s of the supply pressure, where the orifice
 # flow's sqrt(P_s - sign(xv) p_L) has an unbounded slope and then cuts off
 _P_ZONE = 0.05
@@ -226,39 +226,43 @@ class _Core:
         s0 = 1.0 if xv0 > 0.0 else (-1.0 if xv0 < 0.0 else 0.0)
         sm = 1.0 if xvm > 0.0 else (-1.0 if xvm < 0.0 else 0.0)
         s1 = 1.0 if xv1 > 0.0 else (-1.0 if xv1 < 0.0 else 0.0)
-        # cross-port relief (plant_model.relief_flow) of a stage pressure q
-        pr, kr = self.pr, self.kr
-
-        def relief(q):
-            return kr * (q - pr) if q > pr else (kr * (q + pr) if q < -pr else 0.0)
-
+        # cross-port relief (plant_model.relief_flow): only where |p| > p_cr (pr = inf: none)
+        pr, ckr = self.pr, self.cp * self.kr
         # seed eq. 8, eq. 3 and eq. 2 at the four RK4 stages
         tf = k1 * (tanh(k2 * w) - tanh(k3 * w)) + k4 * tanh(k5 * w) + k6 * w
         a1 = (dm * p - bm * w - tf - tl0) * inv_j
         arg = ps - s0 * p
         b1 = cp * ((gx0 * sqrt(arg) if arg > 0.0 and s0 != 0.0 else 0.0)
-                   - dm * w - ctm * p - (relief(p) if kr else 0.0))
+                   - dm * w - ctm * p)
+        if not -pr <= p <= pr:
+            b1 -= ckr * (p - pr if p > 0.0 else p + pr)
         w2 = w + 0.5 * h * a1
         p2 = p + 0.5 * h * b1
         tf = k1 * (tanh(k2 * w2) - tanh(k3 * w2)) + k4 * tanh(k5 * w2) + k6 * w2
         a2 = (dm * p2 - bm * w2 - tf - tlm) * inv_j
         arg = ps - sm * p2
         b2 = cp * ((gxm * sqrt(arg) if arg > 0.0 and sm != 0.0 else 0.0)
-                   - dm * w2 - ctm * p2 - (relief(p2) if kr else 0.0))
+                   - dm * w2 - ctm * p2)
+        if not -pr <= p2 <= pr:
+            b2 -= ckr * (p2 - pr if p2 > 0.0 else p2 + pr)
         w3 = w + 0.5 * h * a2
         p3 = p + 0.5 * h * b2
         tf = k1 * (tanh(k2 * w3) - tanh(k3 * w3)) + k4 * tanh(k5 * w3) + k6 * w3
         a3 = (dm * p3 - bm * w3 - tf - tlm) * inv_j
         arg = ps - sm * p3
         b3 = cp * ((gxm * sqrt(arg) if arg > 0.0 and sm != 0.0 else 0.0)
-                   - dm * w3 - ctm * p3 - (relief(p3) if kr else 0.0))
+                   - dm * w3 - ctm * p3)
+        if not -pr <= p3 <= pr:
+            b3 -= ckr * (p3 - pr if p3 > 0.0 else p3 + pr)
         w4 = w + h * a3
         p4 = p + h * b3
         tf = k1 * (tanh(k2 * w4) - tanh(k3 * w4)) + k4 * tanh(k5 * w4) + k6 * w4
         a4 = (dm * p4 - bm * w4 - tf - tl1) * inv_j
         arg = ps - s1 * p4
         b4 = cp * ((gx1 * sqrt(arg) if arg > 0.0 and s1 != 0.0 else 0.0)
-                   - dm * w4 - ctm * p4 - (relief(p4) if kr else 0.0))
+                   - dm * w4 - ctm * p4)
+        if not -pr <= p4 <= pr:
+            b4 -= ckr * (p4 - pr if p4 > 0.0 else p4 + pr)
         h6 = h / 6.0
         return (th + h6 * (w + 2.0 * w2 + 2.0 * w3 + w4),
                 w + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
