@@ -214,6 +214,28 @@ def test_classify_reference_shapes():
     assert classify_reference(t, noise)[0] == 'unknown'
 
 
+@pytest.mark.parametrize('profile, params', [
+    ('chirp', {'amplitude': 0.01, 'f0': 1.0, 'f1': 20.0, 'duration': 6.0, 'method': 'log'}),
+    ('multisine', {'amplitudes': (0.01, 0.005), 'frequencies': (3.0, 7.5),
+                   'phases': (0.0, 1.0)}),
+    ('speed_stairs', {'speeds': (0.01, 0.02, -0.01), 'dwell': 1.0, 'transition': 0.2}),
+])
+def test_classify_reference_every_command_node_profile(profile, params):
+    """The other profiles the command node makes, recognised and their values recovered."""
+    from ehservo_ros.core.signals import make_signal
+    t = np.arange(6001) / 1000.0
+    r = make_signal(profile, params).evaluate(t).r
+    prof, got, _ = classify_reference(t, r)
+    assert prof == profile
+    for key, value in params.items():
+        if isinstance(value, str):
+            assert got[key] == value
+        else:
+            np.testing.assert_allclose(got[key], value, rtol=1e-6, atol=1e-9)
+    again = make_signal(profile, got).evaluate(t).r
+    assert np.abs(again - r).max() < 1e-9
+
+
 @pytest.mark.parametrize('frequency, fade_in', [(15.0, 3.0), (13.0, 3.0), (5.0, 1.5)])
 def test_classify_reference_faded_in_sine(frequency, fade_in):
     """The command node's sine with ``fade_in`` (as every shipped sine experiment)."""

@@ -5,8 +5,10 @@ First from the configuration the recorder stored in the bag (rosbag2 ``custom_da
 metadata records, attachments: any YAML or JSON text holding a ``profile`` and a controller
 ``kind``), else from the topics: the reference signal is classified as constant, step, ramp
 (linear fit), sine (FFT peak refined by a least-squares sine fit; a faded-in sine by a fit of
-the command node's fade-in envelope) or chirp (instantaneous frequency from zero crossings), and the controller kind is looked for in the diagnostics and
-in the bag's name. Every result says where it came from.
+the command node's fade-in envelope), chirp (instantaneous frequency from zero crossings,
+linear or log), multisine (FFT peaks) or speed stairs (speed plateaus), the last three refined
+by least squares on the core's own signal; the controller kind is looked for in the
+diagnostics and in the bag's name. Every result says where it came from.
 """
 
 from dataclasses import dataclass, field, fields
@@ -14,6 +16,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from scipy.optimize import least_squares
 
 from .bagdata import metadata_texts, parse_text
 from ..core.metrics import sine_fit
@@ -345,6 +348,123 @@ def _golden(cost, lo, hi, iters=60):
     return 0.5 * (lo + hi)
 
 
+def _refit(profile, fixed, names, x0, t, r, lower=None):
+    """
+    Refine the parameters ``names`` of ``profile`` so that the core's signal reproduces ``r``.
+
+    Least squares on ``make_signal(profile, fixed + names).evaluate(t).r - r`` from ``x0``;
+    returns ``(params, residual rms)`` or ``(None, inf)`` when the core refuses the values.
+    """
+    def build(x):
+        values = dict(fixed)
+        for name, v in zip(names, x):
+            if isinstance(values.get(name), tuple):
+                values[name] = tuple(float(u) for u in v)
+            else:
+                values[name] = float(v)
+        return values
+
+    sizes = [len(v) if isinstance(v, (list, tuple)) else 1 for v in x0]
+    flat = np.concatenate([np.atleast_1d(np.asarray(v, dtype=float)) for v in x0])
+
+    def unflat(x):
+        out, i = [], 0
+        for n, v0 in zip(sizes, x0):
+            out.append(tuple(x[i:i + n]) if isinstance(v0, (list, tuple)) else x[i])
+            i += n
+        return out
+
+    def resid(x):
+        try:
+            return make_signal(profile, build(unflat(x))).evaluate(t).r - r
+        except ParameterError:
+            return np.full(r.shape, 1e3 * (float(np.ptp(r)) + 1.0))
+
+    lb = -np.inf if lower is None else np.concatenate(
+        [np.full(n, b) for n, b in zip(sizes, lower)])
+    try:
+        sol = least_squares(resid, flat, bounds=(lb, np.inf), x_scale='jac', xtol=1e-14,
+                            ftol=1e-14, gtol=1e-14, max_nfev=400)
+    except ValueError:
+        return None, math.inf
+    params = build(unflat(sol.x))
+    return params, float(np.sqrt(np.mean(resid(sol.x) ** 2)))
+
+
+def _multisine(t, r, spec, freqs):
+    """Return the parameters of a sum of sines (``Multisine``) or None."""
+    peaks = [i for i in range(1, spec.size - 1)
+             if spec[i] > spec[i - 1] and spec[i] >= spec[i + 1] and spec[i] > 0.05 * spec.max()]
+    peaks = sorted(peaks, key=lambda i: -spec[i])[:8]
+    if len(peaks) < 2:
+        return None
+    fs = sorted(float(freqs[i]) for i in peaks)
+    w = 2.0 * math.pi * np.array(fs)
+    design = np.column_stack([np.sin(np.outer(t, w)), np.cos(np.outer(t, w)), np.ones_like(t)])
+    coef, *_ = np.linalg.lstsq(design, r, rcond=None)
+    n = len(fs)
+    a, b = coef[:n], coef[n:2 * n]
+    params, rms = _refit('multisine', {'amplitudes': (), 'frequencies': (), 'phases': ()},
+                         ('amplitudes', 'frequencies', 'phases', 'offset'),
+                         (tuple(np.hypot(a, b)), tuple(fs), tuple(np.arctan2(b, a)),
+                          float(coef[-1])), t, r)
+    if params is None or not rms < 0.02 * max(params['amplitudes']):
+        return None
+    return params
+
+
+def _log_chirp(t, r, tc, fi, span):
+    """Return the parameters of a logarithmic chirp or None (zero-crossing frequencies)."""
+    if fi.size < 8 or np.any(fi <= 0.0):
+        return None
+    coef = np.polyfit(tc - t[0], np.log(fi), 1)
+    rel = np.sqrt(np.mean((np.log(fi) - np.polyval(coef, tc - t[0])) ** 2))
+    if rel > 0.05:
+        return None
+    duration = float(t[-1] - t[0])
+    f0 = float(np.exp(np.polyval(coef, 0.0)))
+    f1 = float(np.exp(np.polyval(coef, duration)))
+    params, rms = _refit('chirp', {'method': 'log', 'duration': duration},
+                         ('amplitude', 'f0', 'f1', 'offset', 'phase'),
+                         (0.5 * span, f0, f1, float(np.mean(r)), 0.0), t, r)
+    if params is None or not rms < 0.02 * params['amplitude']:
+        return None
+    return params
+
+
+def _speed_stairs(t, r, span):
+    """
+    Return the parameters of constant-speed stairs (``SpeedStairs``) or None.
+
+    Plateaus of the numerical speed give the stairs' speeds and a first guess of the
+    timing; least squares on the core's signal settles start, dwell and transition.
+    """
+    v = np.gradient(r, t)
+    vspan = float(np.ptp(v))
+    if vspan <= 0.0:
+        return None
+    flat = np.abs(np.gradient(v, t)) * (t[-1] - t[0]) < 1e-3 * vspan
+    edges = np.flatnonzero(np.diff(flat.astype(int)))
+    bounds = np.concatenate([[0], edges + 1, [t.size]])
+    runs = [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if flat[a] and b - a > 2]
+    stairs = [(a, b) for a, b in runs if abs(float(np.median(v[a:b]))) > 1e-3 * vspan]
+    if not stairs:
+        return None
+    speeds = tuple(float(np.median(v[a:b])) for a, b in stairs)
+    dwell = float(np.median([t[b - 1] - t[a] for a, b in stairs]))
+    a0 = stairs[0][0]
+    moving = np.flatnonzero(np.abs(v) > 1e-3 * vspan)
+    start = float(t[moving[0]]) if moving.size else float(t[0])
+    transition = max(float(t[a0] - start), 2.0 * float(np.median(np.diff(t))))
+    ends = not (stairs[-1][1] >= t.size - 2)
+    params, rms = _refit('speed_stairs', {'speeds': speeds, 'end_at_rest': ends},
+                         ('speeds', 'dwell', 'transition', 'start', 'offset'),
+                         (speeds, dwell, transition, start, float(r[0])), t, r)
+    if params is None or not rms < 1e-3 * span:
+        return None
+    return params
+
+
 def classify_reference(t, r):
     """
     Classify a reference signal from its samples alone.
@@ -410,6 +530,13 @@ def classify_reference(t, r):
                 'squares on the smooth-step envelope of core.signals.Sine (residual < 2 %)'
     tc, fi = _zero_crossing_freq(t, x)
     if fi.size >= 8 and fi.max() > 1.3 * fi.min():
+        log = _log_chirp(t, r, tc, fi, span)
+        lin = np.polyfit(tc - t[0], fi, 1)
+        lin_rel = np.sqrt(np.mean((fi - np.polyval(lin, tc - t[0])) ** 2)) / np.mean(fi)
+        if log is not None and lin_rel >= 0.01:
+            return 'chirp', log, 'instantaneous frequency from zero crossings, log sweep ' \
+                '(refined by least squares on the core signal)'
+    if fi.size >= 8 and fi.max() > 1.3 * fi.min():
         coef = np.polyfit(tc - t[0], fi, 1)
         rel = np.sqrt(np.mean((fi - np.polyval(coef, tc - t[0])) ** 2)) / np.mean(fi)
         if rel < 0.05:
@@ -420,7 +547,17 @@ def classify_reference(t, r):
                              'f1': max(f1, 0.0), 'duration': duration, 'method': 'linear',
                              'offset': float(np.mean(r))}, \
                 'instantaneous frequency from zero crossings, linear sweep'
-    return 'unknown', {}, 'reference is not a constant, step, ramp, sine or linear chirp'
+    if fp > 0.0 and fp * (t[-1] - t[0]) >= 2.0:
+        multi = _multisine(t, r, spec, freqs)
+        if multi is not None:
+            return 'multisine', multi, 'FFT peaks refined by least squares on the core ' \
+                'multisine (residual < 2 %)'
+    stairs = _speed_stairs(t, r, span)
+    if stairs is not None:
+        return 'speed_stairs', stairs, 'speed plateaus, timing by least squares on the ' \
+            'core speed stairs (residual < 0.1 % of the travel)'
+    return 'unknown', {}, ('reference is not a constant, step, ramp, sine, chirp, multisine '
+                           'or speed stairs')
 
 
 def _controller_from_topics(data):
