@@ -200,7 +200,9 @@ class _Core:
               + self.k4 * math.tanh(self.k5 * w) + self.k6 * w)
         # seed eq. 3 and eq. 2
         dw = (self.dm * p - self.bm * w - tf - tl) * self.inv_j
-        dp = self.cp * (self.flow(xv, p) - self.dm * w - self.ctm * p - self.relief(p))
+        dp = self.cp * (self.flow(xv, p) - self.dm * w - self.ctm * p)
+        if not -self.pr <= p <= self.pr:
+            dp -= self.cp * self.relief(p)
         return dw, dp
 
     def rk4(self, th, w, p, t, h, xv0, xvm, xv1, extra):
@@ -283,6 +285,7 @@ class _Core:
         else:
             xc, sgn = 0.0, 0.0
         gx = self.g * xc
+        pr, kr = self.pr, self.kr
         for _ in range(40):
             t2 = math.tanh(k2 * w)
             t3 = math.tanh(k3 * w)
@@ -298,12 +301,9 @@ class _Core:
             else:
                 q = dq = 0.0
             # the relief leaves the high line (plant_model.relief_flow)
-            if p > self.pr:
-                q -= self.kr * (p - self.pr)
-                dq -= self.kr
-            elif p < -self.pr:
-                q -= self.kr * (p + self.pr)
-                dq -= self.kr
+            if not -pr <= p <= pr:
+                q -= kr * (p - pr if p > 0.0 else p + pr)
+                dq -= kr
             f1 = w - bw - hg * (dm * p - bm * w - tf - tl) * inv_j
             f2 = p - bp - hg * cp * (q - dm * w - ctm * p)
             j11 = 1.0 + hg * (bm + dtf) * inv_j
@@ -399,16 +399,9 @@ class _Core:
         """
         Return ``h``, shortened to the spool's first crossing of 0 or +-1 inside it.
 
-        With the target held, the valve's energy ``w^2 e^2 + de^2`` does not grow (its
-        derivative is ``-4 z w de^2``), so ``|dxv| <= sqrt(w^2 e^2 + de^2)`` over the step: a
-        spool farther than that times ``h`` from every kink cannot reach one, and the exact
-        search is skipped (most inner steps).
+        The caller skips spools that cannot reach a kink (see :meth:`advance`).
         """
         x0 = r + e
-        reach = h * math.sqrt(self.w * self.w * e * e + de * de)
-        if reach == 0.0 or (abs(x0) > reach and abs(x0 - 1.0) > reach
-                            and abs(x0 + 1.0) > reach):
-            return h
         a11, a12, a21, a22 = valve_transition(0.5 * h, self.w, self.z)
         em, dem = a11 * e + a12 * de, a21 * e + a22 * de
         xm, x1 = r + em, r + a11 * em + a12 * dem
@@ -494,7 +487,8 @@ class _Core:
             # also on the way in: a grid step that would run deep into the pressure zone
             # lands here from outside it, and must approach the supply pressure (and the
             # relief's cracking pressure, the flow's other kink) gradually
-            pscale = self.res * max(min(acut, abs(rcut)), self.p_floor)
+            near = acut if acut < rcut or acut < -rcut else (rcut if rcut > 0.0 else -rcut)
+            pscale = self.res * (near if near > self.p_floor else self.p_floor)
             if abs(dpl) * h > pscale:
                 h = pscale / abs(dpl)
             if rcut < 0.0 and h > self.h_relief:
@@ -503,7 +497,14 @@ class _Core:
             # the spool's zero crossing (and its stops) inside the zones too: near supply
             # the orifice's gain jumps there by sqrt((P_s + |p_L|) / (P_s - |p_L|)), 8x at
             # 0.97 P_s, which costs the stage order as much as the friction flip (issue 13)
-            h = self.cut_at_kink(r, e, de, h)
+            # With the target held, the valve's energy w^2 e^2 + de^2 does not grow (its
+            # derivative is -4 z w de^2), so |dxv| <= sqrt(w^2 e^2 + de^2) over the step: a
+            # spool farther than that times h from every kink cannot reach one
+            if e != 0.0 or de != 0.0:
+                x0 = r + e
+                reach = h * math.sqrt(wv * wv * e * e + de * de)
+                if not (abs(x0) > reach and abs(x0 - 1.0) > reach and abs(x0 + 1.0) > reach):
+                    h = self.cut_at_kink(r, e, de, h)
             while True:
                 if implicit:
                     if h == hs:
