@@ -24,8 +24,6 @@ import math
 
 import numpy as np
 
-from scipy.integrate import solve_ivp
-
 from .friction import friction_slope, friction_torque
 
 __all__ = [
@@ -208,6 +206,8 @@ def stiff_reference(params, commands, *, dt, x0=None, rtol=1e-10, atol=REFERENCE
         The state at ``k dt``, ``k = 0..K``.
 
     """
+    # here, not at the top: the plant node imports this module and needs no ODE solver
+    from scipy.integrate import solve_ivp
     x = np.zeros(N_STATES) if x0 is None else np.array(x0, dtype=float)
     out = [x]
     for k, u in enumerate(np.asarray(commands, dtype=float)):
