@@ -52,7 +52,7 @@ def _commands(case):
     if case == 'square':
         return {}, square
     if case == 'square_no_relief':
-        return {'hydraulics.relief_pressure': 0.0}, square
+        return {'hydraulics.relief_ratio': 0.0}, square
     raise ValueError(f'unknown case {case!r}')
 
 

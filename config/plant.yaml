@@ -17,7 +17,7 @@ plant_node:
       leakage: 4.238e-12               # C_tm [m^3/(s*Pa)]
       inertia: 2.9955                  # J_t [kg*m^2]
       viscous_damping: 1.0             # B_m [N*m*s/rad]
-      relief_pressure: 23.1e+6          # cross-port relief cracking p_cr [Pa] (1.1 P_s; 0: none);
+      relief_ratio: 1.1                # cross-port relief cracking p_cr = 1.1 P_s (0: none);
                                        # the over-pressure trip (safety.max_pressure: 0) follows it
       relief_flow_gain: 4.0e-10         # relief flow per Pa above p_cr [m^3/(s*Pa)] (24 L/min/MPa)
     friction:                          # seed eq. 8, Table 1; speed argument in deg/s

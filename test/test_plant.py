@@ -138,13 +138,16 @@ def test_relief_flow_opens_at_the_cracking_pressure_both_ways():
     assert pc > hyd.supply_pressure
     p = np.array([-pc - 1e6, -pc, -hyd.supply_pressure, 0.0, pc, pc + 2e6])
     assert relief_flow(p, hyd).tolist() == pytest.approx([-kr * 1e6, 0, 0, 0, 0, kr * 2e6])
-    off = update(PlantParams(), {'hydraulics.relief_pressure': 0.0}).hydraulics
+    off = update(PlantParams(), {'hydraulics.relief_ratio': 0.0}).hydraulics
     assert relief_flow(30e6, off) == 0.0
 
 
 def test_relief_below_supply_is_refused_naming_both():
-    with pytest.raises(ParameterError, match='relief_pressure.*supply_pressure'):
-        update(PlantParams(), {'hydraulics.relief_pressure': 20e6})
+    with pytest.raises(ParameterError, match='relief_ratio.*0.95.*supply pressure'):
+        update(PlantParams(), {'hydraulics.relief_ratio': 0.95})
+    # the setting follows the supply pressure of the plant file
+    high = update(PlantParams(), {'hydraulics.supply_pressure': 28e6}).hydraulics
+    assert high.relief_pressure == pytest.approx(1.1 * 28e6)
 
 
 def test_jacobian_includes_the_open_relief():
@@ -161,7 +164,7 @@ def test_jacobian_includes_the_open_relief():
 
 def test_relief_limits_a_reversal_at_full_speed_and_batch_equals_scalar():
     """+-10 V reversals: the shaft pumps against the reversing spool, the relief opens."""
-    on, off = PlantParams(), update(PlantParams(), {'hydraulics.relief_pressure': 0.0})
+    on, off = PlantParams(), update(PlantParams(), {'hydraulics.relief_ratio': 0.0})
     ps, pc = on.hydraulics.supply_pressure, on.hydraulics.relief_pressure
     batch = PlantSimulator.from_params_list([on, off])
     one = PlantSimulator(on)

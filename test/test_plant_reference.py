@@ -53,7 +53,7 @@ CASES = {
     'sine': ({}, lambda: sine_command),
     'creep': ({'load.constant': -CREEP_DRIVE}, lambda: zero_command),
     'square': ({}, lambda: square_command),
-    'square_no_relief': ({'hydraulics.relief_pressure': 0.0}, lambda: square_command),
+    'square_no_relief': ({'hydraulics.relief_ratio': 0.0}, lambda: square_command),
     'pid_13hz': ({}, pid_13hz_commands),
 }
 

@@ -57,12 +57,12 @@ def test_healthy_state_does_not_trip():
 
 def test_pressure_trip_follows_the_relief_setting():
     hyd = PlantParams().hydraulics
-    assert pressure_limit(SafetyParams()) == hyd.relief_pressure == 23.1e6
+    assert pressure_limit(SafetyParams()) == hyd.relief_pressure == pytest.approx(23.1e6)
     assert pressure_limit(SafetyParams(), hyd) == hyd.relief_pressure
     assert pressure_limit(SafetyParams(max_pressure=3e6), hyd) == 3e6
-    none = from_mapping(PlantParams, {'hydraulics': {'relief_pressure': 0.0}}).hydraulics
+    none = from_mapping(PlantParams, {'hydraulics': {'relief_ratio': 0.0}}).hydraulics
     assert pressure_limit(SafetyParams(), none) == none.supply_pressure
-    high = from_mapping(PlantParams, {'hydraulics': {'relief_pressure': 30e6}}).hydraulics
+    high = from_mapping(PlantParams, {'hydraulics': {'relief_ratio': 30.0 / 21.0}}).hydraulics
     mon = TripMonitor(SafetyParams(), hydraulics=high)
     # between supply and the relief setting: the shaft pumping, not a fault
     assert mon.check_state(0.0, 1.0, 25e6) is None

@@ -89,7 +89,8 @@ def relief_flow(p_load, hyd):
 
     ``Q_r = sign(p_L) K_r max(|p_L| - p_cr, 0)``: closed below the cracking pressure, then the
     linearised pressure-override characteristic of a direct-acting relief valve; 0 when
-    ``relief_pressure`` is 0 (no relief valves). See docs/plant.md.
+    ``relief_ratio`` is 0 (no relief valves); ``p_cr = relief_ratio P_s``. See
+    docs/plant.md.
     """
     if hyd.relief_pressure <= 0.0:
         return np.zeros_like(p_load) if isinstance(p_load, np.ndarray) else 0.0

@@ -57,20 +57,25 @@ class HydraulicParams:
     # cross-port relief valves (not in the reference's sec. 1; docs/plant.md): a real
     # valve-controlled motor has them, so that a shaft pumping against a closing spool
     # cannot raise |p_L| without bound
-    relief_pressure: float = param(23.1e6, 'cross-port relief cracking pressure p_cr (0: no '
-                                   'relief valves); at least the supply pressure', 'Pa',
-                                   low=0.0, high=1e10)
+    relief_ratio: float = param(1.1, 'cross-port relief cracking pressure p_cr as a multiple '
+                                'of the supply pressure (0: no relief valves)', '-',
+                                low=0.0, high=100.0)
     relief_flow_gain: float = param(4.0e-10, 'cross-port relief flow per Pa of load pressure '
                                     'above p_cr (pressure override gradient K_r)',
                                     'm^3/(s*Pa)', low=0.0, high=1e-6, low_open=True)
 
+    @property
+    def relief_pressure(self):
+        """Cracking pressure p_cr [Pa] of the cross-port relief valves (0: none)."""
+        return self.relief_ratio * self.supply_pressure
+
     def check(self, prefix=''):
         """Refuse a relief that would open inside the valve's own working range."""
-        if 0.0 < self.relief_pressure < self.supply_pressure:
+        if 0.0 < self.relief_ratio < 1.0:
             raise ParameterError(
-                f'parameter {prefix + "relief_pressure"!r} = {self.relief_pressure!r} must be '
-                f'0 (no relief) or >= {prefix}supply_pressure = {self.supply_pressure!r}: a '
-                'cross-port relief below supply would bleed the flow of the valve')
+                f'parameter {prefix + "relief_ratio"!r} = {self.relief_ratio!r} is out of '
+                'range: allowed 0 (no relief valves) or 1 <= value <= 100 (a cross-port relief '
+                'below the supply pressure would bleed the flow of the valve)')
 
 
 @dataclass(frozen=True)
