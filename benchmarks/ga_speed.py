@@ -25,7 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ehservo_ros.core.identification import (  # noqa: E402, I100
-    GASettings, identify, load_friction_csv, prepare_points, run_ga, run_ga_loop)
+    GASettings, identify, LINEAR_GA, load_friction_csv, prepare_points, run_ga, run_ga_loop)
 
 TABLE2 = '/work/shared/data/friction_table2.csv'
 
@@ -41,8 +41,7 @@ def _time(fn, repeat):
 
 
 # the GA before issue 16 part 6: linear genes, 1 / J roulette, one elite, rates down to 0.01
-PREVIOUS = {'rate_coding': 'linear', 'amplitude_coding': 'linear', 'fitness': 'inverse',
-            'elite': 1, 'rate_floor': 0.01}
+PREVIOUS = LINEAR_GA
 VARIANTS = {
     'default': {},
     'linear_amplitudes': {'amplitude_coding': 'linear'},

@@ -45,6 +45,7 @@ __all__ = [
     'PARAM_NAMES',
     'METHODS',
     'PAPER_TABLE1',
+    'LINEAR_GA',
     'GASettings',
     'ModelFit',
     'GARun',
@@ -65,6 +66,10 @@ __all__ = [
 ]
 
 PARAM_NAMES = ('k1', 'k2', 'k3', 'k4', 'k5', 'k6')
+# the GA before issue 16 part 6 (linear genes, 1 / J roulette, one elite, rates down to
+# 0.01 / q_hi): ga+lsq also starts from its runs (see identify)
+LINEAR_GA = {'rate_coding': 'linear', 'amplitude_coding': 'linear', 'fitness': 'inverse',
+             'elite': 1, 'rate_floor': 0.01}
 METHODS = ('ga', 'lsq', 'ga+lsq')
 # The seed's identified model (Table 1); FrictionParams() defaults to it.
 PAPER_TABLE1 = FrictionParams()
@@ -204,8 +209,9 @@ class IdentificationResult:
         ``'ga'`` (the best run, or with ``ga_pick='mean'`` the parameters averaged over the
         runs as the seed does), ``'lsq'`` (least squares from :func:`lsq_initial_guess`) or
         ``'ga+lsq'`` (least squares started from the GA's averaged parameters and from each
-        run's best, and from the best of as many runs with linear-coded amplitudes; the
-        lowest-error end point kept).
+        run's best, and from the average and the runs of the previous, linear-coded GA
+        (:data:`LINEAR_GA`), within the wider bounds of the two; the lowest-error end point
+        kept).
     runs : int
         Number of GA runs (0 for ``'lsq'``).
     n_points : int
@@ -753,12 +759,15 @@ def identify(speed, torque, method='ga+lsq', runs=10, seed=0, settings=GASetting
     elif method == 'ga+lsq':
         starts = [ga_mean.params.as_array()] + [r.fit.params.as_array() for r in ga_runs]
         if settings.amplitude_coding == 'log':
-            # log-coded amplitudes favour small k1 (Table 2's best fits); a narrow basin of
-            # large, nearly cancelling k1 and k4 (Table 1's shape, visible in data down to
-            # 0.002 deg/s) is found more often by linear coding: start from both
-            linear = dataclasses.replace(settings, amplitude_coding='linear')
-            starts += [r.fit.params.as_array()
-                       for r in ga_identify(q, tq, runs, seed, linear, bounds)[2]]
+            # log-coded genes favour small amplitudes (Table 2's best fits); the narrow basin
+            # of large, nearly cancelling k1 and k4 (Table 1's shape, visible in data down
+            # to 0.002 deg/s or with the viscous part subtracted) is found more often by the
+            # linear GA: start from both, within the wider of the two bounds
+            linear = dataclasses.replace(settings, **LINEAR_GA)
+            lin_bounds = gene_bounds(q, tq, linear)
+            bounds = (np.minimum(bounds[0], lin_bounds[0]), np.maximum(bounds[1], lin_bounds[1]))
+            mean, _, lin_runs = ga_identify(q, tq, runs, seed, linear, lin_bounds)
+            starts += [mean.params.as_array()] + [r.fit.params.as_array() for r in lin_runs]
         lsq = min((lsq_refine(q, tq, x0, bounds) for x0 in starts), key=lambda f: f.sse)
     if method == 'ga':
         chosen = ga_mean if ga_pick == 'mean' else ga_best
