@@ -22,6 +22,7 @@ SUBCOMMANDS = [
     'replay',
     'analyze',
     'suite',
+    'calibrate_seed',
 ]
 
 
