@@ -10,6 +10,7 @@ from ehservo_ros.analysis import (AnalysisError, analyze_bag, analyze_bags, form
 from ehservo_ros.analysis.analyze import bode_estimate
 from ehservo_ros.analysis.detect import classify_reference
 from ehservo_ros.analysis.synth import synthetic_run, write_bag
+from ehservo_ros.analysis.tables import double_ten_bandwidths
 from ehservo_ros.bag import BagError
 from ehservo_ros.cli import main
 from ehservo_ros.core.friction import RAD_TO_DEG
@@ -527,3 +528,48 @@ def test_a_zero_header_stamp_counts_when_the_topic_has_stamps():
     # a publisher that never fills its stamps: log times
     assert _series_times([0, 0, 0], [5, 6, 7]) == [5, 6, 7]
     assert _series_times([None, None], [5, 6]) == [5, 6]
+
+
+def test_tripped_and_stopped_runs_are_marked_with_empty_metrics(tmp_path):
+    # issue 13.3: an output that stopped (plant tripped) must not print a phase
+    run = synthetic_run('sine', {'amplitude': DEG, 'frequency': 15.0}, duration=1.0,
+                        gain=0.004, lag_deg=-170.0)
+    tripped = write_bag(tmp_path / 'sine_15hz_pid_trip', run, controller='pid',
+                        diagnostic_values={'fault': 'overpressure', 'fault_time_s': '0.4125'})
+    stopped = write_bag(tmp_path / 'sine_15hz_pid_stop', run, controller='pid')
+    ok_run = synthetic_run('sine', {'amplitude': DEG, 'frequency': 15.0}, duration=1.0,
+                           gain=0.95, lag_deg=3.0)
+    ok = write_bag(tmp_path / 'sine_15hz_smc', ok_run, controller='smc_paper',
+                   diagnostic_values={'fault': 'none', 'fault_time_s': ''})
+    ramp = synthetic_run('ramp', {'rate': 0.001 * DEG}, duration=1.0)
+    ramp_bag = write_bag(tmp_path / 'ramp_pid_trip', ramp, controller='pid',
+                         diagnostic_values={'fault': 'following_error',
+                                            'fault_time_s': '0.25'})
+    a_trip, a_stop, a_ok, a_ramp = (analyze_bag(b) for b in (tripped, stopped, ok, ramp_bag))
+    assert a_trip.metrics['status'] == 'tripped: overpressure at t = 0.4125 s'
+    assert a_stop.metrics['status'].startswith('invalid: output stopped')
+    assert a_ok.metrics['status'] == 'ok' and a_ok.metrics['valid'] is True
+    assert a_ok.metrics['phase_error_deg'] == pytest.approx(-3.0, abs=1e-9)
+    for a in (a_trip, a_stop):
+        m = a.metrics
+        assert m['valid'] is False and m['passes'] is False and m['double_ten'] is False
+        assert m['amplitude_error_pct'] is None and m['phase_error_deg'] is None
+        assert a.to_dict()['phase_error_deg'] is None
+    assert a_ramp.metrics['status'] == 'tripped: following_error at t = 0.2500 s'
+    assert a_ramp.metrics['rmse'] is None and a_ramp.metrics['deg'] is None
+    table4 = format_table4([a_trip, a_stop, a_ok])
+    rows = {line.split('|')[2].strip() + line.split('|')[-2]: line
+            for line in table4.splitlines() if line.startswith('| 15.00')}
+    trip_row = next(r for r in rows.values() if 'tripped' in r)
+    cells = [c.strip() for c in trip_row.split('|')]
+    assert 'tripped: overpressure at t = 0.4125 s' in cells
+    # amplitude error, phase error and distortion are empty, never a number
+    assert cells[4] == '-' and cells[6] == '-' and cells[10] == '-'
+    assert 'no (invalid run)' in cells
+    table5 = format_table5([a_ramp])
+    run_row = next(line for line in table5.splitlines() if line.startswith('| run'))
+    assert 'tripped: following_error at t = 0.2500 s' in run_row
+    rmse_row = next(line for line in table5.splitlines() if line.startswith('| RMSE | rad'))
+    assert rmse_row.split('|')[3].strip() == '-'
+    # a tripped run does not count as passing in the bandwidth
+    assert double_ten_bandwidths([a_trip])[('pid', 1.0)][0] == 0.0

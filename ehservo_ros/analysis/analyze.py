@@ -30,6 +30,8 @@ __all__ = [
     'analyze_bags',
     'bode_estimate',
     'friction_estimate',
+    'invalidate',
+    'run_trip',
 ]
 
 
@@ -233,6 +235,51 @@ def _load_torque(plant, t):
     return load.constant + load.sine_amplitude * np.sin(w * t)
 
 
+OUTPUT_STOPPED_PCT = 1.0
+"""A sine run whose output amplitude is under this % of the reference's did not track at all
+(the plant stopped): its phase is undefined and the run is marked invalid."""
+
+# metrics that mean nothing once a run tripped (issue 13.3): left empty, never a number
+_TRACKING_KEYS = ('amplitude_error_pct', 'phase_error_deg', 'distortion_pct', 'saturated_pct',
+                  'mse', 'mae', 'rmse', 'mape', 'max_abs_error', 'deg', 'creep',
+                  'creep_reversals', 'creep_stalls', 'speed_ratio_min', 'speed_ratio_mean',
+                  'speed_ratio_max', 'rise_time_s', 'overshoot_pct', 'settling_time_s',
+                  'peak_time_s', 'bandwidth_3db_hz', 'double_ten_edge_hz')
+
+
+def run_trip(data, t0_ns=None):
+    """
+    Return ``'tripped: <kind> at t = <s> s'`` if a node of the run reported a trip, else None.
+
+    The plant and controller nodes publish ``fault`` (and ``fault_time_s``, the trip's plant
+    time) on ``/diagnostics``; a bag without the time gives the first diagnostic that shows the
+    fault ("by t = ...", relative to the first joint state when ``t0_ns`` is given).
+    """
+    for stamp, _, _, values in data.diagnostics:
+        kind = values.get('fault')
+        if not kind or kind == 'none':
+            continue
+        when = values.get('fault_time_s')
+        try:
+            return f'tripped: {kind} at t = {float(when):.4f} s'
+        except (TypeError, ValueError):
+            rel = stamp - (t0_ns * 1e-9 if t0_ns is not None else 0.0)
+            return f'tripped: {kind} by t = {rel:.3f} s'
+    return None
+
+
+def invalidate(metrics, reason):
+    """Mark ``metrics`` as an invalid run: ``status`` = reason, tracking metrics None."""
+    metrics['status'] = reason
+    metrics['valid'] = False
+    for key in _TRACKING_KEYS:
+        if key in metrics:
+            metrics[key] = None
+    for key in ('double_ten', 'passes'):
+        if key in metrics:
+            metrics[key] = False
+
+
 MAX_DISTORTION_PCT = 10.0
 """A sine run passes only if its output is a sine: fit residual RMS below this % of the
 reference amplitude (the rule of ``core/sweep.py``: a limit cycle is not tracking)."""
@@ -311,7 +358,7 @@ def analyze_bag(path, *, topics=None, joint=None, settle_time=None, settle_perio
     notes.extend(exp.notes)
     metrics = {'samples': int(t.size), 'duration_s': float(t[-1]) if t.size else 0.0,
                'rate_hz': float(1.0 / np.median(np.diff(t))) if t.size > 1 else None,
-               'truncated': bool(data.truncated)}
+               'truncated': bool(data.truncated), 'status': 'ok', 'valid': True}
     hyd = exp.plant.hydraulics
     p_load = effort / hyd.displacement
     series = {'t': t, 'theta': theta, 'omega': omega, 'effort': effort, 'p_load': p_load}
@@ -340,6 +387,14 @@ def analyze_bag(path, *, topics=None, joint=None, settle_time=None, settle_perio
     else:
         notes.append('no reference (topic missing and none could be regenerated): tracking '
                      'metrics not computed')
+    trip = run_trip(data, t0_ns)
+    if trip is None and exp.profile == 'sine' and metrics.get('amplitude_error_pct') is not None \
+            and metrics['amplitude_error_pct'] < -100.0 + OUTPUT_STOPPED_PCT:
+        trip = 'invalid: output stopped (amplitude under ' \
+            f'{OUTPUT_STOPPED_PCT:g} % of the reference)'
+    if trip is not None:
+        invalidate(metrics, trip)
+        notes.append(f'{trip}: tracking metrics left empty')
     fr = data.series.get('friction')
     if fr is not None and 'data' in fr.fields:
         series['friction_speed'] = np.interp((fr.t_ns - t0_ns) * 1e-9, t, omega)

@@ -65,9 +65,12 @@ def _reference(a, out):
         ax.plot(s['t'][keep], s['theta'][keep] * RAD_TO_DEG, label='angle theta', ls='--')
         ax.set_xlabel('time [s]')
         ax.set_ylabel('angle [deg]')
-        ax.set_title(f'last 3 periods at {f:g} Hz: amplitude error '
-                     f'{a.metrics["amplitude_error_pct"]:+.2f} %, phase error '
-                     f'{a.metrics["phase_error_deg"]:+.3f} deg')
+        if a.metrics.get('valid', True):
+            ax.set_title(f'last 3 periods at {f:g} Hz: amplitude error '
+                         f'{a.metrics["amplitude_error_pct"]:+.2f} %, phase error '
+                         f'{a.metrics["phase_error_deg"]:+.3f} deg')
+        else:
+            ax.set_title(f'last 3 periods at {f:g} Hz: {a.metrics["status"]}')
         ax.legend(loc='best')
         ax.grid(True, alpha=0.3)
     return _save(fig, out / 'reference.png')

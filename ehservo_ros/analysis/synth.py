@@ -276,7 +276,8 @@ class _ProjectSink:
 
 def write_bag(path, run, *, controller=None, config=True, reference='trajectory',
               command=True, diagnostics=True, friction_topic=False, bare_mcap=False,
-              extra_config=None, writer='rosbags', chunk_size=None, compression=None):
+              extra_config=None, writer='rosbags', chunk_size=None, compression=None,
+              diagnostic_values=None):
     """
     Write ``run`` as a rosbag2 MCAP bag at ``path``; return the path written.
 
@@ -307,6 +308,9 @@ def write_bag(path, run, *, controller=None, config=True, reference='trajectory'
         ``ehservo.run`` metadata record, as the recorder stores it).
     chunk_size, compression : optional
         Project writer only: chunk size [bytes] and ``'zstd'``/``'lz4'``.
+    diagnostic_values : dict, optional
+        Further key/values of every diagnostic status (e.g. a trip: ``fault``,
+        ``fault_time_s``, as the plant node publishes them).
 
     """
     path = Path(path)
@@ -365,7 +369,9 @@ def write_bag(path, run, *, controller=None, config=True, reference='trajectory'
             status = types['diagnostic_msgs/msg/DiagnosticStatus'](
                 level=0, name='controller_node: loop', message='ok',
                 hardware_id='sim', values=[kv(key='controller', value=str(controller)),
-                                           kv(key='missed_deadlines', value='0')])
+                                           kv(key='missed_deadlines', value='0')]
+                + [kv(key=str(key), value=str(value))
+                   for key, value in (diagnostic_values or {}).items()])
             msg = types[diag_t](header=header(stamp=stamp, frame_id=''), status=[status])
             sink.write(c_diag, t_k, store.serialize_cdr(msg, diag_t))
     sink.close()

@@ -73,12 +73,13 @@ def format_table4(analyses):
         rows.append([f'{m["frequency_hz"]:.2f}', a.controller, _num(m.get('amplitude_deg')),
                      _num(m['amplitude_error_pct'], '{:+.2f}'), p_amp,
                      _num(m['phase_error_deg'], '{:+.3f}'), p_ph,
-                     _pass_text(m), p_dt, _num(m.get('distortion_pct'), '{:.2f}'), a.name])
+                     _pass_text(m), p_dt, _num(m.get('distortion_pct'), '{:.2f}'),
+                     m.get('status', 'ok'), a.name])
     if not rows:
         return ''
     header = ['f [Hz]', 'controller', 'A [deg]', 'amplitude error %', 'paper %',
               'phase error deg', 'paper magnitude deg', 'double ten', 'paper', 'distortion %',
-              'bag']
+              'run', 'bag']
     return (f'Table 4 style: sine tracking (paper: {PAPER}, Table 4, 1 deg; its PID column '
             'beside pid*, its SMC column beside smc*; a phase lag is negative here; a run '
             'passes when |amplitude error| < 10 % and |phase error| < 10 deg and its output is '
@@ -91,6 +92,8 @@ def _passes(m):
 
 
 def _pass_text(m):
+    if not m.get('valid', True):
+        return 'no (invalid run)'
     if m['double_ten'] and not _passes(m):
         return 'no (distorted)'
     return _num(_passes(m))
@@ -168,10 +171,12 @@ def format_table5(analyses):
                 u = '-'
                 if unit == 'deg':
                     continue
-            vals = [a.metrics[key] if unit == 'rad' else a.metrics['deg'][key] for a in ramps]
+            vals = [a.metrics[key] if unit == 'rad' else (a.metrics['deg'] or {}).get(key)
+                    for a in ramps]
             rows.append([label, u] + [_num(v, '{:.4e}') for v in vals]
                         + [_num(PAPER_TABLE5['PID'][key], '{:.4e}'),
                            _num(PAPER_TABLE5['SMC'][key], '{:.4e}')])
+    rows.append(['run', '-'] + [a.metrics.get('status', 'ok') for a in ramps] + ['-', '-'])
     rows.append(['creep', '-'] + [_num(a.metrics.get('creep')) for a in ramps]
                 + [_num(PAPER_RAMP_CREEP['PID']), _num(PAPER_RAMP_CREEP['SMC'])])
     rows.append(['ramp speed', 'deg/s'] + [_num(a.metrics.get('rate_deg_s'), '{:.4g}')
@@ -180,15 +185,19 @@ def format_table5(analyses):
             'MAPE over |r| > 10 % of its peak, a fraction)\n\n' + _table(header, rows))
 
 
+def _ms(seconds):
+    return None if seconds is None else seconds * 1e3
+
+
 def format_steps(analyses):
     """Return a table of the step runs (rise, overshoot, settling)."""
     steps = [a for a in analyses if a.profile == 'step' and 'overshoot_pct' in a.metrics]
     if not steps:
         return ''
     rows = [[a.name, a.controller, _num(a.metrics['step_rad'] * 180.0 / math.pi),
-             _num(a.metrics['rise_time_s'] * 1e3, '{:.1f}'),
+             _num(_ms(a.metrics['rise_time_s']), '{:.1f}'),
              _num(a.metrics['overshoot_pct'], '{:.2f}'),
-             _num(a.metrics['settling_time_s'] * 1e3, '{:.1f}')] for a in steps]
+             _num(_ms(a.metrics['settling_time_s']), '{:.1f}')] for a in steps]
     return 'Step response\n\n' + _table(
         ['bag', 'controller', 'step [deg]', 'rise 10-90 % [ms]', 'overshoot %',
          'settling 2 % [ms]'], rows)
@@ -214,7 +223,7 @@ def format_chirps(analyses):
 
 
 _COMPARE = (
-    ('profile', None), ('frequency_hz', '{:g}'), ('amplitude_error_pct', '{:+.3f}'),
+    ('profile', None), ('status', None), ('frequency_hz', '{:g}'), ('amplitude_error_pct', '{:+.3f}'),
     ('phase_error_deg', '{:+.3f}'), ('double_ten', None), ('distortion_pct', '{:.2f}'),
     ('passes', None), ('saturated_pct', '{:.2f}'), ('rate_deg_s', '{:.4g}'),
     ('mse', '{:.4e}'), ('mae', '{:.4e}'), ('rmse', '{:.4e}'), ('mape', '{:.4e}'),

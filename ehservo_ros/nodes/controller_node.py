@@ -348,6 +348,7 @@ class ControllerNode(Node):
                          'its reference')
             self.get_logger().warning(s.message, throttle_duration_sec=5.0)
         s.extra['fault'] = self.trips.fault.kind if self.trips.fault else 'none'
+        s.extra['fault_time_s'] = self.trips.fault.time if self.trips.fault else ''
         s.extra['stale'] = self.stale or 'none'
         s.level = DiagnosticStatus.ERROR if self.trips.fault else DiagnosticStatus.OK
         if self.trips.fault:

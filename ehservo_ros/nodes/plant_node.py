@@ -266,6 +266,8 @@ class PlantNode(Node):
         s.extra['finite_state'] = bool(all(math.isfinite(float(v)) for v in
                                            list(self.sim.x.ravel())))
         s.extra['fault'] = self.trips.fault.kind if self.trips.fault else 'none'
+        # the analysis marks a tripped run with the trip's plant time (issue 13.3)
+        s.extra['fault_time_s'] = self.trips.fault.time if self.trips.fault else ''
         s.extra['watchdog_expired'] = self.watchdog.expired
         s.extra['watchdog_expirations'] = self.watchdog.expirations
         s.extra['steps_since_command'] = self.watchdog.steps_since_command
