@@ -73,7 +73,7 @@ def _section(a, plots, out):
     return '\n'.join(lines)
 
 
-def write_report(analyses, out_dir, *, plots=True):
+def write_report(analyses, out_dir, *, plots=True, preamble=(), summary=None):
     """
     Write the report of ``analyses`` (a list of BagAnalysis) into ``out_dir``.
 
@@ -85,6 +85,10 @@ def write_report(analyses, out_dir, *, plots=True):
         Report folder (created).
     plots : bool
         Write the PNG plots.
+    preamble : sequence of str
+        Markdown sections printed before the tables (e.g. the seed reproduction).
+    summary : str, optional
+        The tables (default: :func:`format_summary` of ``analyses``).
 
     Returns
     -------
@@ -104,11 +108,12 @@ def write_report(analyses, out_dir, *, plots=True):
         written = write_plots(a, folder) if plots else {}
         sections.append(_section(a, written, out))
     # side by side stays readable up to a handful of bags
-    summary = format_summary(analyses, compare=len(analyses) <= 6)
+    if summary is None:
+        summary = format_summary(analyses, compare=len(analyses) <= 6)
     text = '\n\n'.join([f'# Analysis of {len(analyses)} bag(s)',
                         f'Paper columns quote {PAPER} (reference-plant.md sec. 5); every '
-                        'other number is computed from the bags by `ehservo analyze`.',
-                        summary] + sections) + '\n'
+                        'other number is computed from the bags by `ehservo analyze`.']
+                       + list(preamble) + [summary] + sections) + '\n'
     report = out / 'report.md'
     report.write_text(text)
     (out / 'metrics.json').write_text(json.dumps([a.to_dict() for a in analyses], indent=1)

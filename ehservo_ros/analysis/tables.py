@@ -19,6 +19,7 @@ __all__ = [
     'format_steps',
     'format_chirps',
     'format_comparison',
+    'format_reproduction',
     'double_ten_bandwidths',
 ]
 
@@ -247,3 +248,75 @@ def format_comparison(analyses):
             continue
         rows.append([key] + [_num(v, fmt) if fmt else _num(v) for v in vals])
     return _table(header, rows)
+
+
+def _seed_cell(frequency, family):
+    from ..core.seed_machine import SEED_TABLE4
+    for f, row in SEED_TABLE4.items():
+        if abs(f - frequency) < 0.05 and family in row:
+            return row[family]
+    return None
+
+
+def format_reproduction(analyses, *, title="The seed's machine"):
+    """
+    Return Table 4 and Table 5 of ``analyses`` beside the seed's, with per-cell differences.
+
+    The seed's values are signed as :data:`~ehservo_ros.core.seed_machine.SEED_TABLE4` reads
+    them (PID overshoots, SMC decays, both lag); the difference is ours - seed. The headline
+    gives each controller's double-ten bandwidth over the tested frequencies beside the
+    seed's (SMC 15 Hz, PID 13 Hz). A tripped or invalid run shows its status and no numbers.
+    """
+    rows = []
+    for a in sorted(_sines(analyses), key=lambda a: (a.metrics['frequency_hz'], a.controller)):
+        m = a.metrics
+        fam = paper_family(a.controller)
+        seed = _seed_cell(m['frequency_hz'], fam) if fam else None
+        amp, ph = m.get('amplitude_error_pct'), m.get('phase_error_deg')
+        s_amp = s_ph = d_amp = d_ph = s_dt = '-'
+        if seed is not None:
+            s_amp, s_ph = f'{seed[0]:+.1f}', f'{seed[1]:+.3f}'
+            s_dt = 'yes' if double_ten(*seed) else 'no'
+            if amp is not None and ph is not None:
+                d_amp, d_ph = f'{amp - seed[0]:+.2f}', f'{ph - seed[1]:+.2f}'
+        rows.append([f'{m["frequency_hz"]:g}', a.controller, _num(amp, '{:+.2f}'), s_amp,
+                     d_amp, _num(ph, '{:+.3f}'), s_ph, d_ph, _pass_text(m), s_dt,
+                     m.get('status', 'ok')])
+    parts = []
+    if rows:
+        parts.append(f'{title}: Table 4 (1 deg sines) beside the seed (signed: PID overshoots, '
+                     'SMC decays, both lag; diff = ours - seed)\n\n' + _table(
+                         ['f [Hz]', 'controller', 'amplitude error %', 'seed %', 'diff',
+                          'phase error deg', 'seed deg', 'diff', 'double ten', 'seed',
+                          'run'], rows))
+        lines = []
+        for (ctrl, amp_deg), (bw, freqs, _) in sorted(_bandwidths(analyses).items()):
+            fam = paper_family(ctrl)
+            seed = PAPER_DOUBLE_TEN_HZ.get(fam) if fam else None
+            lines.append(f'- {ctrl}: double ten up to **{bw:g} Hz** (tested '
+                         f'{", ".join(f"{f:g}" for f in freqs)} Hz); seed '
+                         f'{fam or "-"}: {_num(seed, "{:g}")} Hz')
+        parts.append(f'{title}: double-ten headline (seed: SMC to 15 Hz, PID to 13 Hz)\n\n'
+                     + '\n'.join(lines))
+    ramps = sorted([a for a in analyses if a.profile == 'ramp' and 'mse' in a.metrics],
+                   key=lambda a: a.controller)
+    if ramps:
+        rows = []
+        for a in ramps:
+            fam = paper_family(a.controller)
+            seed = PAPER_TABLE5.get(fam, {}) if fam else {}
+            deg = a.metrics.get('deg') or {}
+            for key, label in (('mse', 'MSE'), ('mae', 'MAE'), ('rmse', 'RMSE'),
+                               ('mape', 'MAPE')):
+                ours_rad, ours_deg, s = a.metrics.get(key), deg.get(key), seed.get(key)
+                ratio_rad = ours_rad / s if ours_rad is not None and s else None
+                ratio_deg = ours_deg / s if ours_deg is not None and s else None
+                rows.append([a.controller, label, _num(ours_rad, '{:.4e}'),
+                             _num(ours_deg, '{:.4e}'), _num(s, '{:.4e}'),
+                             _num(ratio_rad, '{:.3g}'), _num(ratio_deg, '{:.3g}'),
+                             a.metrics.get('status', 'ok')])
+        parts.append(f'{title}: Table 5 (0.001 deg/s ramp) beside the seed (ours in rad and '
+                     'in deg, MSE in unit^2, MAPE a fraction; ratio = ours / seed)\n\n'
+                     + _table(['controller', 'metric', 'rad', 'deg', 'seed', 'ratio (rad)',
+                               'ratio (deg)', 'run'], rows))
+    return '\n\n'.join(parts)

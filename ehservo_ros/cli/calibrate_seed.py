@@ -43,6 +43,15 @@ def _default_params():
     return str(Path(__file__).resolve().parents[2] / 'config' / 'controller_seed.yaml')
 
 
+def _yaml_float(value):
+    """Return ``repr(value)`` in a form YAML 1.1 reads as a float (``5e-05`` is a string)."""
+    text = repr(float(value))
+    mantissa, sep, exponent = text.partition('e')
+    if sep and '.' not in mantissa:
+        text = f'{mantissa}.0e{exponent}'
+    return text
+
+
 def render_yaml(cal, command):
     """Return the plant_node parameter file of a calibration's best plant."""
     from ..core.paramspec import to_flat
@@ -64,7 +73,7 @@ def render_yaml(cal, command):
     for group, items in groups.items():
         lines.append(f'    {group}:')
         for name, value in items:
-            text = repr(value) if isinstance(value, float) else (
+            text = _yaml_float(value) if isinstance(value, float) else (
                 value if isinstance(value, str) else str(value).lower()
                 if isinstance(value, bool) else str(value))
             lines.append(f'      {name}: {text}')
