@@ -23,6 +23,14 @@ controller_node:
       velocity_ff_scale: 1.0       # scale on the model velocity gain wh^2/b
       acceleration_ff_scale: 1.0   # scale on the model acceleration gain 2 xi_h wh/b
       jerk_ff_scale: 1.0           # scale on the model jerk gain 1/b
+    pid_tuned:                      # PID tuned by `ehservo tune-pid` (reference plant)
+      kp: 10.0                     # proportional gain P [V/rad]
+      ki: 30.0                     # integral gain I [V/(rad*s)]
+      kd: 0.1412537544622754      # derivative gain D [V*s/rad]
+      derivative_source: speed     # 'difference' of e or 'speed' (r' - speed)
+      derivative_filter: 0.0       # derivative low-pass time constant [s]
+      integral_limit: 10.0         # anti-windup: bound on the integral term ki*int(e) [V]
+      friction_feedforward: true   # add the friction feed-forward
     smc_paper:                      # paper-faithful SMC (seed eq. 31)
       c1: 80.0                     # sliding surface gain c1 (seed eq. 28) [1/s^2]
       c2: 60.0                     # sliding surface gain c2 (seed eq. 28) [1/s]

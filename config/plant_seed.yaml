@@ -13,7 +13,7 @@ plant_node:
       valve_damping: 0.7
       amplifier_gain: 0.00010797867968933578
       command_limit: 10.0
-      displacement: 5e-05
+      displacement: 5.0e-05
       oil_volume: 0.0004
       bulk_modulus: 700000000.0
       leakage: 4.238e-12

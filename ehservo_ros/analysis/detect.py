@@ -28,7 +28,7 @@ __all__ = [
     'classify_reference',
 ]
 
-CONTROLLER_KINDS = ('pid_ff', 'pid', 'smc_paper', 'smc_plus')
+CONTROLLER_KINDS = ('pid_ff', 'pid_tuned', 'pid', 'smc_paper', 'smc_plus')
 
 _NOT_PARAMS = {'profile', 'controller', 'kind', 'mode', 'duration', 'rate', 'name',
                'controller_kind', 'params', 'parameters'}

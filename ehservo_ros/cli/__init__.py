@@ -23,6 +23,7 @@ SUBCOMMANDS = [
     'analyze',
     'suite',
     'calibrate_seed',
+    'tune_pid',
 ]
 
 

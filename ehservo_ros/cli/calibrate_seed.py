@@ -129,6 +129,20 @@ def run(args):
     for kind, rows in cal.validation.items():
         print(f'  {kind} on the best plant (validation, not fitted):')
         print('\n'.join(_rows_text(rows, 'SMC')))
+    if cal.readings:
+        print("  readings of the seed's SMC on the best plant (cost as the PID fit's; "
+              'amplitude % / phase deg at 13, 14, 15, 16 Hz):')
+        for name, (rows, cost) in sorted(cal.readings.items(), key=lambda kv: kv[1][1]):
+            cells = ' '.join(f'{r.amplitude_error_pct:+6.2f}/{r.phase_error_deg:+5.2f}'
+                             for r in rows)
+            print(f'    {cost:8.2f}  {cells}  {name}')
+    for bound in cal.bounds:
+        what = 'free b ratio' if bound.gain_ratio != 1.0 else 'exact b'
+        cells = ' '.join(f'{a:+6.2f}/{p:+5.2f}' for a, p in
+                         zip(bound.amplitude_error_pct, bound.phase_error_deg))
+        print(f'  linear bound ({what}; valve lag {bound.valve_lag:.3g} s, delay '
+              f'{bound.delay:.3g} s, reach gain {bound.reach_gain:.3g}, b ratio '
+              f'{bound.gain_ratio:.3g}): cost {bound.cost:.2f}  {cells}')
     if args.out_yaml:
         print(f'  plant written to {args.out_yaml}')
     return 0

@@ -31,7 +31,7 @@ experiment file (config/experiments/*.yaml), one experiment per file:
     mode: lockstep               # lockstep (default) | realtime
     duration: 1.0                # plant time to run [s]
     step: 0.001                  # control period = plant step [s] (1 kHz)
-    controller: smc_plus         # pid | pid_ff | smc_paper | smc_plus
+    controller: smc_plus         # pid | pid_ff | pid_tuned | smc_paper | smc_plus
     profile: sine                # a core signal, or setpoint (targets on /setpoint)
     signal:                      # the profile's parameters (SI: rad, rad/s, Hz, s)
       amplitude: 0.017453292519943295

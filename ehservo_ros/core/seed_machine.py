@@ -48,6 +48,10 @@ __all__ = [
     'CalibrationFit',
     'Calibration',
     'calibrate_seed',
+    'SMC_READINGS',
+    'smc_readings',
+    'LinearBound',
+    'linear_smc_bound',
 ]
 
 # seed Table 4 (1 deg sines): frequency -> {family: (amplitude error %, phase error deg)},
@@ -162,12 +166,17 @@ class Calibration:
     best: CalibrationFit
     plant: PlantParams
     validation: dict = field(default_factory=dict)
+    readings: dict = field(default_factory=dict)
+    bounds: tuple = ()
 
     def as_dict(self):
-        """Return the JSON form (keys: best, fits, validation)."""
+        """Return the JSON form (keys: best, fits, validation, readings, linear_bounds)."""
         return {'best': self.best.as_dict(), 'fits': [f.as_dict() for f in self.fits],
                 'validation': {k: [r.as_dict() for r in rows]
-                               for k, rows in self.validation.items()}}
+                               for k, rows in self.validation.items()},
+                'readings': {k: {'cost': cost, 'rows': [r.as_dict() for r in rows]}
+                             for k, (rows, cost) in self.readings.items()},
+                'linear_bounds': [b.__dict__ for b in self.bounds]}
 
 
 def _sweep(plant, controllers, config=None):
@@ -208,7 +217,7 @@ def _fit_period(period, *, config, x0, base, max_nfev):
 
 
 def calibrate_seed(*, periods=PERIODS, config=None, b0=1.38e3, valve_lag0=2.0e-4,
-                   base=None, max_nfev=40, validate=('smc_paper',)):
+                   base=None, max_nfev=40, validate=('smc_paper',), readings=True):
     """
     Identify the seed plant's ``b``, valve lag and period from the seed's Table 4 PID row.
 
@@ -226,6 +235,9 @@ def calibrate_seed(*, periods=PERIODS, config=None, b0=1.38e3, valve_lag0=2.0e-4
         Largest number of residual evaluations per period.
     validate : sequence of str
         Controllers run on the best plant against the seed's SMC row (not fitted).
+    readings : bool
+        Also run every reading of :data:`SMC_READINGS` on the best plant and compute the
+        linear bounds (:func:`linear_smc_bound`, with and without a free gain ratio).
 
     Returns
     -------
@@ -240,4 +252,122 @@ def calibrate_seed(*, periods=PERIODS, config=None, b0=1.38e3, valve_lag0=2.0e-4
     plant = seed_plant(best.b, best.valve_lag, best.period, base=base)
     validation = _sweep(plant, list(validate), config) if validate else {}
     return Calibration(fits=fits, best=best, plant=plant,
-                       validation={k: tuple(v) for k, v in validation.items()})
+                       validation={k: tuple(v) for k, v in validation.items()},
+                       readings=smc_readings(plant, config) if readings else {},
+                       bounds=(linear_smc_bound(), linear_smc_bound(free_gain=True))
+                       if readings else ())
+
+
+# readings of the seed's SMC (sec. 7 of shared/reference-plant.md), as smc_paper overrides
+SMC_READINGS = {
+    'as printed (x1, sgn, alpha 1.1, ff at r\')': {},
+    'e in the variable-speed term': {'smc_paper.switching_state': 'error'},
+    'friction ff at the measured speed': {'friction_ff.speed_source': 'measured'},
+    'friction ff without its rate term': {'friction_ff.rate_term': False},
+    'no friction ff': {'smc_paper.friction_feedforward': False},
+    'x3 without the friction model': {'estimator.friction_model': False},
+    'boundary layer sat(s/1)': {'smc_paper.switching': 'saturation'},
+    'alpha = 0.9 (eq. 26)': {'smc_paper.alpha': 0.9},
+}
+
+
+def smc_readings(plant, config=None, readings=None):
+    """
+    Run ``smc_paper`` under every reading of :data:`SMC_READINGS` on ``plant``.
+
+    Returns
+    -------
+    dict
+        ``{reading: (rows, cost)}``; cost = half the sum of squared residuals against the
+        seed's SMC row, amplitude in units of 1.5 points, phase in deg (as the PID fit).
+
+    """
+    from .sweep import config_for
+    out = {}
+    for name, overrides in (SMC_READINGS if readings is None else readings).items():
+        rows = tuple(_sweep(plant, [config_for('smc_paper', config, **overrides)])
+                     ['smc_paper'])
+        amp, ph = seed_residuals(rows, 'SMC')
+        res = np.concatenate([amp / 1.5, ph])
+        out[name] = (rows, float(0.5 * np.sum(np.where(np.isfinite(res), res, 1e3) ** 2)))
+    return out
+
+
+@dataclass(frozen=True)
+class LinearBound:
+    """The best the seed's SMC row can be fitted by the linear loop of :func:`linear_smc_bound`."""
+
+    valve_lag: float
+    delay: float
+    reach_gain: float
+    gain_ratio: float
+    amplitude_error_pct: tuple
+    phase_error_deg: tuple
+    cost: float
+
+
+def _smc_loop(freqs, lag, delay, reach, ratio, wh2, two_xi_wh, c1=80.0, c2=60.0):
+    """
+    Return the closed-loop response y/r of seed eq. 31 on seed eq. 27 (linear, continuous).
+
+    The plant is ``ratio b V(s) e^(-s delay) / (s (s^2 + 2 xi w s + w^2))`` with a
+    second-order valve ``V`` of lag ``2 z / w_v`` (z = 0.7); the controller's model is exact
+    when ``ratio = 1`` and its reaching term ``k1 |s|^alpha sgn(s)`` is linearised to
+    ``reach * s``. With ``V = 1``, no delay and ``ratio = 1`` the response is exactly 1.
+    """
+    s = 2j * np.pi * np.asarray(freqs, dtype=float)
+    v = 1.0
+    if lag > 0.0:
+        wv = 1.4 / lag
+        v = wv * wv / (s * s + 1.4 * wv * s + wv * wv)
+    p = ratio * v * np.exp(-s * delay) / (s * (s * s + two_xi_wh * s + wh2))
+    n = c1 * s + c2 * s * s + reach * (c1 + c2 * s + s * s)
+    return p * (n + s ** 3) / (1.0 + p * (n - wh2 * s - two_xi_wh * s * s))
+
+
+def linear_smc_bound(*, free_gain=False, wh2=5852.0, two_xi_wh=30.0):
+    """
+    Fit the seed's SMC row with the most favourable linear reading of its loop.
+
+    Unknowns, all free and bounded: valve lag 0-10 ms, pure delay 0-10 ms (sampling, ZOH),
+    linearised reaching gain 0-1e4 1/s, and with ``free_gain`` the ratio of the plant's b to
+    the controller's (0.01-100). Friction is left out: the friction feed-forward is meant to
+    cancel it. The cost is that of the PID fit (amplitude / 1.5 points, phase in deg), so
+    the two are comparable: no plant of this family fits the SMC row better than this.
+
+    Returns
+    -------
+    LinearBound
+
+    """
+    from scipy.optimize import least_squares
+    freqs = np.array(SEED_FREQUENCIES)
+    seed = np.array([SEED_TABLE4[f]['SMC'] for f in SEED_FREQUENCIES])
+
+    def metrics(x):
+        ratio = x[3] if free_gain else 1.0
+        t = _smc_loop(freqs, x[0], x[1], x[2], ratio, wh2, two_xi_wh)
+        return 100.0 * (np.abs(t) - 1.0), np.degrees(np.angle(t))
+
+    def fun(x):
+        a, p = metrics(x)
+        return np.concatenate([(a - seed[:, 0]) / 1.5, p - seed[:, 1]])
+
+    x0 = [3e-4, 1e-4, 30.0, 1.0]
+    lo, hi = [0.0, 0.0, 0.0, 0.01], [1e-2, 1e-2, 1e4, 100.0]
+    if not free_gain:
+        x0, lo, hi = x0[:3], lo[:3], hi[:3]
+    best = None
+    # a few deterministic starts: the fit is not convex in the delay
+    for delay0 in (0.0, 1e-4, 1e-3, 3e-3):
+        start = list(x0)
+        start[1] = delay0
+        sol = least_squares(fun, start, bounds=(lo, hi))
+        if best is None or sol.cost < best.cost:
+            best = sol
+    a, p = metrics(best.x)
+    return LinearBound(valve_lag=float(best.x[0]), delay=float(best.x[1]),
+                       reach_gain=float(best.x[2]),
+                       gain_ratio=float(best.x[3]) if free_gain else 1.0,
+                       amplitude_error_pct=tuple(map(float, a)),
+                       phase_error_deg=tuple(map(float, p)), cost=float(best.cost))

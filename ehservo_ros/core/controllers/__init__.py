@@ -8,7 +8,7 @@ Controllers: measurement and reference in, valve command [V] out (:class:`.base.
 
 from .base import Controller
 from .config import (ControllerConfig, CONTROLLERS, EstimatorParams, FrictionFfParams,
-                     PidFfParams, PidParams, SmcParams, SmcPlusParams)
+                     PidFfParams, PidParams, PidTunedParams, SmcParams, SmcPlusParams)
 from .model import ModelTerms
 from .pid import PidController
 from .smc import SlidingModeController, SmcTerms
@@ -24,6 +24,7 @@ __all__ = [
     'PidController',
     'PidFfParams',
     'PidParams',
+    'PidTunedParams',
     'SlidingModeController',
     'SmcParams',
     'SmcPlusParams',
@@ -70,7 +71,7 @@ def make_controller(config, plant_params, *, dt, batch=None):
     if not dt > 0.0:
         raise ParameterError(f"parameter 'dt' = {dt!r} is out of range: allowed 0 < value")
     group = config.group()
-    if config.kind in ('pid', 'pid_ff'):
+    if config.kind in ('pid', 'pid_ff', 'pid_tuned'):
         return PidController(group, plant_params, dt=dt, batch=batch,
                              friction_ff=config.friction_ff)
     return SlidingModeController(group, plant_params, dt=dt, batch=batch,

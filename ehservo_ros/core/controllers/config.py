@@ -26,6 +26,7 @@ __all__ = [
     'CONTROLLERS',
     'PidParams',
     'PidFfParams',
+    'PidTunedParams',
     'SmcParams',
     'SmcPlusParams',
     'FrictionFfParams',
@@ -33,7 +34,7 @@ __all__ = [
     'ControllerConfig',
 ]
 
-CONTROLLERS = ('pid', 'pid_ff', 'smc_paper', 'smc_plus')
+CONTROLLERS = ('pid', 'pid_ff', 'pid_tuned', 'smc_paper', 'smc_plus')
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,31 @@ class PidFfParams(PidParams):
         True, 'add the friction feed-forward (seed sec. 3.3) to the command')
     jerk_ff_scale: float = param(1.0, 'scale on the model jerk gain 1/b', '-',
                                  low=0.0, high=10.0)
+
+
+@dataclass(frozen=True)
+class PidTunedParams(PidParams):
+    """
+    A fair PID: feedback gains from the rule of ``ehservo tune-pid`` (``core/tuning.py``).
+
+    Maximum double-ten bandwidth of the sampled, linearised loop (servo valve, ZOH, the
+    derivative on the measured speed) with a gain margin >= 6 dB and a phase margin >= 45
+    deg. Defaults: the rule run on the reference plant (``config/plant.yaml``); the seed
+    plant's gains are in ``config/controller_seed.yaml``. The friction feed-forward is on,
+    as in ``smc_paper``, so that the comparison is feedback against feedback.
+    """
+
+    kp: float = param(10.0, 'proportional gain P', 'V/rad', low=0.0, high=1e7)
+    ki: float = param(30.0, 'integral gain I', 'V/(rad*s)', low=0.0, high=1e7)
+    kd: float = param(0.1412537544622754, 'derivative gain D', 'V*s/rad', low=0.0, high=1e7)
+    derivative_source: str = param(
+        'speed', "derivative of e: 'difference' (backward difference of e) or 'speed' "
+        "(r' - measured speed)", choices=('difference', 'speed'))
+    derivative_filter: float = param(
+        0.0, 'time constant of the first-order low-pass on the derivative (0: none)', 's',
+        low=0.0, high=10.0)
+    friction_feedforward: bool = param(
+        True, 'add the friction feed-forward (seed sec. 3.3) to the command')
 
 
 @dataclass(frozen=True)
@@ -186,6 +212,7 @@ class ControllerConfig:
     kind: str = param('smc_plus', 'controller kind', choices=CONTROLLERS)
     pid: PidParams = nested(PidParams, 'paper PID baseline')
     pid_ff: PidFfParams = nested(PidFfParams, 'PID with velocity/acceleration feed-forward')
+    pid_tuned: PidTunedParams = nested(PidTunedParams, 'PID tuned by ehservo tune-pid')
     smc_paper: SmcParams = nested(SmcParams, 'paper-faithful SMC (seed eq. 31)')
     smc_plus: SmcPlusParams = nested(SmcPlusParams, 'composite+ SMC')
     friction_ff: FrictionFfParams = nested(FrictionFfParams, 'friction feed-forward')
