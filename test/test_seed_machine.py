@@ -67,7 +67,7 @@ def test_shipped_seed_plant_meets_the_pid_target():
 
 
 def test_calibration_is_reproducible_and_its_residuals_recompute():
-    kw = dict(periods=[1e-3], max_nfev=4, readings=False, validate=())
+    kw = {'periods': [1e-3], 'max_nfev': 4, 'readings': False, 'validate': ()}
     a, b = calibrate_seed(**kw), calibrate_seed(**kw)
     assert a.best.b == b.best.b and a.best.valve_lag == b.best.valve_lag
     assert a.best.amplitude_residuals == b.best.amplitude_residuals

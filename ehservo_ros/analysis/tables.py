@@ -224,7 +224,8 @@ def format_chirps(analyses):
 
 
 _COMPARE = (
-    ('profile', None), ('status', None), ('frequency_hz', '{:g}'), ('amplitude_error_pct', '{:+.3f}'),
+    ('profile', None), ('status', None), ('frequency_hz', '{:g}'),
+    ('amplitude_error_pct', '{:+.3f}'),
     ('phase_error_deg', '{:+.3f}'), ('double_ten', None), ('distortion_pct', '{:.2f}'),
     ('passes', None), ('saturated_pct', '{:.2f}'), ('rate_deg_s', '{:.4g}'),
     ('mse', '{:.4e}'), ('mae', '{:.4e}'), ('rmse', '{:.4e}'), ('mape', '{:.4e}'),

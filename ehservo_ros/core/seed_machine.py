@@ -260,7 +260,7 @@ def calibrate_seed(*, periods=PERIODS, config=None, b0=1.38e3, valve_lag0=2.0e-4
 
 # readings of the seed's SMC (sec. 7 of shared/reference-plant.md), as smc_paper overrides
 SMC_READINGS = {
-    'as printed (x1, sgn, alpha 1.1, ff at r\')': {},
+    "as printed (x1, sgn, alpha 1.1, ff at r')": {},
     'e in the variable-speed term': {'smc_paper.switching_state': 'error'},
     'friction ff at the measured speed': {'friction_ff.speed_source': 'measured'},
     'friction ff without its rate term': {'friction_ff.rate_term': False},

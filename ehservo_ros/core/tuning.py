@@ -185,7 +185,9 @@ def tune_pid(plant_params, *, dt=None, min_gm_db=6.0, min_pm_deg=45.0,
     ki_ratios : sequence of float
         ``ki = ratio * kp`` [1/s] for each ratio.
     kp_range, kd_range : tuple of float
-        Grid bounds [V/rad], [V s/rad]; ``points`` log-spaced values each (kd = 0 added).
+        Grid bounds [V/rad], [V s/rad].
+    points : int
+        Log-spaced values of each of kp and kd on the grid (kd = 0 added).
     f_max_hz, f_step_hz : float
         Frequency grid of the double-ten bandwidth [Hz].
 
