@@ -75,7 +75,10 @@ def test_factory_builds_each_kind_and_the_kinds_differ():
 def test_command_saturates_at_the_limit(kind, err):
     c = make_controller(kind, PLANT, dt=1e-3)
     meas = Measurement(angle=0.0, speed=0.0, torque=0.0)
-    # a position error and a jerk demand far beyond what 10 V can give
+    # a position error and a jerk demand far beyond what 10 V can give (pid_tuned has no
+    # model feed-forward and kp = 10 V/rad: 0.5 rad asks 5 V of it, so ask it 5 rad)
+    if kind == 'pid_tuned':
+        err = 10.0 * err
     u = c.update(0.0, meas, Reference(err, 0.0, 0.0, 1e6 * err))
     assert abs(u) == pytest.approx(PLANT.hydraulics.command_limit)
     assert math.copysign(1.0, u) == math.copysign(1.0, err)
