@@ -157,3 +157,10 @@ def test_lockstep_on_the_seed_plant_equals_the_offline_loop(tmp_path):
     assert err <= 1e-9, (err, u_err)
     assert u_err <= 1e-8
     assert max(abs(x) for x in angle) > 0.3 * signal['amplitude']
+
+
+def test_sweep_takes_the_controller_file_of_the_seed_plant():
+    from ehservo_ros.cli.sweep import companion_params
+    assert companion_params(str(PLANT_SEED)) == str(CONTROLLER_SEED)
+    assert companion_params(str(ROOT / 'config' / 'plant.yaml')) is None
+    assert companion_params(None) is None

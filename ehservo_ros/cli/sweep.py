@@ -10,7 +10,7 @@ Examples::
 
 import json
 
-__all__ = ['add_parser', 'run']
+__all__ = ['add_parser', 'companion_params', 'run']
 
 
 def add_parser(subparsers):
@@ -30,7 +30,10 @@ def add_parser(subparsers):
     p.add_argument('--settle-time', type=float, default=0.5, help='settling time [s]')
     p.add_argument('--plant', default=None, help='plant parameter file (default: reference)')
     p.add_argument('--params', default=None, help='controller parameter file '
-                   '(controller_node: ros__parameters:)')
+                   '(controller_node: ros__parameters:); default: the controller file that '
+                   'belongs to --plant (plant_<name>.yaml -> controller_<name>.yaml beside '
+                   'it, e.g. config/controller_seed.yaml for the seed plant), else the '
+                   'defaults')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a controller parameter, e.g. '
                    'smc_plus.orifice_compensation=false (repeatable)')
@@ -64,6 +67,25 @@ def _overrides(items):
     return out
 
 
+def companion_params(plant):
+    """
+    Return the controller file that belongs to a plant file, or None.
+
+    ``plant_<name>.yaml`` pairs with ``controller_<name>.yaml`` in the same folder: the
+    seed's machine (``config/plant_seed.yaml``) is calibrated with the seed's PID as read in
+    ``config/controller_seed.yaml`` (docs/seed_machine.md), and sweeping one without the
+    other would not be that machine.
+    """
+    from pathlib import Path
+    if not plant:
+        return None
+    path = Path(plant)
+    if not path.name.startswith('plant_'):
+        return None
+    pair = path.with_name('controller_' + path.name[len('plant_'):])
+    return str(pair) if pair.is_file() else None
+
+
 def _fmt(x, spec):
     return 'nan' if x != x else format(x, spec)
 
@@ -76,7 +98,10 @@ def run(args):
     from ..core.sweep import ramp_study, sweep_bandwidth
     try:
         plant = load_plant_params(args.plant)
-        config = load_controller_config(args.params)
+        params = args.params or companion_params(args.plant)
+        if params and not args.params and not args.json:
+            print(f'controller parameters: {params} (the controller file of {args.plant})')
+        config = load_controller_config(params)
         if args.set:
             from ..core.paramspec import update
             config = update(config, _overrides(args.set))
