@@ -26,6 +26,8 @@ setup(
         (os.path.join('share', PACKAGE, 'config'), glob('config/*.yaml')),
         (os.path.join('share', PACKAGE, 'config', 'experiments'),
          glob('config/experiments/*.yaml')),
+        (os.path.join('share', PACKAGE, 'config', 'experiments', 'seed'),
+         glob('config/experiments/seed/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
