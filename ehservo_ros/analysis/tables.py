@@ -19,6 +19,7 @@ __all__ = [
     'format_steps',
     'format_chirps',
     'format_comparison',
+    'format_reproduction',
     'double_ten_bandwidths',
 ]
 
@@ -73,12 +74,13 @@ def format_table4(analyses):
         rows.append([f'{m["frequency_hz"]:.2f}', a.controller, _num(m.get('amplitude_deg')),
                      _num(m['amplitude_error_pct'], '{:+.2f}'), p_amp,
                      _num(m['phase_error_deg'], '{:+.3f}'), p_ph,
-                     _pass_text(m), p_dt, _num(m.get('distortion_pct'), '{:.2f}'), a.name])
+                     _pass_text(m), p_dt, _num(m.get('distortion_pct'), '{:.2f}'),
+                     m.get('status', 'ok'), a.name])
     if not rows:
         return ''
     header = ['f [Hz]', 'controller', 'A [deg]', 'amplitude error %', 'paper %',
               'phase error deg', 'paper magnitude deg', 'double ten', 'paper', 'distortion %',
-              'bag']
+              'run', 'bag']
     return (f'Table 4 style: sine tracking (paper: {PAPER}, Table 4, 1 deg; its PID column '
             'beside pid*, its SMC column beside smc*; a phase lag is negative here; a run '
             'passes when |amplitude error| < 10 % and |phase error| < 10 deg and its output is '
@@ -91,6 +93,8 @@ def _passes(m):
 
 
 def _pass_text(m):
+    if not m.get('valid', True):
+        return 'no (invalid run)'
     if m['double_ten'] and not _passes(m):
         return 'no (distorted)'
     return _num(_passes(m))
@@ -168,10 +172,12 @@ def format_table5(analyses):
                 u = '-'
                 if unit == 'deg':
                     continue
-            vals = [a.metrics[key] if unit == 'rad' else a.metrics['deg'][key] for a in ramps]
+            vals = [a.metrics[key] if unit == 'rad' else (a.metrics['deg'] or {}).get(key)
+                    for a in ramps]
             rows.append([label, u] + [_num(v, '{:.4e}') for v in vals]
                         + [_num(PAPER_TABLE5['PID'][key], '{:.4e}'),
                            _num(PAPER_TABLE5['SMC'][key], '{:.4e}')])
+    rows.append(['run', '-'] + [a.metrics.get('status', 'ok') for a in ramps] + ['-', '-'])
     rows.append(['creep', '-'] + [_num(a.metrics.get('creep')) for a in ramps]
                 + [_num(PAPER_RAMP_CREEP['PID']), _num(PAPER_RAMP_CREEP['SMC'])])
     rows.append(['ramp speed', 'deg/s'] + [_num(a.metrics.get('rate_deg_s'), '{:.4g}')
@@ -180,15 +186,19 @@ def format_table5(analyses):
             'MAPE over |r| > 10 % of its peak, a fraction)\n\n' + _table(header, rows))
 
 
+def _ms(seconds):
+    return None if seconds is None else seconds * 1e3
+
+
 def format_steps(analyses):
     """Return a table of the step runs (rise, overshoot, settling)."""
     steps = [a for a in analyses if a.profile == 'step' and 'overshoot_pct' in a.metrics]
     if not steps:
         return ''
     rows = [[a.name, a.controller, _num(a.metrics['step_rad'] * 180.0 / math.pi),
-             _num(a.metrics['rise_time_s'] * 1e3, '{:.1f}'),
+             _num(_ms(a.metrics['rise_time_s']), '{:.1f}'),
              _num(a.metrics['overshoot_pct'], '{:.2f}'),
-             _num(a.metrics['settling_time_s'] * 1e3, '{:.1f}')] for a in steps]
+             _num(_ms(a.metrics['settling_time_s']), '{:.1f}')] for a in steps]
     return 'Step response\n\n' + _table(
         ['bag', 'controller', 'step [deg]', 'rise 10-90 % [ms]', 'overshoot %',
          'settling 2 % [ms]'], rows)
@@ -214,7 +224,8 @@ def format_chirps(analyses):
 
 
 _COMPARE = (
-    ('profile', None), ('frequency_hz', '{:g}'), ('amplitude_error_pct', '{:+.3f}'),
+    ('profile', None), ('status', None), ('frequency_hz', '{:g}'),
+    ('amplitude_error_pct', '{:+.3f}'),
     ('phase_error_deg', '{:+.3f}'), ('double_ten', None), ('distortion_pct', '{:.2f}'),
     ('passes', None), ('saturated_pct', '{:.2f}'), ('rate_deg_s', '{:.4g}'),
     ('mse', '{:.4e}'), ('mae', '{:.4e}'), ('rmse', '{:.4e}'), ('mape', '{:.4e}'),
@@ -238,3 +249,75 @@ def format_comparison(analyses):
             continue
         rows.append([key] + [_num(v, fmt) if fmt else _num(v) for v in vals])
     return _table(header, rows)
+
+
+def _seed_cell(frequency, family):
+    from ..core.seed_machine import SEED_TABLE4
+    for f, row in SEED_TABLE4.items():
+        if abs(f - frequency) < 0.05 and family in row:
+            return row[family]
+    return None
+
+
+def format_reproduction(analyses, *, title="The seed's machine"):
+    """
+    Return Table 4 and Table 5 of ``analyses`` beside the seed's, with per-cell differences.
+
+    The seed's values are signed as :data:`~ehservo_ros.core.seed_machine.SEED_TABLE4` reads
+    them (PID overshoots, SMC decays, both lag); the difference is ours - seed. The headline
+    gives each controller's double-ten bandwidth over the tested frequencies beside the
+    seed's (SMC 15 Hz, PID 13 Hz). A tripped or invalid run shows its status and no numbers.
+    """
+    rows = []
+    for a in sorted(_sines(analyses), key=lambda a: (a.metrics['frequency_hz'], a.controller)):
+        m = a.metrics
+        fam = paper_family(a.controller)
+        seed = _seed_cell(m['frequency_hz'], fam) if fam else None
+        amp, ph = m.get('amplitude_error_pct'), m.get('phase_error_deg')
+        s_amp = s_ph = d_amp = d_ph = s_dt = '-'
+        if seed is not None:
+            s_amp, s_ph = f'{seed[0]:+.1f}', f'{seed[1]:+.3f}'
+            s_dt = 'yes' if double_ten(*seed) else 'no'
+            if amp is not None and ph is not None:
+                d_amp, d_ph = f'{amp - seed[0]:+.2f}', f'{ph - seed[1]:+.2f}'
+        rows.append([f'{m["frequency_hz"]:g}', a.controller, _num(amp, '{:+.2f}'), s_amp,
+                     d_amp, _num(ph, '{:+.3f}'), s_ph, d_ph, _pass_text(m), s_dt,
+                     m.get('status', 'ok')])
+    parts = []
+    if rows:
+        parts.append(f'{title}: Table 4 (1 deg sines) beside the seed (signed: PID overshoots, '
+                     'SMC decays, both lag; diff = ours - seed)\n\n' + _table(
+                         ['f [Hz]', 'controller', 'amplitude error %', 'seed %', 'diff',
+                          'phase error deg', 'seed deg', 'diff', 'double ten', 'seed',
+                          'run'], rows))
+        lines = []
+        for (ctrl, amp_deg), (bw, freqs, _) in sorted(_bandwidths(analyses).items()):
+            fam = paper_family(ctrl)
+            seed = PAPER_DOUBLE_TEN_HZ.get(fam) if fam else None
+            lines.append(f'- {ctrl}: double ten up to **{bw:g} Hz** (tested '
+                         f'{", ".join(f"{f:g}" for f in freqs)} Hz); seed '
+                         f'{fam or "-"}: {_num(seed, "{:g}")} Hz')
+        parts.append(f'{title}: double-ten headline (seed: SMC to 15 Hz, PID to 13 Hz)\n\n'
+                     + '\n'.join(lines))
+    ramps = sorted([a for a in analyses if a.profile == 'ramp' and 'mse' in a.metrics],
+                   key=lambda a: a.controller)
+    if ramps:
+        rows = []
+        for a in ramps:
+            fam = paper_family(a.controller)
+            seed = PAPER_TABLE5.get(fam, {}) if fam else {}
+            deg = a.metrics.get('deg') or {}
+            for key, label in (('mse', 'MSE'), ('mae', 'MAE'), ('rmse', 'RMSE'),
+                               ('mape', 'MAPE')):
+                ours_rad, ours_deg, s = a.metrics.get(key), deg.get(key), seed.get(key)
+                ratio_rad = ours_rad / s if ours_rad is not None and s else None
+                ratio_deg = ours_deg / s if ours_deg is not None and s else None
+                rows.append([a.controller, label, _num(ours_rad, '{:.4e}'),
+                             _num(ours_deg, '{:.4e}'), _num(s, '{:.4e}'),
+                             _num(ratio_rad, '{:.3g}'), _num(ratio_deg, '{:.3g}'),
+                             a.metrics.get('status', 'ok')])
+        parts.append(f'{title}: Table 5 (0.001 deg/s ramp) beside the seed (ours in rad and '
+                     'in deg, MSE in unit^2, MAPE a fraction; ratio = ours / seed)\n\n'
+                     + _table(['controller', 'metric', 'rad', 'deg', 'seed', 'ratio (rad)',
+                               'ratio (deg)', 'run'], rows))
+    return '\n\n'.join(parts)

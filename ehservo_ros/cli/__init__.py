@@ -22,6 +22,8 @@ SUBCOMMANDS = [
     'replay',
     'analyze',
     'suite',
+    'calibrate_seed',
+    'tune_pid',
 ]
 
 
