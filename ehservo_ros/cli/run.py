@@ -14,6 +14,7 @@ import signal
 import sys
 import time
 
+from ehservo_ros.cli.hosts import HOSTS_HELP, parse_hosts
 from ehservo_ros.core.paramspec import ParameterError, read_yaml
 from ehservo_ros.nodes.procs import NodeProcess, stop_all
 import yaml
@@ -51,6 +52,7 @@ experiment file (config/experiments/*.yaml), one experiment per file:
       keystore: /path/to/keystore  # made with `ros2 security create_keystore`
       strategy: Enforce          # Enforce | Permissive
       enclave_root: /ehservo_ros # each node runs with --enclave <root>/<node>
+""" + HOSTS_HELP + """
 
 Output in OUT (default runs/<timestamp>-<name>): params/<node>.yaml (the overrides the
 runner generated), logs/<node>.log, bag/ (when recorded) and summary.json. The exit code is
@@ -68,7 +70,7 @@ class Experiment:
     """A validated experiment configuration (see :data:`CONFIG_HELP`)."""
 
     KEYS = ('name', 'mode', 'duration', 'step', 'controller', 'profile', 'signal', 'record',
-            'timeout', 'params', 'overrides', 'security')
+            'timeout', 'params', 'overrides', 'security', 'hosts')
 
     def __init__(self, data, path=None):
         self.path = Path(path) if path is not None else None
@@ -97,6 +99,7 @@ class Experiment:
                                      'controller, command, recorder')
         self.overrides = {k: dict(v or {}) for k, v in (data.get('overrides') or {}).items()}
         self.security = self._security(data.get('security'))
+        self.hosts = parse_hosts(data.get('hosts'))
 
     @staticmethod
     def _security(data):
@@ -255,6 +258,8 @@ def run_experiment(exp, out, *, mode=None, log=print):
     plan = node_plan(exp, out, mode)
     # every enclave is checked before any node starts
     security = {node: exp.security_for(node) for node, _ in plan}
+    if exp.hosts is not None:
+        exp.hosts.check([node for node, _ in plan])
     timeout = exp.timeout or 60.0 + 20.0 * exp.duration
     procs = []
     failure = None
@@ -265,7 +270,13 @@ def run_experiment(exp, out, *, mode=None, log=print):
     try:
         for node, files in plan:
             ros_args, env = security[node]
-            procs.append(NodeProcess(node, files, ros_args, log_dir=out / 'logs', env=env))
+            netns = None
+            if exp.hosts is not None:
+                # the node's host: its namespace (or here) and its DDS discovery
+                netns, host_env = exp.hosts.for_node(node)
+                env = {**env, **host_env}
+            procs.append(NodeProcess(node, files, ros_args, log_dir=out / 'logs', env=env,
+                                     netns=netns))
         log(f'ehservo run: {exp.name} ({mode}, {exp.duration:g} s) -> {out}')
         plant = procs[-1]
         while True:
@@ -320,6 +331,7 @@ def run_experiment(exp, out, *, mode=None, log=print):
         'bag': str(out / 'bag') if exp.record and recorder_available() else None,
         'messages_expected': {'/joint_states': steps + 1, '/valve_command': steps + 1}
         if mode == 'lockstep' else None,
+        'hosts': exp.hosts.summary() if exp.hosts is not None else None,
         'ok': failure is None,
         'failure': failure,
         'command_line': sys.argv,

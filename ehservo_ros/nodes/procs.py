@@ -32,6 +32,16 @@ def _die_with_parent():
         pass
 
 
+def _in_netns(name):
+    """Return a ``preexec_fn``: die with the parent, then enter network namespace ``name``."""
+    from ehservo_ros.netns import enter_netns
+
+    def preexec():
+        _die_with_parent()
+        enter_netns(name)
+    return preexec
+
+
 def _dump_stacks(procs):
     """Ask hanging nodes for their stacks (SIGUSR1 -> faulthandler, into their logs)."""
     for p in procs:
@@ -69,10 +79,14 @@ class NodeProcess:
         used, output goes to ``/dev/null``.
     env : dict, optional
         Extra environment variables.
+    netns : str, optional
+        Network namespace (``/run/netns/<netns>``) to run the node in (another "host",
+        :mod:`ehservo_ros.netns`); default: this process's.
 
     """
 
-    def __init__(self, node, params_files=(), ros_args=(), *, log_dir=None, env=None):
+    def __init__(self, node, params_files=(), ros_args=(), *, log_dir=None, env=None,
+                 netns=None):
         self.node = node
         self.argv = node_command(node, params_files, ros_args)
         self.log_path = None
@@ -89,7 +103,8 @@ class NodeProcess:
         extra.update(env or {})
         self.proc = subprocess.Popen(
             self.argv, stdout=out, stderr=subprocess.STDOUT, env=child_env(extra),
-            start_new_session=True, preexec_fn=_die_with_parent)
+            start_new_session=True,
+            preexec_fn=_die_with_parent if netns is None else _in_netns(netns))
         if out is not subprocess.DEVNULL:
             out.close()
 
