@@ -39,8 +39,8 @@ import signal
 import subprocess
 import time
 
-__all__ = ['NetnsError', 'SUBNET', 'TwoHosts', 'enter_netns', 'netns_unavailable',
-           'remove_stale']
+__all__ = ['CONTROL_SIDE', 'NetnsError', 'PLANT_SIDE', 'SUBNET', 'TwoHosts', 'enter_netns',
+           'netns_unavailable', 'remove_stale', 'run_split', 'wait_for_traffic']
 
 PREFIX = 'ehs'
 SUBNET = '10.254.0.0/30'
@@ -296,3 +296,58 @@ class TwoHosts:
 def _sigterm_exit(signum, frame):
     """SIGTERM while namespaces exist: unwind (context managers, atexit) instead of dying."""
     raise SystemExit(128 + signum)
+
+
+PLANT_SIDE = ('plant_node', 'recorder_node')
+CONTROL_SIDE = ('controller_node', 'command_node')
+
+
+def run_split(data, out, net=None, *, during=None, log=None):
+    """
+    Run the experiment ``data`` (an ``experiment:`` mapping) with ``ehservo run``'s machinery.
+
+    With ``net`` (a :class:`TwoHosts`), plant and recorder run on host a and controller and
+    command node on host b (a ``hosts:`` section is added); without, all on this machine.
+    ``during(net)``, if given, runs in a thread while the stack runs (fault injection).
+    Returns ``(exit_code, summary)``.
+    """
+    import threading
+    from ehservo_ros.cli.run import Experiment, run_experiment
+    data = dict(data)
+    if net is not None:
+        data['hosts'] = net.hosts_section(PLANT_SIDE, CONTROL_SIDE)
+    exp = Experiment(data)
+    errors = []
+
+    def guarded():
+        try:
+            during(net)
+        except BaseException as exc:  # noqa: B902 - reported with the run's result
+            errors.append(exc)
+    helper = threading.Thread(target=guarded, daemon=True) if during else None
+    if helper:
+        helper.start()
+    code, summary = run_experiment(exp, out, log=log or (lambda *a: None))
+    if helper:
+        helper.join(60)
+    if errors:
+        raise errors[0]
+    return code, summary
+
+
+def wait_for_traffic(net, *, packets_per_s=500.0, timeout=60.0):
+    """
+    Wait until host a sends ``packets_per_s`` over the veth: the loop is running.
+
+    At 1 kHz the plant alone sends a joint state per millisecond; discovery traffic is a few
+    packets per second. Raises ``TimeoutError``.
+    """
+    deadline = time.monotonic() + timeout
+    last = net.counters()[net.netns[0]]['tx_packets']
+    while time.monotonic() < deadline:
+        time.sleep(0.25)
+        now = net.counters()[net.netns[0]]['tx_packets']
+        if (now - last) / 0.25 >= packets_per_s:
+            return
+        last = now
+    raise TimeoutError(f'no loop traffic on the veth after {timeout:g} s')

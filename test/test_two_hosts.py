@@ -1,0 +1,245 @@
+"""
+The stack split over two hosts: plant + recorder in one network namespace, controller +
+command node in another, DDS over the veth between them (``ehservo_ros/netns.py``).
+
+Everything is read from the recorder's bag on the plant's side and from the node logs (the
+test process is on neither host). Skipped only where the machine refuses network namespaces.
+"""
+
+import math
+import os
+import signal
+import time
+
+from ehservo_ros.netns import netns_unavailable, run_split, TwoHosts, wait_for_traffic
+import numpy as np
+import pytest
+
+REASON = netns_unavailable()
+pytestmark = [pytest.mark.skipif(REASON is not None, reason=f'two hosts: {REASON}'),
+              pytest.mark.timeout(300)]
+
+AMPLITUDE = 0.03          # rad: the error stays inside the 5 deg window wherever it stops
+SINE = {'amplitude': AMPLITUDE, 'frequency': 3.0}
+CMD_TIMEOUT_STEPS = 20    # safety.cmd_timeout_steps (config/plant.yaml)
+PERIODS = {n: {'node.diagnostics_period': 0.1}
+           for n in ('plant_node', 'controller_node', 'command_node')}
+# after a partition of T s the backlog of every topic comes at once: the recorder's reader
+# must hold it (keep-last replaces what it has not taken yet), 10 s at 1 kHz
+PERIODS['recorder_node'] = {'qos_depth': 10000}
+# real time as config/experiments/setpoint_realtime.yaml runs it: SCHED_FIFO where permitted
+PRIORITY = {'plant_node': 50, 'controller_node': 50, 'command_node': 40}
+
+
+def experiment(name, mode, duration, **extra):
+    """Return the ``experiment:`` mapping of a recorded smc_plus sine run."""
+    data = {'name': name, 'mode': mode, 'duration': duration, 'step': 0.001,
+            'controller': 'smc_plus', 'profile': 'sine', 'record': True, 'timeout': 120,
+            'signal': SINE, 'overrides': {k: dict(v) for k, v in PERIODS.items()}}
+    if mode == 'realtime':
+        for node, priority in PRIORITY.items():
+            data['overrides'][node]['node.sched_priority'] = priority
+    data.update(extra)
+    return data
+
+
+def bag_of(summary):
+    """Return the run's bag, read."""
+    from ehservo_ros.analysis.bagdata import read_bag
+    return read_bag(summary['bag'])
+
+
+def diags(bag, node):
+    """Return the ``(stamp, message, values)`` rows of ``ehservo/<node>`` in the bag."""
+    return [(t, msg, v) for t, name, msg, v in bag.diagnostics if name == f'ehservo/{node}']
+
+
+def log(out, node):
+    """Return the log text of ``node`` in the run folder ``out``."""
+    return (out / 'logs' / f'{node}.log').read_text(errors='replace')
+
+
+def tracks(angle):
+    """Whether the angles swing through most of the sine's amplitude both ways."""
+    return angle.max() > 0.8 * AMPLITUDE and angle.min() < -0.8 * AMPLITUDE
+
+
+# -- lockstep: the same numbers over the link --------------------------------------------------
+def test_lockstep_across_hosts_records_bit_identical_joint_states(tmp_path):
+    data = experiment('lockstep', 'lockstep', 0.3, signal={'amplitude': math.radians(1.0),
+                                                          'frequency': 13.0})
+    code, here = run_split(data, tmp_path / 'here')
+    assert code == 0, here['failure']
+    with TwoHosts() as net:
+        code, split = run_split(data, tmp_path / 'split', net)
+        crossed = net.counters()
+    assert code == 0, split['failure']
+    assert split['hosts']['a']['netns'] == net.netns[0]
+    # the states went over the veth (host a sent them), not through shared memory
+    assert crossed[net.netns[0]]['tx_packets'] > 300, crossed
+    steps = 300
+    a, b = bag_of(here).series['joint_states'], bag_of(split).series['joint_states']
+    assert len(a) == len(b) == steps + 1
+    assert np.array_equal(a.t_ns, b.t_ns)
+    for key in ('position', 'velocity', 'effort'):
+        assert np.array_equal(a.fields[key], b.fields[key]), key
+    ua, ub = bag_of(here).series['valve_command'], bag_of(split).series['valve_command']
+    assert np.array_equal(ua.fields['data'], ub.fields['data'])
+
+
+# -- real time: link faults ----------------------------------------------------------------------
+class Fault:
+    """What the fault thread did, in wall-clock time (``time.time()``, the bag's log time)."""
+
+    def __init__(self):
+        self.start = self.end = None
+
+
+def realtime_run(tmp_path, name, inject, duration=8.0):
+    """Run 8 s of real time split over two hosts; ``inject(net, fault)`` once the loop runs."""
+    fault = Fault()
+
+    def during(net):
+        wait_for_traffic(net)
+        time.sleep(2.0)
+        inject(net, fault)
+
+    with TwoHosts() as net:
+        code, summary = run_split(experiment(name, 'realtime', duration), tmp_path / name,
+                                  net, during=during)
+    return code, summary, fault
+
+
+def check_survived(out, code, summary, fault, *, min_gap):
+    """
+    The checks shared by the partition and the stopped controller (see the module docs).
+
+    Returns the bag.
+    """
+    assert code == 0, summary['failure']
+    assert fault.start is not None and fault.end is not None, 'the fault never ran'
+    stats = summary['plant_stats']
+    bag = bag_of(summary)
+    js, cmd = bag.series['joint_states'], bag.series['valve_command']
+    # the recorder on the plant's side lost nothing it received: every joint state, and at
+    # least every command the plant took by its stop_time (the plant's final statistics;
+    # the commands that come after it are recorded too)
+    assert len(js) == stats['steps'], (len(js), stats['steps'])
+    taken = sum(v for k, v in stats.items() if k.startswith('input_'))
+    assert len(cmd) >= taken, (taken, len(cmd))
+    # the fault happened while the plant stepped, with time before and after
+    assert js.log_t[0] < fault.start - 1.0 and js.log_t[-1] > fault.end + 2.0, \
+        (js.log_t[0], js.log_t[-1], fault.start, fault.end)
+    # the bag says when the link was gone: no command logged during the fault, one gap
+    # as long as it
+    gaps = np.diff(cmd.log_t)
+    i = int(np.argmax(gaps))
+    assert gaps[i] >= min_gap, gaps[i]
+    assert cmd.log_t[i] <= fault.start + 0.05 and cmd.log_t[i + 1] >= fault.end - 0.05, \
+        (cmd.log_t[i], cmd.log_t[i + 1], fault.start, fault.end)
+    last_cmd = cmd.log_t[i]
+    # the valve went to null within cmd_timeout_steps of the last command: the plant's
+    # watchdog says so, and the shaft stops (a null valve locks the motor)
+    plant = diags(bag, 'plant_node')
+    expired = [r for r in plant if r[2].get('watchdog_expired') == 'True'
+               and fault.start <= r[0] <= fault.end + 0.05]
+    assert expired, [r[1] for r in plant]
+    assert all('command watchdog' in r[1] for r in expired)
+    assert int(plant[-1][2]['watchdog_expirations']) >= 1
+    for _, _, values in plant:
+        since = int(values['steps_since_command'])
+        assert (values['watchdog_expired'] == 'True') == (since >= CMD_TIMEOUT_STEPS) or \
+            since == 0, values
+    before = (js.log_t < fault.start) & (js.log_t > fault.start - 0.4)
+    moving = np.abs(js.fields['velocity'][before]).max()
+    assert moving > 0.3                     # 3 Hz, 0.03 rad: 0.57 rad/s peak
+    if fault.end - last_cmd > 0.8:
+        # a null valve locks the motor: at rest 0.6 s after the last command (the oil's
+        # compliance lets it swing out first, as in test_faults_lockstep.py)
+        still = (js.t >= last_cmd + 0.6) & (js.t <= fault.end)
+        assert still.any()
+        assert np.abs(js.fields['velocity'][still]).max() < 0.05 * moving
+    # no trip, no garbage, nobody crashed
+    assert all(r[2]['fault'] == 'none' for r in plant)
+    assert all(math.isfinite(v) for v in js.fields['position'])
+    assert stats['fault'] == 'none' and int(stats['input_non_finite']) == 0
+    ctl = diags(bag, 'controller_node')
+    assert ctl and all(r[2]['fault'] == 'none' for r in ctl)
+    assert all(c == 0 for c in summary['exit_codes'].values()), summary['exit_codes']
+    for node in ('plant_node', 'controller_node', 'command_node', 'recorder_node'):
+        assert 'Traceback' not in log(summary_out(summary), node), node
+    # the controller answered the states that had waited with null commands (stale) ...
+    assert int(ctl[-1][2]['stale_inputs']) > 0, ctl[-1][2]
+    assert 'stale joint_state' in log(summary_out(summary), 'controller_node')
+    after = cmd.fields['data'][(cmd.log_t >= fault.end) & (cmd.log_t < fault.end + 0.5)]
+    assert (after == 0.0).sum() >= 10, after[:50]
+    assert ctl[-1][2]['stale'] == 'none'
+    # ... and both track again once it is over
+    tail = js.t > js.t[-1] - 1.0
+    assert tracks(js.fields['position'][tail])
+    assert plant[-1][2]['watchdog_expired'] == 'False'
+    return bag
+
+
+def summary_out(summary):
+    """Return the run folder of a summary."""
+    from pathlib import Path
+    return Path(summary['bag']).parent
+
+
+def test_partition_nulls_the_valve_and_both_sides_resume(tmp_path):
+    def partition(net, fault):
+        fault.start = time.time()
+        net.set_link(False)
+        time.sleep(1.0)
+        fault.end = time.time()
+        net.set_link(True)
+    code, summary, fault = realtime_run(tmp_path, 'partition', partition)
+    check_survived(tmp_path / 'partition', code, summary, fault, min_gap=0.95)
+
+
+def _controller_pid():
+    import psutil
+    for child in psutil.Process().children(recursive=True):
+        try:
+            if 'ehservo_ros.nodes.controller_node' in ' '.join(child.cmdline()):
+                return child.pid
+        except psutil.Error:
+            continue
+    raise LookupError('controller_node is not running')
+
+
+def test_stopped_controller_nulls_the_valve_and_resumes(tmp_path):
+    def stop(net, fault):
+        pid = _controller_pid()
+        fault.start = time.time()
+        os.kill(pid, signal.SIGSTOP)
+        time.sleep(0.3)
+        fault.end = time.time()
+        os.kill(pid, signal.SIGCONT)
+    code, summary, fault = realtime_run(tmp_path, 'sigstop', stop)
+    check_survived(tmp_path / 'sigstop', code, summary, fault, min_gap=0.28)
+
+
+def test_rate_limited_link_is_latency_not_instability(tmp_path):
+    # about 250 bytes a packet, a few per millisecond each way: 16 Mbit/s puts ~125 us of
+    # serialisation on every packet, a queue behind bursts, and leaves headroom
+    results = {}
+    for name, rate in (('free', None), ('tbf', '16mbit')):
+        with TwoHosts() as net:
+            if rate:
+                net.limit_rate(rate)
+            code, summary = run_split(experiment(name, 'realtime', 4.0), tmp_path / name, net)
+        assert code == 0, summary['failure']
+        results[name] = summary
+    free, tbf = (results[n]['plant_stats'] for n in ('free', 'tbf'))
+    report = {k: (free[k], tbf[k]) for k in ('latency_p50_us', 'latency_p99_us',
+                                             'missed_deadlines', 'watchdog_expirations')}
+    # the shaped link shows up as latency in the plant's statistics
+    assert tbf['latency_p50_us'] > free['latency_p50_us'] + 100.0, report
+    # and the loop stays stable: no trip, tracking at the end, nothing lost
+    assert tbf['fault'] == 'none', report
+    bag = bag_of(results['tbf'])
+    js = bag.series['joint_states']
+    assert len(js) == tbf['steps']
+    assert tracks(js.fields['position'][js.t > js.t[-1] - 1.0]), report
