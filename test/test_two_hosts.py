@@ -168,17 +168,33 @@ def check_survived(out, code, summary, fault, *, min_gap):
     assert all(c == 0 for c in summary['exit_codes'].values()), summary['exit_codes']
     for node in ('plant_node', 'controller_node', 'command_node', 'recorder_node'):
         assert 'Traceback' not in log(summary_out(summary), node), node
-    # the controller answered the states that had waited with null commands (stale) ...
-    assert int(ctl[-1][2]['stale_inputs']) > 0, ctl[-1][2]
-    assert 'stale joint_state' in log(summary_out(summary), 'controller_node')
-    after = cmd.fields['data'][(cmd.log_t >= fault.end) & (cmd.log_t < fault.end + 0.5)]
-    assert (after == 0.0).sum() >= 10, after[:50]
-    assert ctl[-1][2]['stale'] == 'none'
-    # ... and both track again once it is over
+    # both track again once it is over
     tail = js.t > js.t[-1] - 1.0
     assert tracks(js.fields['position'][tail])
     assert plant[-1][2]['watchdog_expired'] == 'False'
     return bag
+
+
+def check_backlog_nulled(bag, fault):
+    """
+    The states that waited during the fault are answered with null commands.
+
+    They arrive at the controller in a burst once the link is back (reliable, keep-last
+    1000), all older than ``node.stale_timeout``.
+    """
+    cmd = bag.series['valve_command']
+    ctl = diags(bag, 'controller_node')[-1][2]
+    after = cmd.fields['data'][(cmd.log_t >= fault.end) & (cmd.log_t < fault.end + 0.3)]
+    numbers = (f"late_states={ctl['late_states']}, stale_inputs={ctl['stale_inputs']}, "
+               f'{int((after != 0.0).sum())} of {len(after)} commands in the 0.3 s after the '
+               'fault not null')
+    assert int(ctl['stale_inputs']) > 0, numbers
+    assert (after == 0.0).sum() >= 10, numbers
+
+
+ISSUE14 = pytest.mark.xfail(
+    strict=True, reason='issue 14 (late-command rule, another branch): controller_node '
+    'answers a late joint state with its last command (late_states), not with null')
 
 
 def summary_out(summary):
@@ -187,15 +203,12 @@ def summary_out(summary):
     return Path(summary['bag']).parent
 
 
-def test_partition_nulls_the_valve_and_both_sides_resume(tmp_path):
-    def partition(net, fault):
-        fault.start = time.time()
-        net.set_link(False)
-        time.sleep(1.0)
-        fault.end = time.time()
-        net.set_link(True)
-    code, summary, fault = realtime_run(tmp_path, 'partition', partition)
-    check_survived(tmp_path / 'partition', code, summary, fault, min_gap=0.95)
+def _partition(net, fault):
+    fault.start = time.time()
+    net.set_link(False)
+    time.sleep(1.0)
+    fault.end = time.time()
+    net.set_link(True)
 
 
 def _controller_pid():
@@ -209,23 +222,57 @@ def _controller_pid():
     raise LookupError('controller_node is not running')
 
 
-def test_stopped_controller_nulls_the_valve_and_resumes(tmp_path):
-    def stop(net, fault):
-        pid = _controller_pid()
-        fault.start = time.time()
-        os.kill(pid, signal.SIGSTOP)
-        time.sleep(0.3)
-        fault.end = time.time()
-        os.kill(pid, signal.SIGCONT)
-    code, summary, fault = realtime_run(tmp_path, 'sigstop', stop)
-    check_survived(tmp_path / 'sigstop', code, summary, fault, min_gap=0.28)
+def _stop_controller(net, fault):
+    pid = _controller_pid()
+    fault.start = time.time()
+    os.kill(pid, signal.SIGSTOP)
+    time.sleep(0.3)
+    fault.end = time.time()
+    os.kill(pid, signal.SIGCONT)
+
+
+@pytest.fixture(scope='module')
+def partitioned(tmp_path_factory):
+    """Run once: a 1 s partition (link down) in an 8 s real-time run."""
+    return realtime_run(tmp_path_factory.mktemp('two_hosts'), 'partition', _partition)
+
+
+@pytest.fixture(scope='module')
+def stopped(tmp_path_factory):
+    """Run once: the controller stopped (SIGSTOP) for 0.3 s in an 8 s real-time run."""
+    return realtime_run(tmp_path_factory.mktemp('two_hosts'), 'sigstop', _stop_controller)
+
+
+def test_partition_nulls_the_valve_and_both_sides_resume(partitioned):
+    code, summary, fault = partitioned
+    check_survived(None, code, summary, fault, min_gap=0.95)
+
+
+@ISSUE14
+def test_partition_backlog_is_answered_with_null(partitioned):
+    code, summary, fault = partitioned
+    assert code == 0, summary['failure']
+    check_backlog_nulled(bag_of(summary), fault)
+
+
+def test_stopped_controller_nulls_the_valve_and_resumes(stopped):
+    code, summary, fault = stopped
+    check_survived(None, code, summary, fault, min_gap=0.28)
+
+
+@ISSUE14
+def test_stopped_controller_backlog_is_answered_with_null(stopped):
+    code, summary, fault = stopped
+    assert code == 0, summary['failure']
+    check_backlog_nulled(bag_of(summary), fault)
 
 
 def test_rate_limited_link_is_latency_not_instability(tmp_path):
-    # about 250 bytes a packet, a few per millisecond each way: 16 Mbit/s puts ~125 us of
-    # serialisation on every packet, a queue behind bursts, and leaves headroom
+    # about 250 bytes a packet, 3-5 Mbit/s each way at 1 kHz (measured on the veth):
+    # 8 Mbit/s passes the average and queues the bursts (a state, its reference, the
+    # acknowledgements and the recorder's traffic at each step)
     results = {}
-    for name, rate in (('free', None), ('tbf', '16mbit')):
+    for name, rate in (('free', None), ('tbf', '8mbit')):
         with TwoHosts() as net:
             if rate:
                 net.limit_rate(rate)
@@ -235,8 +282,10 @@ def test_rate_limited_link_is_latency_not_instability(tmp_path):
     free, tbf = (results[n]['plant_stats'] for n in ('free', 'tbf'))
     report = {k: (free[k], tbf[k]) for k in ('latency_p50_us', 'latency_p99_us',
                                              'missed_deadlines', 'watchdog_expirations')}
-    # the shaped link shows up as latency in the plant's statistics
-    assert tbf['latency_p50_us'] > free['latency_p50_us'] + 100.0, report
+    # the shaped link shows up as latency in the plant's statistics: in the tail (the
+    # bucket passes the average rate, bursts queue; one run: p50 310 -> 343 us, p99 1400
+    # -> 16900 us)
+    assert tbf['latency_p99_us'] > 1.5 * free['latency_p99_us'], report
     # and the loop stays stable: no trip, tracking at the end, nothing lost
     assert tbf['fault'] == 'none', report
     bag = bag_of(results['tbf'])

@@ -1,0 +1,122 @@
+"""
+The stack over a veth between two network namespaces against the same stack on loopback.
+
+``python benchmarks/two_hosts.py [--json] [--duration S] [--lockstep-duration S]
+[--controller KIND] [--priority P]`` (root: ``ehservo_ros/netns.py``)
+
+In one run, alternating loopback and veth so that the machine's load drifts into both:
+
+1. Real time, 1 kHz, recorder on (plant + recorder on host a, controller + command node on
+   host b over the veth; all on this machine's loopback for the baseline): the plant's
+   command latency (joint state published -> its command received, a round trip through
+   the control law) p50/p99 and its missed deadlines.
+2. Lockstep for ``--lockstep-duration`` s of plant time: steps/s.
+
+JSON keys: ``loopback`` and ``veth`` (``latency_p50_us``, ``latency_p99_us``,
+``deadline_miss_pct``, ``plant_fault``, ``lockstep_steps_per_s``), ``ratio_p99`` (veth
+p99 / loopback p99), ``ratio_p50``, ``ratio_steps_per_s`` (veth / loopback), ``ok``
+(every run finished). Timings on a shared machine are noisy: read the ratios, not the
+absolute numbers.
+"""
+
+import argparse
+import json
+import math
+import os
+from pathlib import Path
+import sys
+import tempfile
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from ehservo_ros.rosenv import ensure_loopback  # noqa: E402
+
+ensure_loopback()
+os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 101))
+
+from ehservo_ros.netns import netns_unavailable, run_split, TwoHosts  # noqa: E402,I100
+
+
+def experiment(mode, duration, controller, priority):
+    """Return the ``experiment:`` mapping of one benchmark run."""
+    overrides = {'plant_node': {}, 'controller_node': {}, 'command_node': {}}
+    if mode == 'realtime':
+        overrides['plant_node']['node.sched_priority'] = priority
+        overrides['controller_node']['node.sched_priority'] = priority
+        overrides['command_node']['node.sched_priority'] = max(0, priority - 10)
+    return {'name': f'two_hosts_{mode}', 'mode': mode, 'duration': duration, 'step': 0.001,
+            'controller': controller, 'profile': 'sine',
+            'signal': {'amplitude': math.radians(1.0), 'frequency': 13.0}, 'record': True,
+            'timeout': 60 + 10 * duration, 'overrides': overrides}
+
+
+def one(where, mode, args, tmp):
+    """Run one experiment on loopback (``where == 'loopback'``) or over the veth."""
+    data = experiment(mode, args.duration if mode == 'realtime' else args.lockstep_duration,
+                      args.controller, args.priority)
+    out = Path(tmp) / f'{where}_{mode}'
+    if where == 'veth':
+        with TwoHosts() as net:
+            code, summary = run_split(data, out, net)
+    else:
+        code, summary = run_split(data, out)
+    if code != 0:
+        print(f'{where} {mode}: FAILED: {summary["failure"]} (logs in {out})', file=sys.stderr)
+    return code == 0, summary.get('plant_stats') or {}, summary
+
+
+def ratio(a, b):
+    """Return a / b, or None when either is missing."""
+    return a / b if a is not None and b else None
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[1])
+    parser.add_argument('--json', action='store_true')
+    parser.add_argument('--duration', type=float, default=5.0, help='real time [s]')
+    parser.add_argument('--lockstep-duration', type=float, default=2.0,
+                        help='lockstep plant time [s]')
+    parser.add_argument('--controller', default='smc_plus')
+    parser.add_argument('--priority', type=int, default=50,
+                        help='SCHED_FIFO of plant and controller in real time (0: normal)')
+    args = parser.parse_args(argv)
+    reason = netns_unavailable()
+    if reason:
+        print(f'two_hosts: {reason}', file=sys.stderr)
+        return 2
+    result = {'controller': args.controller, 'priority': args.priority, 'ok': True}
+    with tempfile.TemporaryDirectory(prefix='two_hosts_') as tmp:
+        for where in ('loopback', 'veth'):
+            ok, st, _ = one(where, 'realtime', args, tmp)
+            ok2, lst, _ = one(where, 'lockstep', args, tmp)
+            steps = st.get('steps') or 0
+            result['ok'] = result['ok'] and ok and ok2
+            result[where] = {
+                'latency_p50_us': st.get('latency_p50_us'),
+                'latency_p99_us': st.get('latency_p99_us'),
+                'deadline_miss_pct': 100.0 * st.get('missed_deadlines', 0) / steps
+                if steps else None,
+                'steps': steps,
+                'plant_fault': st.get('fault'),
+                'lockstep_steps_per_s': lst.get('steps_per_s'),
+            }
+    lo, ve = result['loopback'], result['veth']
+    result['ratio_p99'] = ratio(ve['latency_p99_us'], lo['latency_p99_us'])
+    result['ratio_p50'] = ratio(ve['latency_p50_us'], lo['latency_p50_us'])
+    result['ratio_steps_per_s'] = ratio(ve['lockstep_steps_per_s'], lo['lockstep_steps_per_s'])
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        for where in ('loopback', 'veth'):
+            r = result[where]
+            print(f'{where:8s}: latency p50 {r["latency_p50_us"]} us, p99 '
+                  f'{r["latency_p99_us"]} us, misses {r["deadline_miss_pct"]} %, fault '
+                  f'{r["plant_fault"]}, lockstep {r["lockstep_steps_per_s"]} steps/s')
+        print(f'ratio_p99 {result["ratio_p99"]}, ratio_steps_per_s '
+              f'{result["ratio_steps_per_s"]}')
+    return 0 if result['ok'] else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
