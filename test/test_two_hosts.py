@@ -133,13 +133,14 @@ def check_survived(code, summary, fault, *, min_gap):
     # the fault happened while the plant stepped, with time before and after
     assert js.log_t[0] < fault.start - 1.0 and js.log_t[-1] > fault.end + 2.0, \
         (js.log_t[0], js.log_t[-1], fault.start, fault.end)
-    # the bag says when the link was gone: no command logged during the fault, one gap
-    # as long as it
-    gaps = np.diff(cmd.log_t)
-    i = int(np.argmax(gaps))
-    assert gaps[i] >= min_gap, gaps[i]
-    assert cmd.log_t[i] <= fault.start + 0.05 and cmd.log_t[i + 1] >= fault.end - 0.05, \
-        (cmd.log_t[i], cmd.log_t[i + 1], fault.start, fault.end)
+    # the bag says when the link was gone: no command logged during the fault (a gap that
+    # covers it; a reader that lost a packet in the burst after it can show a later gap of
+    # its own, while the plant took those commands: the plant's diagnostics below say it)
+    covering = [k for k in range(len(cmd) - 1)
+                if cmd.log_t[k] <= fault.start + 0.05 and cmd.log_t[k + 1] >= fault.end - 0.05]
+    assert covering, (fault.start, fault.end)
+    i = covering[0]
+    assert cmd.log_t[i + 1] - cmd.log_t[i] >= min_gap, (cmd.log_t[i], cmd.log_t[i + 1])
     last_cmd = cmd.log_t[i]
     # the valve went to null within cmd_timeout_steps of the last command: the plant's
     # watchdog says so, and the shaft stops (a null valve locks the motor)
@@ -148,6 +149,10 @@ def check_survived(code, summary, fault, *, min_gap):
                and fault.start <= r[0] <= fault.end + 0.05]
     assert expired, [r[1] for r in plant]
     assert all('command watchdog' in r[1] for r in expired)
+    # and only then (plus the controller's catching up with the backlog)
+    late = [r[0] for r in plant if r[2].get('watchdog_expired') == 'True'
+            and not fault.start <= r[0] <= fault.end + 1.0]
+    assert not late, (late, fault.start, fault.end)
     assert int(plant[-1][2]['watchdog_expirations']) >= 1
     for _, _, values in plant:
         since = int(values['steps_since_command'])
@@ -296,3 +301,81 @@ def test_rate_limited_link_is_latency_not_instability(tmp_path):
     js = bag.series['joint_states']
     assert len(js) == tbf['steps']
     assert tracks(js.fields['position'][js.t > js.t[-1] - 1.0]), report
+
+
+# -- the harness and the hosts: section ----------------------------------------------------------
+def _namespaces():
+    import subprocess
+    out = subprocess.run(['ip', 'netns', 'list'], capture_output=True, text=True).stdout
+    return {line.split()[0] for line in out.splitlines() if line.strip()}
+
+
+def test_harness_removes_its_namespaces_after_an_error_and_stale_ones():
+    import subprocess
+    from ehservo_ros.netns import remove_stale
+    with pytest.raises(RuntimeError):
+        with TwoHosts() as net:
+            names = set(net.netns)
+            assert names <= _namespaces()
+            assert net.link_state() == ('UP', 'UP')
+            raise RuntimeError('boom')
+    assert not names & _namespaces()
+    # a namespace left by a dead run of this prefix goes at the next start
+    dead = subprocess.Popen(['true'])
+    dead.wait()
+    stale = f'ehs{dead.pid}a1'
+    subprocess.run(['ip', 'netns', 'add', stale], check=True)
+    try:
+        assert stale in remove_stale()
+    finally:
+        subprocess.run(['ip', 'netns', 'del', stale], capture_output=True)
+    assert stale not in _namespaces()
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_harness_removes_its_namespaces_on_a_signal(sig):
+    import subprocess
+    import sys
+    code = ('import time\nfrom ehservo_ros.netns import TwoHosts\n'
+            'with TwoHosts() as net:\n    print(" ".join(net.netns), flush=True)\n'
+            '    time.sleep(60)\n')
+    proc = subprocess.Popen([sys.executable, '-c', code], stdout=subprocess.PIPE, text=True,
+                            env={**os.environ, 'PYTHONPATH': os.pathsep.join(sys.path)})
+    try:
+        names = set(proc.stdout.readline().split())
+        assert len(names) == 2 and names <= _namespaces()
+        proc.send_signal(sig)
+        proc.wait(20)
+    finally:
+        proc.kill()
+    assert not names & _namespaces()
+
+
+def test_hosts_section_sets_static_peers_and_refuses_bad_placements():
+    from ehservo_ros.cli.hosts import HostPlacement
+    from ehservo_ros.core.paramspec import ParameterError
+    hosts = HostPlacement({'rig': {'nodes': ['plant_node', 'recorder_node'],
+                                   'address': '10.0.0.1', 'netns': 'ns_rig'},
+                           'lab': {'nodes': ['controller_node', 'command_node'],
+                                   'address': '10.0.0.2', 'env': {'X': 1}}})
+    assert hosts.for_node('plant_node') == ('ns_rig', {
+        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_STATIC_PEERS': '10.0.0.2'})
+    assert hosts.for_node('command_node') == (None, {
+        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_STATIC_PEERS': '10.0.0.1',
+        'X': '1'})
+    with pytest.raises(ParameterError, match='ns_rig.*no such network namespace'):
+        hosts.check(['plant_node'])
+    bad = [({'a': {'nodes': ['planet_node'], 'address': 'x'}}, 'not a node'),
+           ({'a': {'nodes': ['plant_node'], 'address': 'x'},
+             'b': {'nodes': ['plant_node'], 'address': 'y'}}, 'already on host'),
+           ({'a': {'nodes': ['plant_node']}}, 'address'),
+           ({'a': {'nodes': ['plant_node'], 'address': 'x', 'netns': 'a b'}}, 'netns'),
+           ({'a': {'nodes': ['plant_node'], 'address': 'x'},
+             'b': {'nodes': ['command_node'], 'address': 'x'}}, 'its own address'),
+           ({'a': {'nodes': ['plant_node'], 'address': 'x', 'where': 1}}, 'keys')]
+    for data, text in bad:
+        with pytest.raises(ParameterError, match=text):
+            HostPlacement(data)
+    with pytest.raises(ParameterError, match='controller_node is on no host'):
+        HostPlacement({'a': {'nodes': ['plant_node'], 'address': 'x'}}).check(
+            ['plant_node', 'controller_node'])
