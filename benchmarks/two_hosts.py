@@ -2,9 +2,10 @@
 The stack over a veth between two network namespaces against the same stack on loopback.
 
 ``python benchmarks/two_hosts.py [--json] [--duration S] [--lockstep-duration S]
-[--controller KIND] [--priority P]`` (root: ``ehservo_ros/netns.py``)
+[--rounds N] [--controller KIND] [--priority P]`` (root: ``ehservo_ros/netns.py``)
 
-In one run, alternating loopback and veth so that the machine's load drifts into both:
+In every round (``--rounds``, default 3), loopback and veth in alternating order so that
+the machine's load drifts into both:
 
 1. Real time, 1 kHz, recorder on (plant + recorder on host a, controller + command node on
    host b over the veth; all on this machine's loopback for the baseline): the plant's
@@ -12,10 +13,10 @@ In one run, alternating loopback and veth so that the machine's load drifts into
    the control law) p50/p99 and its missed deadlines.
 2. Lockstep for ``--lockstep-duration`` s of plant time: steps/s.
 
-JSON keys: ``loopback`` and ``veth`` (``latency_p50_us``, ``latency_p99_us``,
-``deadline_miss_pct``, ``plant_fault``, ``lockstep_steps_per_s``), ``ratio_p99`` (veth
-p99 / loopback p99), ``ratio_p50``, ``ratio_steps_per_s`` (veth / loopback), ``ok``
-(every run finished). Timings on a shared machine are noisy: read the ratios, not the
+JSON keys (medians over the rounds; ``rounds`` has every round): ``loopback`` and ``veth``
+(``latency_p50_us``, ``latency_p99_us``, ``deadline_miss_pct``, ``plant_fault``: the trips of
+any round, ``lockstep_steps_per_s``), ``ratio_p99`` (veth p99 / loopback p99, per round),
+``ratio_p50``, ``ratio_steps_per_s`` (veth / loopback), ``ok`` (every run finished). Timings on a shared machine are noisy: read the ratios, not the
 absolute numbers.
 """
 
@@ -66,6 +67,15 @@ def one(where, mode, args, tmp):
     return code == 0, summary.get('plant_stats') or {}, summary
 
 
+def median(values):
+    """Return the median of the values that are not None (None if there are none)."""
+    values = sorted(v for v in values if v is not None)
+    if not values:
+        return None
+    mid = len(values) // 2
+    return values[mid] if len(values) % 2 else 0.5 * (values[mid - 1] + values[mid])
+
+
 def ratio(a, b):
     """Return a / b, or None when either is missing."""
     return a / b if a is not None and b else None
@@ -77,6 +87,8 @@ def main(argv=None):
     parser.add_argument('--duration', type=float, default=5.0, help='real time [s]')
     parser.add_argument('--lockstep-duration', type=float, default=2.0,
                         help='lockstep plant time [s]')
+    parser.add_argument('--rounds', type=int, default=3,
+                        help='rounds (medians are reported, every round under rounds)')
     parser.add_argument('--controller', default='smc_plus')
     parser.add_argument('--priority', type=int, default=50,
                         help='SCHED_FIFO of plant and controller in real time (0: normal)')
@@ -85,26 +97,41 @@ def main(argv=None):
     if reason:
         print(f'two_hosts: {reason}', file=sys.stderr)
         return 2
-    result = {'controller': args.controller, 'priority': args.priority, 'ok': True}
+    result = {'controller': args.controller, 'priority': args.priority, 'ok': True,
+              'rounds': []}
     with tempfile.TemporaryDirectory(prefix='two_hosts_') as tmp:
-        for where in ('loopback', 'veth'):
-            ok, st, _ = one(where, 'realtime', args, tmp)
-            ok2, lst, _ = one(where, 'lockstep', args, tmp)
-            steps = st.get('steps') or 0
-            result['ok'] = result['ok'] and ok and ok2
-            result[where] = {
-                'latency_p50_us': st.get('latency_p50_us'),
-                'latency_p99_us': st.get('latency_p99_us'),
-                'deadline_miss_pct': 100.0 * st.get('missed_deadlines', 0) / steps
-                if steps else None,
-                'steps': steps,
-                'plant_fault': st.get('fault'),
-                'lockstep_steps_per_s': lst.get('steps_per_s'),
-            }
-    lo, ve = result['loopback'], result['veth']
-    result['ratio_p99'] = ratio(ve['latency_p99_us'], lo['latency_p99_us'])
-    result['ratio_p50'] = ratio(ve['latency_p50_us'], lo['latency_p50_us'])
-    result['ratio_steps_per_s'] = ratio(ve['lockstep_steps_per_s'], lo['lockstep_steps_per_s'])
+        for r in range(args.rounds):
+            # alternate the order: a load that drifts during a round hits both sides
+            order = ('loopback', 'veth') if r % 2 == 0 else ('veth', 'loopback')
+            this = {}
+            for where in order:
+                ok, st, _ = one(where, 'realtime', args, Path(tmp) / str(r))
+                ok2, lst, _ = one(where, 'lockstep', args, Path(tmp) / str(r))
+                steps = st.get('steps') or 0
+                result['ok'] = result['ok'] and ok and ok2
+                this[where] = {
+                    'latency_p50_us': st.get('latency_p50_us'),
+                    'latency_p99_us': st.get('latency_p99_us'),
+                    'deadline_miss_pct': 100.0 * st.get('missed_deadlines', 0) / steps
+                    if steps else None,
+                    'steps': steps,
+                    'plant_fault': st.get('fault'),
+                    'lockstep_steps_per_s': lst.get('steps_per_s'),
+                }
+            lo, ve = this['loopback'], this['veth']
+            this['ratio_p99'] = ratio(ve['latency_p99_us'], lo['latency_p99_us'])
+            this['ratio_p50'] = ratio(ve['latency_p50_us'], lo['latency_p50_us'])
+            this['ratio_steps_per_s'] = ratio(ve['lockstep_steps_per_s'],
+                                              lo['lockstep_steps_per_s'])
+            result['rounds'].append(this)
+    rounds = result['rounds']
+    for where in ('loopback', 'veth'):
+        result[where] = {key: median([x[where][key] for x in rounds])
+                         for key in rounds[0][where] if key != 'plant_fault'}
+        faults = sorted({x[where]['plant_fault'] for x in rounds} - {'none'})
+        result[where]['plant_fault'] = ', '.join(faults) or 'none'
+    for key in ('ratio_p99', 'ratio_p50', 'ratio_steps_per_s'):
+        result[key] = median([x[key] for x in rounds])
     if args.json:
         print(json.dumps(result, indent=2))
     else:
