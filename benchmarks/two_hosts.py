@@ -16,8 +16,8 @@ the machine's load drifts into both:
 JSON keys (medians over the rounds; ``rounds`` has every round): ``loopback`` and ``veth``
 (``latency_p50_us``, ``latency_p99_us``, ``deadline_miss_pct``, ``plant_fault``: the trips of
 any round, ``lockstep_steps_per_s``), ``ratio_p99`` (veth p99 / loopback p99, per round),
-``ratio_p50``, ``ratio_steps_per_s`` (veth / loopback), ``ok`` (every run finished). Timings on a shared machine are noisy: read the ratios, not the
-absolute numbers.
+``ratio_p50``, ``ratio_steps_per_s`` (veth / loopback), ``ok`` (every run finished).
+Timings on a shared machine are noisy: read the ratios, not the absolute numbers.
 """
 
 import argparse

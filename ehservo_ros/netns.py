@@ -9,7 +9,8 @@ Rules it keeps (nothing leaves the link it made):
 
 * The two ends of the veth live inside the two namespaces; the machine's own namespace gets
   no interface and no address. The addresses are a private /30 (:data:`SUBNET`) on the veth
-  only; ``lo`` is brought up in each namespace.
+  only, no IPv6 link-local address (no neighbour discovery multicast); ``lo`` is brought up
+  in each namespace.
 * Every node started on a host gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (no
   multicast) and ``ROS_STATIC_PEERS`` = the other end's address (unicast discovery over the
   veth, :meth:`TwoHosts.host_env`).
@@ -192,6 +193,8 @@ class TwoHosts:
             for name, address in zip(self.netns, self.addresses):
                 _ip('-n', name, 'link', 'set', 'lo', 'up')
                 _ip('-n', name, 'addr', 'add', f'{address}/30', 'dev', name)
+                # no IPv6 link-local address: no neighbour discovery or MLD multicast on it
+                _ip('-n', name, 'link', 'set', name, 'addrgenmode', 'none')
                 _ip('-n', name, 'link', 'set', name, 'up')
             self.wait_link(True)
         except BaseException:

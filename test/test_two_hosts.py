@@ -239,38 +239,30 @@ def _stop_controller(net, fault):
     os.kill(pid, signal.SIGCONT)
 
 
-@pytest.fixture(scope='module')
-def partitioned(tmp_path_factory):
-    """Run once: a 1 s partition (link down) in an 8 s real-time run."""
-    return realtime_run(tmp_path_factory.mktemp('two_hosts'), 'partition', _partition)
+# name: (what is done once the loop runs, the shortest command gap it must leave)
+FAULTS = {'partition': (_partition, 0.95), 'sigstop': (_stop_controller, 0.28)}
 
 
-@pytest.fixture(scope='module')
-def stopped(tmp_path_factory):
-    """Run once: SIGSTOP of the controller for 0.3 s in an 8 s real-time run."""
-    return realtime_run(tmp_path_factory.mktemp('two_hosts'), 'sigstop', _stop_controller)
+@pytest.fixture(scope='module', params=sorted(FAULTS))
+def faulted(request, tmp_path_factory):
+    """
+    Run once per fault: a 1 s partition (link down), a 0.3 s SIGSTOP of the controller.
+
+    Each in an 8 s real-time run; yields ``(code, summary, fault, min_gap)``.
+    """
+    inject, min_gap = FAULTS[request.param]
+    return realtime_run(tmp_path_factory.mktemp('two_hosts'), request.param,
+                        inject) + (min_gap,)
 
 
-def test_partition_nulls_the_valve_and_both_sides_resume(partitioned):
-    code, summary, fault = partitioned
-    check_survived(code, summary, fault, min_gap=0.95)
-
-
-@ISSUE14
-def test_partition_backlog_is_answered_with_null(partitioned):
-    code, summary, fault = partitioned
-    assert code == 0, summary['failure']
-    check_backlog_nulled(bag_of(summary), fault)
-
-
-def test_stopped_controller_nulls_the_valve_and_resumes(stopped):
-    code, summary, fault = stopped
-    check_survived(code, summary, fault, min_gap=0.28)
+def test_fault_nulls_the_valve_and_both_sides_resume(faulted):
+    code, summary, fault, min_gap = faulted
+    check_survived(code, summary, fault, min_gap=min_gap)
 
 
 @ISSUE14
-def test_stopped_controller_backlog_is_answered_with_null(stopped):
-    code, summary, fault = stopped
+def test_fault_backlog_is_answered_with_null(faulted):
+    code, summary, fault, _ = faulted
     assert code == 0, summary['failure']
     check_backlog_nulled(bag_of(summary), fault)
 
