@@ -158,6 +158,13 @@ def check_survived(code, summary, fault, *, min_gap):
         since = int(values['steps_since_command'])
         assert (values['watchdog_expired'] == 'True') == (since >= CMD_TIMEOUT_STEPS) or \
             since == 0, values
+    # a loop that went unstable on late commands before the fault is issue 14's subject
+    # (the late-command rule), not this test's: say so, with the numbers
+    early = [(round(r[0] - fault.start, 3), r[1]) for r in plant + diags(bag, 'controller_node')
+             if r[0] < fault.start and r[2].get('fault', 'none') != 'none']
+    assert not early, ('tripped before the fault (late commands, issue 14): '
+                       f"{early[:2]}; missed_deadlines={stats['missed_deadlines']} of "
+                       f"{stats['steps']}")
     before = (js.log_t < fault.start) & (js.log_t > fault.start - 0.4)
     moving = np.abs(js.fields['velocity'][before]).max()
     assert moving > 0.3                     # 3 Hz, 0.03 rad: 0.57 rad/s peak
