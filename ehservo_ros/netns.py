@@ -338,19 +338,22 @@ def run_split(data, out, net=None, *, during=None, log=None):
     return code, summary
 
 
-def wait_for_traffic(net, *, packets_per_s=500.0, timeout=60.0):
+def wait_for_traffic(net, *, packets_per_s=700.0, seconds=1.0, timeout=60.0):
     """
-    Wait until host a sends ``packets_per_s`` over the veth: the loop is running.
+    Wait until host a sends ``packets_per_s`` over the veth for ``seconds``: the loop runs.
 
-    At 1 kHz the plant alone sends a joint state per millisecond; discovery traffic is a few
-    packets per second. Raises ``TimeoutError``.
+    At 1 kHz the plant alone sends a joint state per millisecond; discovery sends bursts at
+    start-up, hence the sustained rate. Raises ``TimeoutError``.
     """
     deadline = time.monotonic() + timeout
+    window = 0.25
     last = net.counters()[net.netns[0]]['tx_packets']
+    sustained = 0.0
     while time.monotonic() < deadline:
-        time.sleep(0.25)
+        time.sleep(window)
         now = net.counters()[net.netns[0]]['tx_packets']
-        if (now - last) / 0.25 >= packets_per_s:
-            return
+        sustained = sustained + window if (now - last) / window >= packets_per_s else 0.0
         last = now
+        if sustained >= seconds:
+            return
     raise TimeoutError(f'no loop traffic on the veth after {timeout:g} s')

@@ -104,7 +104,7 @@ def realtime_run(tmp_path, name, inject, duration=8.0):
 
     def during(net):
         wait_for_traffic(net)
-        time.sleep(2.0)
+        time.sleep(1.5)
         inject(net, fault)
 
     with TwoHosts() as net:
@@ -175,7 +175,11 @@ def check_survived(code, summary, fault, *, min_gap):
         assert still.any()
         assert np.abs(js.fields['velocity'][still]).max() < 0.05 * moving
     # no trip, no garbage, nobody crashed
-    assert all(r[2]['fault'] == 'none' for r in plant)
+    trips = [(round(r[0] - fault.end, 3), r[1]) for r in plant + diags(bag, 'controller_node')
+             if r[2].get('fault', 'none') != 'none']
+    assert not trips, ('tripped after the fault, in the recovery (the backlog answered with the '
+                       'last command: issue 14): seconds after the fault, status: '
+                       f"{trips[:2]}; missed_deadlines={stats['missed_deadlines']}")
     assert all(math.isfinite(v) for v in js.fields['position'])
     assert stats['fault'] == 'none' and int(stats['input_non_finite']) == 0
     ctl = diags(bag, 'controller_node')
