@@ -299,7 +299,8 @@ def test_rate_limited_link_is_latency_not_instability(tmp_path):
     # -> 1730 us)
     assert tbf['latency_p99_us'] > 1.5 * free['latency_p99_us'], report
     # and the loop stays stable: no trip, tracking at the end, nothing lost
-    assert tbf['fault'] == 'none', report
+    assert tbf['fault'] == 'none', ('tripped on the shaped link (late commands, issue 14): '
+                                    f"{tbf['fault']}; {report}")
     bag = bag_of(results['tbf'])
     js = bag.series['joint_states']
     assert len(js) == tbf['steps']
