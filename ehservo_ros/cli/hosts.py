@@ -10,7 +10,7 @@ node started on a host gets (docs/interface.md, "Two hosts"):
   other over loopback;
 * ``ROS_STATIC_PEERS`` = the addresses of the other hosts (``;``-separated): unicast
   discovery of the nodes there;
-* the host's ``env`` (e.g. ``FASTDDS_BUILTIN_TRANSPORTS: UDPv4``), applied last.
+* the host's ``env`` (more variables for its nodes), applied last.
 
 Without a ``hosts:`` section nothing changes: every node on this machine, loopback only.
 """
@@ -29,7 +29,7 @@ HOSTS_HELP = """\
         address: 10.254.0.1      # where the other hosts reach this one (their static peer)
         netns: ehs_rig           # start these nodes in this network namespace (root);
                                  # omit: on this machine as it is
-        env: {}                  # more environment for its nodes (FASTDDS_BUILTIN_TRANSPORTS)
+        env: {}                  # more environment variables for its nodes
       lab: {nodes: [controller_node, command_node], address: 10.254.0.2, netns: ehs_lab}
 """
 
