@@ -149,9 +149,10 @@ def check_survived(code, summary, fault, *, min_gap):
                and fault.start <= r[0] <= fault.end + 0.05]
     assert expired, [r[1] for r in plant]
     assert all('command watchdog' in r[1] for r in expired)
-    # and only then (plus the controller's catching up with the backlog)
+    # and only then, plus the catching up with the backlog after it (0.3 s on a quiet
+    # machine, 1.3 s once at a load average of 8 on two cores)
     late = [r[0] for r in plant if r[2].get('watchdog_expired') == 'True'
-            and not fault.start <= r[0] <= fault.end + 1.0]
+            and not fault.start <= r[0] <= fault.end + 2.0]
     assert not late, (late, fault.start, fault.end)
     assert int(plant[-1][2]['watchdog_expirations']) >= 1
     for _, _, values in plant:
