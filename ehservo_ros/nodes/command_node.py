@@ -112,11 +112,13 @@ class CommandNode(Node):
             self, CommandNodeParams, prefix='node.',
             read_only=('mode', 'step', 'joint_name', 'reference_topic', 'setpoint_topic',
                        'position_only') + LOOP_READ_ONLY)
-        self.profile = ParamBinding(self, ProfileParams, on_change=self._changed)
+        self.profile = ParamBinding(self, ProfileParams, check=self._check,
+                                    on_change=self._changed)
         self.setpoint_params = ParamBinding(self, SetpointParams, prefix='setpoint.',
-                                            on_change=self._changed)
+                                            check=self._check, on_change=self._changed)
         self.signal_params = {
-            name: ParamBinding(self, cls, prefix=f'{name}.', on_change=self._changed)
+            name: ParamBinding(self, cls, prefix=f'{name}.', check=self._check,
+                               on_change=self._changed)
             for name, cls in signal_classes().items()}
         check_unknown_overrides(self, [self.node_params, self.profile, self.setpoint_params,
                                        *self.signal_params.values()])
@@ -168,20 +170,26 @@ class CommandNode(Node):
             return profile, shaper
         return profile, self.signal_params[profile].value
 
-    def _changed(self, new, old):
-        """Validate a runtime change by building the new source; apply it at the next step."""
+    def _check(self, new, old):
+        """Validate a runtime change by building the new source (refused if it cannot be)."""
         active = self.profile.value.profile
         try:
             if isinstance(new, ProfileParams):
                 self._build(new.profile)
-                self.restart = new.profile != active or self.restart
             elif isinstance(new, SetpointParams):
                 self._build(active, new)
-                self.restart = self.restart or active == SETPOINT
-            elif getattr(new, 'name', None) == active:
-                self.restart = True
         except (ValueError, TypeError) as exc:
             raise ParameterError(str(exc)) from None
+
+    def _changed(self, new, old):
+        """Apply an accepted change: the source is rebuilt at the next step when it matters."""
+        active = self.profile.value.profile
+        if isinstance(new, ProfileParams):
+            self.restart = new.profile != old.profile or self.restart
+        elif isinstance(new, SetpointParams):
+            self.restart = self.restart or active == SETPOINT
+        elif getattr(new, 'name', None) == active:
+            self.restart = True
 
     def _source(self):
         if self.restart:

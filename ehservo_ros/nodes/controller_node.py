@@ -89,7 +89,8 @@ class ControllerNode(Node):
         self.model = load_plant_params(cfg.plant_file or None, 'plant_node',
                                        extra_keys=('node',))
         self.dt = self.model.integrator.step
-        self.config = ParamBinding(self, ControllerConfig, on_change=self._config_changed)
+        self.config = ParamBinding(self, ControllerConfig, check=self._config_check,
+                                   on_change=self._config_changed)
         self.safety = ParamBinding(self, SafetyParams, prefix='safety.',
                                    on_change=lambda new, old: setattr(self.trips, 'params', new))
         check_unknown_overrides(self, [self.node_params, self.config, self.safety])
@@ -131,12 +132,16 @@ class ControllerNode(Node):
         self.get_logger().info(f'controller_node: {self.config.value.kind}, {cfg.mode}, '
                                f'period {self.dt * 1e3:g} ms')
 
-    def _config_changed(self, new, old):
-        """Rebuild the controller with the new configuration (refused if it cannot be)."""
+    def _config_check(self, new, old):
+        """Refuse a configuration the controller cannot be built with."""
         try:
-            controller = make_controller(new, self.model, dt=self.dt)
+            make_controller(new, self.model, dt=self.dt)
         except (ValueError, TypeError) as exc:
             raise ParameterError(str(exc)) from None
+
+    def _config_changed(self, new, old):
+        """Rebuild the controller with the accepted configuration (its state restarts)."""
+        controller = make_controller(new, self.model, dt=self.dt)
         controller.reset()
         self.controller = controller
         self.get_logger().info(f'controller rebuilt: {new.kind}')

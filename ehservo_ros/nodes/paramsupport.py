@@ -12,9 +12,14 @@ A node calls :class:`ParamBinding` once per parameter dataclass it owns (the pla
   a bad value raises :class:`~ehservo_ros.core.paramspec.ParameterError` naming the
   parameter, the value and the allowed range (the node's ``main`` turns it into a one-line
   fatal error and a non-zero exit);
-* a set at run time is validated with the same dataclass; an invalid one is refused with the
-  reason and the node keeps its old value. ``on_change(new, old)`` may refuse a valid value
-  too by raising ``ParameterError`` (e.g. a controller that cannot be rebuilt).
+* a set at run time is validated with the same dataclass in the on-set callback; an invalid
+  one is refused with the reason and the node keeps its old value. ``check(new, old)`` may
+  refuse a valid value too by raising ``ParameterError`` (e.g. a controller that cannot be
+  rebuilt). Nothing is applied there: rclpy calls every on-set callback of a node in turn and
+  stops at the first refusal, so a binding that applied its part in on-set would leave a
+  refused set half done. The accepted set is applied in the post-set callback (the pattern of
+  ros2/demos ``demo_nodes_py/parameters/set_parameters_callback.py``): :attr:`value` is
+  replaced, then ``on_change(new, old)`` runs.
 
 Values of float parameters may be given as integers in YAML (``inertia: 3``): parameters are
 declared with dynamic typing and converted by the dataclass, which also refuses a wrong type
@@ -122,9 +127,12 @@ class ParamBinding:
     read_only : bool or iterable of str
         ``True`` for all, or the dotted field names (without prefix) that cannot change at run
         time; a name ending in ``.`` marks a whole group.
+    check : callable, optional
+        ``check(new, old)`` in the on-set callback, after the dataclass validated a runtime
+        set; raise ``ParameterError`` to refuse it. It must not change anything.
     on_change : callable, optional
-        ``on_change(new, old)`` after a valid runtime set, before it is accepted; raise
-        ``ParameterError`` to refuse it.
+        ``on_change(new, old)`` in the post-set callback, once the whole set was accepted by
+        every callback of the node; it applies the change and must not fail.
     base : object, optional
         An instance whose values replace the dataclass defaults as declared defaults (e.g. the
         configuration read from a parameter file the node was pointed at).
@@ -136,12 +144,14 @@ class ParamBinding:
 
     """
 
-    def __init__(self, node, cls, *, prefix='', read_only=(), on_change=None, base=None):
+    def __init__(self, node, cls, *, prefix='', read_only=(), check=None, on_change=None,
+                 base=None):
         if not is_dataclass(cls):
             raise TypeError(f'{cls!r} is not a parameter dataclass')
         self.node = node
         self.cls = cls
         self.prefix = prefix
+        self.check = check
         self.on_change = on_change
         self._all_read_only = read_only is True
         self._read_only = () if read_only is True else tuple(read_only)
@@ -174,6 +184,7 @@ class ParamBinding:
             values[name] = value
         self.value = from_mapping(cls, values, prefix=prefix)
         node.add_on_set_parameters_callback(self._on_set)
+        node.add_post_set_parameters_callback(self._post_set)
 
     def _is_read_only(self, name):
         if self._all_read_only:
@@ -181,22 +192,34 @@ class ParamBinding:
         return any(name == r or (r.endswith('.') and name.startswith(r))
                    for r in self._read_only)
 
-    def _on_set(self, params):
-        """Validate a runtime set of our parameters; refuse it with the reason if invalid."""
+    def _validated(self, params):
+        """Return the dataclass a set of parameters makes, or None if none is ours."""
         mine = {self.names[p.name]: p.value for p in params if p.name in self.names}
         if not mine:
-            return SetParametersResult(successful=True)
+            return None
         flat = to_flat(self.value)
         flat.update(mine)
+        return from_mapping(self.cls, flat, prefix=self.prefix)
+
+    def _on_set(self, params):
+        """Validate a runtime set of our parameters; refuse it with the reason if invalid."""
         try:
-            new = from_mapping(self.cls, flat, prefix=self.prefix)
-            if self.on_change is not None:
-                self.on_change(new, self.value)
+            new = self._validated(params)
+            if new is not None and self.check is not None:
+                self.check(new, self.value)
         except ParameterError as exc:
             self.node.get_logger().warning(f'refused parameter set: {exc}')
             return SetParametersResult(successful=False, reason=str(exc))
-        self.value = new
         return SetParametersResult(successful=True)
+
+    def _post_set(self, params):
+        """Apply a set every on-set callback accepted (validated again: the same result)."""
+        new = self._validated(params)
+        if new is None:
+            return
+        old, self.value = self.value, new
+        if self.on_change is not None:
+            self.on_change(new, old)
 
 
 def check_unknown_overrides(node, bindings, extra=()):
