@@ -92,19 +92,21 @@ def test_non_finite_state_trips_in_process(tmp_path):
     executor.add_node(node)
     try:
         deadline = time.monotonic() + 10
-        while node.k < 20 and time.monotonic() < deadline:
+        while node.station.k < 20 and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.01)
-        assert node.k >= 20 and not node.trips.tripped
-        node.sim.x[OMEGA] = float('nan')
-        k = node.k
-        while node.k < k + 20 and time.monotonic() < deadline + 10:
+        assert node.station.k >= 20 and not node.station.trips.tripped
+        node.station.sim.x[OMEGA] = float('nan')
+        k = node.station.k
+        while node.station.k < k + 20 and time.monotonic() < deadline + 10:
             executor.spin_once(timeout_sec=0.01)
-        assert node.trips.fault is not None and node.trips.fault.kind == 'non_finite_state'
-        assert all(math.isfinite(float(v)) for v in node.sim.x.ravel())
-        meas = node.sim.measure()
+        station = node.station
+        assert station.trips.fault is not None and station.trips.fault.kind == 'non_finite_state'
+        assert all(math.isfinite(float(v)) for v in node.station.sim.x.ravel())
+        meas = node.station.measure()
         assert math.isfinite(meas.angle) and math.isfinite(meas.speed)
-        resp = node._reset_fault(Trigger.Request(), Trigger.Response())
-        assert resp.success and 'non_finite_state' in resp.message and not node.trips.tripped
+        resp = node._on_reset_fault(Trigger.Request(), Trigger.Response())
+        assert resp.success and 'non_finite_state' in resp.message
+        assert not station.trips.tripped
     finally:
         executor.shutdown()
         node.destroy_node()

@@ -79,7 +79,7 @@ def test_plant_node_refuses_a_half_valid_set_as_a_whole(context):
             Parameter('safety.max_speed', value=before.max_speed / 2),
             Parameter('hydraulics.inertia', value='heavy')])
         assert not result.successful and 'hydraulics.inertia' in result.reason
-        assert node.safety.value == before and node.trips.params == before
+        assert node.safety.value == before and node.station.trips.params == before
         assert node.plant_params.value.hydraulics.inertia == inertia
         assert node.get_parameter('safety.max_speed').value == before.max_speed
     finally:

@@ -9,7 +9,6 @@ import importlib.util
 import json
 import os
 from pathlib import Path
-import re
 import signal
 import sys
 import time
@@ -182,6 +181,19 @@ def _write_params(path, node, values):
     return path
 
 
+def stats_path(out, node):
+    """Return the file a loop node writes its final statistics to (``node.stats_file``)."""
+    return Path(out) / 'stats' / f'{node}.json'
+
+
+def read_stats(out, node):
+    """Return the final statistics ``node`` wrote in ``out``, or None when it wrote none."""
+    try:
+        return json.loads(stats_path(out, node).read_text())
+    except (OSError, ValueError):
+        return None
+
+
 def recorder_available():
     """Whether the recorder node of the bag layer is installed."""
     return importlib.util.find_spec('ehservo_ros.nodes.recorder_node') is not None
@@ -211,7 +223,8 @@ def node_plan(exp, out, mode=None):
         plan.append((NODE_RECORDER, files + [_write_params(
             params_dir / f'{NODE_RECORDER}.yaml', NODE_RECORDER, values)]))
     values = {'use_sim_time': lockstep, 'node.mode': mode,
-              'node.plant_file': str(plant_file) if plant_file else ''}
+              'node.plant_file': str(plant_file) if plant_file else '',
+              'node.stats_file': str(stats_path(out, NODE_CONTROLLER))}
     if exp.controller:
         values['kind'] = exp.controller
     values.update(exp.overrides.get(NODE_CONTROLLER, {}))
@@ -219,7 +232,8 @@ def node_plan(exp, out, mode=None):
     plan.append((NODE_CONTROLLER, files + [_write_params(
         params_dir / f'{NODE_CONTROLLER}.yaml', NODE_CONTROLLER, values)]))
     values = {'use_sim_time': lockstep, 'node.mode': mode, 'node.step': exp.step,
-              'node.wait_subscribers': readers}
+              'node.wait_subscribers': readers,
+              'node.stats_file': str(stats_path(out, NODE_COMMAND))}
     if exp.profile:
         values['profile'] = exp.profile
         values.update({f'{exp.profile}.{k}': v for k, v in exp.signal.items()})
@@ -229,6 +243,7 @@ def node_plan(exp, out, mode=None):
         params_dir / f'{NODE_COMMAND}.yaml', NODE_COMMAND, values)]))
     values = {'node.mode': mode, 'node.stop_time': exp.duration, 'node.exit_when_done': True,
               'integrator.step': exp.step,
+              'node.stats_file': str(stats_path(out, NODE_PLANT)),
               'node.lockstep.wait_subscribers': readers,
               'node.lockstep.wait_command_subscribers': readers,
               'node.lockstep.wait_clock_subscribers': readers,
@@ -297,9 +312,7 @@ def run_experiment(exp, out, *, mode=None, log=print):
         failure = 'node(s) did not stop cleanly: ' + ', '.join(
             f'{n}={c}' for n, c in bad.items())
     steps = int(round(exp.duration / exp.step))
-    plant_log = procs[-1].output() if procs else ''
-    found = re.findall(r'steps_per_s=([0-9.]+)', plant_log)
-    stats = re.findall(r'final_stats=(\{.*\})', plant_log)
+    stats = read_stats(out, NODE_PLANT)
     summary = {
         'experiment': exp.name,
         'config': str(exp.path) if exp.path else None,
@@ -312,8 +325,8 @@ def run_experiment(exp, out, *, mode=None, log=print):
         'steps': steps,
         'wall_time_s': wall,
         'steps_per_s_incl_startup': steps / wall if wall > 0 else None,
-        'steps_per_s': float(found[-1]) if found else None,
-        'plant_stats': json.loads(stats[-1]) if stats else None,
+        'steps_per_s': stats.get('steps_per_s') if stats else None,
+        'plant_stats': stats,
         'exit_codes': codes,
         'pids': {p.node: p.pid for p in procs},
         'recorded': bool(exp.record and recorder_available()),

@@ -55,10 +55,13 @@ class LoopNodeParams:
     sched_priority: int = param(0, 'SCHED_FIFO priority of every thread of the process '
                                 '(0: normal scheduling; needs CAP_SYS_NICE, see rtsched)', '-',
                                 low=0, high=PRIORITY_MAX)
+    stats_file: str = param('', 'write the final loop statistics and the count of messages '
+                            'published per topic to this JSON file at the end ("": none; '
+                            'ehservo run reads it)', 'path')
 
 
 # the parameters of LoopNodeParams fixed once the node runs
-LOOP_READ_ONLY = ('qos_depth', 'executor', 'sched_priority')
+LOOP_READ_ONLY = ('qos_depth', 'executor', 'sched_priority', 'stats_file')
 
 
 def data_qos(depth=1000, *, transient_local=False):
@@ -191,6 +194,9 @@ def run_node(name, factory, args=None):
         code = 2
     finally:
         if node is not None:
+            if hasattr(node, 'write_stats'):
+                # the counts of what it published, for the run's completeness check
+                node.write_stats()
             node.destroy_node()
         rclpy.try_shutdown()
     return code

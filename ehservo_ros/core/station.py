@@ -1,0 +1,185 @@
+"""
+The plant station: the simulated plant with its safety, as a plant node (or a harness) owns it.
+
+:class:`PlantStation` holds the :class:`~ehservo_ros.core.plant.PlantSimulator`, the command
+watchdog, the trip monitor, the input counters, the held command and the step count. It knows
+nothing of messages or time modes; ``plant_node`` (through
+:class:`~ehservo_ros.core.lockstep.LockstepProtocol` in lockstep, its own timer in real time)
+decides when a command is taken and when the plant steps.
+
+The step/command interface, in the order a caller uses it:
+
+1. :meth:`PlantStation.take` judges one incoming command (validated against the command
+   limit, counted by reason, the watchdog fed when it is usable) and returns the
+   :class:`~ehservo_ros.core.validation.Verdict`; the held command does not change.
+2. :meth:`PlantStation.hold` makes a value the held command (the caller decides which
+   command answers the current step: the first one in lockstep, the newest in real time).
+3. :meth:`PlantStation.advance` steps the plant one control period with the applied command
+   (:meth:`applied`: null while a trip is latched or the watchdog has expired) and runs the
+   checks: the watchdog counts the step, the trips are checked on the new state, and a
+   non-finite or diverging state restarts the plant from rest at the same time.
+
+A rule about which command may answer a step (e.g. a deadline for late commands) belongs
+between 1 and 2; it needs no change of :meth:`advance`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, Optional
+
+from ehservo_ros.core.plant import Measurement, PlantSimulator
+from ehservo_ros.core.plant_model import OMEGA, P_L, THETA, XV
+from ehservo_ros.core.plant_params import PlantParams
+from ehservo_ros.core.safety import CommandWatchdog, Fault, SafetyParams, TripMonitor
+from ehservo_ros.core.validation import check_command, InputCounters, Verdict
+
+__all__ = ['Log', 'PlantStation', 'quiet', 'stop_step']
+
+#: ``log(level, text)``: ``level`` one of ``'info'``, ``'warning'``, ``'error'``
+Log = Callable[[str, str], None]
+
+
+def quiet(level: str, text: str) -> None:
+    """Log nothing (the default :data:`Log`)."""
+
+
+def stop_step(stop_time: float, dt: float) -> Optional[int]:
+    """Return the step at which a run of ``stop_time`` [s] stops; None when 0 (forever)."""
+    return int(round(stop_time / dt)) if stop_time > 0.0 else None
+
+
+class PlantStation:
+    """
+    The simulated plant with its watchdog, trips and step count (see the module docstring).
+
+    Parameters
+    ----------
+    params : PlantParams
+        The plant; its ``integrator.step`` is the control period.
+    safety : SafetyParams
+        Watchdog time-out and trip limits.
+    log : callable, optional
+        ``log(level, text)`` for the watchdog and trip messages.
+
+    Attributes
+    ----------
+    sim : PlantSimulator
+        The physics.
+    k : int
+        Steps taken.
+    u : float
+        The held command [V].
+    watchdog : CommandWatchdog
+    trips : TripMonitor
+    inputs : InputCounters
+        Every command taken, counted by verdict reason.
+
+    """
+
+    def __init__(self, params: PlantParams, safety: SafetyParams, *, log: Log = quiet):
+        self.params = params
+        self.safety = safety
+        self.log = log
+        self.sim = PlantSimulator(params)
+        self.dt = params.integrator.step
+        self.k = 0
+        self.u = 0.0
+        self.watchdog = CommandWatchdog(safety.cmd_timeout_steps)
+        self.trips = TripMonitor(safety)
+        self.inputs = InputCounters()
+
+    # -- parameters ------------------------------------------------------------------------
+    def set_params(self, params: PlantParams) -> None:
+        """Rebuild the simulator with new plant parameters, keeping its state and time."""
+        sim = PlantSimulator(params)
+        sim.reset(x0=self.sim.x, t0=self.sim.t)
+        self.sim = sim
+        self.params = params
+
+    def set_safety(self, safety: SafetyParams) -> None:
+        """Apply new safety parameters to the watchdog and the trips."""
+        self.safety = safety
+        self.watchdog.timeout_steps = safety.cmd_timeout_steps
+        self.trips.params = safety
+
+    # -- commands ----------------------------------------------------------------------------
+    def take(self, value: object) -> Verdict:
+        """Judge and count one incoming command; feed the watchdog when it is usable."""
+        verdict = self.inputs.add(check_command(
+            value, limit=self.params.hydraulics.command_limit))
+        if verdict.accepted:
+            self.watchdog.feed()
+        return verdict
+
+    def hold(self, value: float) -> None:
+        """Make ``value`` [V] the command held from the next step on."""
+        self.u = value
+
+    def applied(self) -> float:
+        """Return the command the valve sees: null while tripped or timed out."""
+        if self.trips.tripped or self.watchdog.expired:
+            return 0.0
+        return self.u
+
+    def reset_fault(self) -> Optional[Fault]:
+        """Clear a latched trip; the held command is null until a new one; return the fault."""
+        fault = self.trips.fault
+        self.trips.reset()
+        # never resume with a command from before the trip
+        self.u = 0.0
+        return fault
+
+    def expire(self) -> None:
+        """Null the valve now: the commands are known to be gone (lockstep coasting)."""
+        self.watchdog.expire()
+
+    # -- stepping ----------------------------------------------------------------------------
+    def advance(self) -> None:
+        """Step the plant one period with the applied command, then run the checks."""
+        if self.watchdog.tick():
+            self.log('warning', f'command watchdog: no valid command for '
+                     f'{self.watchdog.timeout_steps} steps, valve to null')
+        self.sim.step(self.applied())
+        self.k += 1
+        x = self.sim.x
+        before = self.trips.fault
+        fault = self.trips.check_state(self.k * self.dt, float(x[OMEGA]), float(x[P_L]),
+                                       float(x[THETA]), float(x[XV]))
+        if fault is not None and before is None:
+            self.log('error', f'trip {fault.kind}: {fault.message}; valve to null '
+                     '(latched, call ~/reset_fault)')
+        if fault is not None and (not self.finite()
+                                  or abs(float(x[OMEGA])) > self.safety.divergence_speed):
+            # a non-finite or diverging state means nothing: keep what is published finite
+            # by restarting from rest at the same time (every step while it stays so)
+            self.sim.reset(t0=self.sim.t)
+
+    def reached(self, stop: Optional[int]) -> bool:
+        """Whether step k is at or past step ``stop`` (never when ``stop`` is None)."""
+        return stop is not None and self.k >= stop
+
+    def measure(self) -> Measurement:
+        """Return the measurement of the current state."""
+        return self.sim.measure()
+
+    def finite(self) -> bool:
+        """Whether every state variable is finite."""
+        return all(math.isfinite(float(v)) for v in self.sim.x.ravel())
+
+    def status(self) -> dict:
+        """Return the station's counters for diagnostics (the documented key names)."""
+        out = {
+            'step': self.k,
+            'plant_time_s': self.k * self.dt,
+            'finite_state': bool(self.finite()),
+            'fault': self.trips.fault.kind if self.trips.fault else 'none',
+            'watchdog_expired': self.watchdog.expired,
+            'watchdog_expirations': self.watchdog.expirations,
+            'steps_since_command': self.watchdog.steps_since_command,
+        }
+        return out
+
+    def input_counts(self) -> dict:
+        """Return the command counts by reason as ``input_<reason>`` keys."""
+        return {f'input_{key}': value for key, value in self.inputs.counts.items()}

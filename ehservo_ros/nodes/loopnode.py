@@ -1,0 +1,138 @@
+"""
+:class:`LoopNode`: what plant, controller and command nodes share.
+
+The ``node.*`` parameters (:class:`~ehservo_ros.nodes.common.LoopNodeParams` and the node's
+own fields), the ``/diagnostics`` publisher and its timer on the steady clock, the
+``~/reset_fault`` service, the input counters, the loop statistics, the count of messages
+published per topic, ``done`` / ``exit_code`` for :func:`~ehservo_ros.nodes.common.run_node`
+and the final statistics file (``node.stats_file``, JSON, read by ``ehservo run``). Every
+attribute is set in ``__init__``; a subclass adds its own and fills the hooks
+:meth:`LoopNode.status` (the diagnostics level and message) and :meth:`LoopNode.reset_fault`.
+"""
+
+import json
+from pathlib import Path
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from ehservo_ros.core.validation import InputCounters
+from ehservo_ros.nodes.common import data_qos, LOOP_READ_ONLY
+from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
+from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.task import Future
+from std_srvs.srv import Trigger
+
+__all__ = ['LoopNode', 'write_stats_file']
+
+
+def write_stats_file(path, stats):
+    """Write ``stats`` (a dict) as JSON to ``path``; '' writes nothing."""
+    if not path:
+        return
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(stats, indent=2, sort_keys=True) + '\n')
+
+
+class LoopNode(Node):
+    """
+    Base of the loop nodes (see the module docstring).
+
+    Parameters
+    ----------
+    name : str
+        Node name; the diagnostics status is ``ehservo/<name>``.
+    params_cls : type
+        The node's ``node.*`` dataclass (a :class:`LoopNodeParams` subclass).
+    read_only : tuple of str
+        Its fields fixed at run time (besides :data:`LOOP_READ_ONLY`).
+    period : callable
+        ``period(cfg)``: the nominal loop period for the statistics [s] (0: event-driven).
+
+    Attributes
+    ----------
+    node_params : ParamBinding
+    steady : rclpy.clock.Clock
+        The steady clock of every timer that must run when sim time stops.
+    stats : LoopStats
+    inputs : InputCounters
+    published : dict
+        Messages published per topic (for the run's completeness check).
+    done : rclpy.task.Future
+        Set when the run ended by itself; ``exit_code`` is then its exit code.
+
+    """
+
+    def __init__(self, name, params_cls, *, read_only=(), period=lambda cfg: 0.0, **kwargs):
+        super().__init__(name, **kwargs)
+        self.node_params = ParamBinding(self, params_cls, prefix='node.',
+                                        read_only=tuple(read_only) + LOOP_READ_ONLY)
+        cfg = self.node_params.value
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.stats = LoopStats(f'ehservo/{name}', period(cfg))
+        self.inputs = InputCounters()
+        self.published = {}
+        self.done = Future()
+        self.exit_code = 0
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                              data_qos(cfg.qos_depth))
+        self.create_service(Trigger, '~/reset_fault', self._on_reset_fault)
+        self.create_timer(cfg.diagnostics_period, self.publish_diagnostics, clock=self.steady)
+
+    @property
+    def cfg(self):
+        """Return the current ``node.*`` parameters."""
+        return self.node_params.value
+
+    def check_overrides(self, bindings):
+        """Refuse a parameter-file value none of ``bindings`` (nor node.*) declared."""
+        check_unknown_overrides(self, [self.node_params, *bindings])
+
+    def count(self, topic, n=1):
+        """Count ``n`` messages published on ``topic``."""
+        self.published[topic] = self.published.get(topic, 0) + n
+
+    # -- hooks -------------------------------------------------------------------------------
+    def status(self, stats):
+        """Set ``stats.level``, ``.message`` and ``.extra`` before each diagnostics message."""
+
+    def input_counts(self):
+        """Return the input counters as ``input_<reason>`` keys."""
+        return {f'input_{key}': value for key, value in self.inputs.counts.items()}
+
+    def reset_fault(self):
+        """Clear a latched fault; return what was cleared (for the service's message)."""
+        return 'no fault latched'
+
+    # -- shared ------------------------------------------------------------------------------
+    def _on_reset_fault(self, request, response):
+        """Service ``~/reset_fault``."""
+        response.success = True
+        response.message = self.reset_fault()
+        self.get_logger().warning(f'reset_fault: {response.message}')
+        return response
+
+    def final_stats(self):
+        """Return the statistics written to ``node.stats_file`` (with ``published``)."""
+        self.stats.extra.update(self.input_counts())
+        return {**self.stats.summary(), 'published': dict(self.published)}
+
+    def write_stats(self):
+        """Write :meth:`final_stats` to ``node.stats_file`` (nothing when it is '')."""
+        write_stats_file(self.cfg.stats_file, self.final_stats())
+
+    def publish_diagnostics(self):
+        """Publish the node's status on ``/diagnostics``."""
+        s = self.stats
+        s.extra.update(self.input_counts())
+        s.level = DiagnosticStatus.OK
+        self.status(s)
+        self.diag_pub.publish(diagnostics_array(self.get_clock().now().to_msg(),
+                                                [s.status()]))
+
+    def finish(self, code=0):
+        """End the run with exit code ``code`` (``run_node`` stops spinning)."""
+        self.exit_code = code
+        if not self.done.done():
+            self.done.set_result(True)
