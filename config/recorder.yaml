@@ -21,4 +21,6 @@ recorder_node:
     discovery_period: 0.2         # [s]
     take_mode: poll               # poll: drain all subscriptions every poll_period (cheap) | callback
     poll_period: 0.005            # [s] steady clock; depth 1000 leaves 1 s of slack at 1 kHz
+    wait_publishers: ['']         # 'topic=count': True on ready_topic once matched with them all
+    ready_topic: '~/ready'        # std_msgs/Bool, transient local (the lockstep plant waits for it)
     use_sim_time: false           # true in lockstep: log time = /clock

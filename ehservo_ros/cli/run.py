@@ -52,8 +52,12 @@ experiment file (config/experiments/*.yaml), one experiment per file:
       enclave_root: /ehservo_ros # each node runs with --enclave <root>/<node>
 
 Output in OUT (default runs/<timestamp>-<name>): params/<node>.yaml (the overrides the
-runner generated), logs/<node>.log, bag/ (when recorded) and summary.json. The exit code is
-0 only when the plant finished and every node stopped cleanly.
+runner generated), logs/<node>.log, stats/<node>.json (each loop node's final statistics and
+messages published per topic), bag/ (when recorded) and summary.json. The first step waits
+until the recorder is matched with every publisher it records. The exit code is 0 only when
+the plant finished, every node stopped cleanly and, when recorded, the bag holds every message
+of /joint_states, /valve_command, /reference (and /clock in lockstep) that its publisher says
+it sent (summary.json: completeness; a short topic fails the run, naming both counts).
 """
 
 NODE_PLANT = 'plant_node'
@@ -194,6 +198,54 @@ def read_stats(out, node):
         return None
 
 
+def recorded_publishers(exp, mode):
+    """
+    Return ``{topic: publishers}`` the recorder must be matched with before the first step.
+
+    One publisher per data topic of the stack (``/clock`` in lockstep only); ``/diagnostics``
+    (every node) and ``/setpoint`` (published from outside, if at all) are not waited for.
+    """
+    out = {'/joint_states': 1, '/valve_command': 1, '/reference': 1}
+    if mode == 'lockstep':
+        out['/clock'] = 1
+    return out
+
+
+# who says how many messages of each checked topic it published (node.stats_file)
+PUBLISHED_BY = {'/joint_states': NODE_PLANT, '/clock': NODE_PLANT,
+                '/valve_command': NODE_CONTROLLER, '/reference': NODE_COMMAND}
+
+
+def check_completeness(out, bag, mode):
+    """
+    Compare, per topic, what each publisher says it sent with what the bag holds.
+
+    Returns ``(rows, problems)``: ``rows`` is ``{topic: {'published', 'recorded'}}`` for every
+    topic of :data:`PUBLISHED_BY` checked (``/clock`` in lockstep only); ``problems`` names
+    each missing or short topic with both counts, or a publisher that wrote no count.
+    """
+    from ehservo_ros.bag import BagReader
+    try:
+        with BagReader(bag) as reader:
+            counts = reader.message_counts()
+    except (OSError, ValueError) as exc:
+        return {}, [f'bag unreadable: {exc}']
+    rows, problems = {}, []
+    for topic, node in PUBLISHED_BY.items():
+        if topic == '/clock' and mode != 'lockstep':
+            continue
+        stats = read_stats(out, node)
+        published = (stats or {}).get('published', {}).get(topic)
+        recorded = counts.get(topic, 0)
+        rows[topic] = {'published': published, 'recorded': recorded}
+        if published is None:
+            problems.append(f'{topic}: {node} reported no count of its messages')
+        elif recorded < published:
+            problems.append(f'{topic}: {recorded} of {published} published messages '
+                            'in the bag')
+    return rows, problems
+
+
 def recorder_available():
     """Whether the recorder node of the bag layer is installed."""
     return importlib.util.find_spec('ehservo_ros.nodes.recorder_node') is not None
@@ -217,7 +269,9 @@ def node_plan(exp, out, mode=None):
         files = [str(f) for f in (exp.path, plant_file, exp.resolve('controller'),
                                   exp.resolve('command')) if f]
         values = {'use_sim_time': lockstep, 'output_dir': str(out), 'bag_name': 'bag',
-                  'config_files': files, 'command_line': ' '.join(sys.argv)}
+                  'config_files': files, 'command_line': ' '.join(sys.argv),
+                  'wait_publishers': [f'{t}={n}' for t, n in
+                                      recorded_publishers(exp, mode).items()]}
         values.update(exp.overrides.get(NODE_RECORDER, {}))
         files = [f for f in [exp.resolve('recorder')] if f]
         plan.append((NODE_RECORDER, files + [_write_params(
@@ -247,7 +301,8 @@ def node_plan(exp, out, mode=None):
               'node.lockstep.wait_subscribers': readers,
               'node.lockstep.wait_command_subscribers': readers,
               'node.lockstep.wait_clock_subscribers': readers,
-              'node.lockstep.start_timeout': 60.0}
+              'node.lockstep.start_timeout': 60.0,
+              'node.wait_recorder': record}
     if not lockstep:
         values['node.realtime_wait_subscribers'] = readers
     values.update(exp.overrides.get(NODE_PLANT, {}))
@@ -304,7 +359,10 @@ def run_experiment(exp, out, *, mode=None, log=print):
         interrupted = True
         failure = 'interrupted'
     finally:
-        codes = stop_all(procs)
+        # the recorder last: it takes what the others publish until they have stopped
+        codes = stop_all([p for p in procs if p.node != NODE_RECORDER])
+        time.sleep(0.3 if len(procs) > len(codes) else 0.0)
+        codes.update(stop_all([p for p in procs if p.node == NODE_RECORDER]))
         signal.signal(signal.SIGTERM, previous)
     wall = (t_plant_done or time.monotonic()) - t_start
     bad = {n: c for n, c in codes.items() if c not in (0, None)}
@@ -313,6 +371,12 @@ def run_experiment(exp, out, *, mode=None, log=print):
             f'{n}={c}' for n, c in bad.items())
     steps = int(round(exp.duration / exp.step))
     stats = read_stats(out, NODE_PLANT)
+    recorded = bool(exp.record and recorder_available())
+    completeness = None
+    if recorded and failure is None:
+        completeness, problems = check_completeness(out, out / 'bag', mode)
+        if problems:
+            failure = 'incomplete bag: ' + '; '.join(problems)
     summary = {
         'experiment': exp.name,
         'config': str(exp.path) if exp.path else None,
@@ -329,8 +393,9 @@ def run_experiment(exp, out, *, mode=None, log=print):
         'plant_stats': stats,
         'exit_codes': codes,
         'pids': {p.node: p.pid for p in procs},
-        'recorded': bool(exp.record and recorder_available()),
-        'bag': str(out / 'bag') if exp.record and recorder_available() else None,
+        'recorded': recorded,
+        'bag': str(out / 'bag') if recorded else None,
+        'completeness': completeness,
         'messages_expected': {'/joint_states': steps + 1, '/valve_command': steps + 1}
         if mode == 'lockstep' else None,
         'ok': failure is None,

@@ -26,17 +26,14 @@ from dataclasses import dataclass, is_dataclass
 import sys
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
 from ehservo_ros.core import signals as core_signals
 from ehservo_ros.core.paramspec import param, ParameterError
-from ehservo_ros.core.validation import check_setpoint, InputCounters, Verdict
-from ehservo_ros.nodes.common import (data_qos, LOOP_READ_ONLY, LoopNodeParams, MODES,
-                                      ns_from_stamp, run_node, step_ns)
-from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
-from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
+from ehservo_ros.core.validation import check_setpoint, Verdict
+from ehservo_ros.nodes.common import (data_qos, LoopNodeParams, MODES, ns_from_stamp, run_node,
+                                      step_ns)
+from ehservo_ros.nodes.loopnode import LoopNode
+from ehservo_ros.nodes.paramsupport import ParamBinding
 from ehservo_ros.nodes.refmsg import encode_reference, PREVIEWS
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
@@ -103,15 +100,15 @@ class CommandNodeParams(LoopNodeParams):
                                   'the first reference is published', '-', low=0, high=100)
 
 
-class CommandNode(Node):
+class CommandNode(LoopNode):
     """The reference generator as a ROS node; see the module docstring."""
 
     def __init__(self, **kwargs):
-        super().__init__('command_node', **kwargs)
-        self.node_params = ParamBinding(
-            self, CommandNodeParams, prefix='node.',
-            read_only=('mode', 'step', 'joint_name', 'reference_topic', 'setpoint_topic',
-                       'position_only') + LOOP_READ_ONLY)
+        super().__init__('command_node', CommandNodeParams,
+                         read_only=('mode', 'step', 'joint_name', 'reference_topic',
+                                    'setpoint_topic', 'position_only'),
+                         period=lambda cfg: 0.0 if cfg.mode == 'lockstep' else cfg.step,
+                         **kwargs)
         self.profile = ParamBinding(self, ProfileParams, check=self._check,
                                     on_change=self._changed)
         self.setpoint_params = ParamBinding(self, SetpointParams, prefix='setpoint.',
@@ -120,37 +117,32 @@ class CommandNode(Node):
             name: ParamBinding(self, cls, prefix=f'{name}.', check=self._check,
                                on_change=self._changed)
             for name, cls in signal_classes().items()}
-        check_unknown_overrides(self, [self.node_params, self.profile, self.setpoint_params,
-                                       *self.signal_params.values()])
-        cfg = self.node_params.value
+        self.check_overrides([self.profile, self.setpoint_params, *self.signal_params.values()])
+        cfg = self.cfg
         self.dt = cfg.step
         self.dt_ns = step_ns(cfg.step)
         self.next_k = 0
         self.clock_k = None
         self._gap_warned = False
+        self._gate_logged = 0.0
         self.last_ref = None
         self.origin_k = 0
         self.restart = True
         self.target = None
-        self.inputs = InputCounters()
-        self.stats = LoopStats('ehservo/command_node', 0.0 if cfg.mode == 'lockstep'
-                               else cfg.step)
+        # real time: the wall time of the first reference [ns]
+        self.t0_ns = None
         self.ref_pub = self.create_publisher(JointTrajectory, cfg.reference_topic,
                                              data_qos(cfg.qos_depth, transient_local=True))
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
-                                              data_qos(cfg.qos_depth))
         self.create_subscription(Float64, cfg.setpoint_topic, self._on_setpoint,
                                  data_qos(cfg.qos_depth))
         self.msg = JointTrajectory()
-        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(cfg.diagnostics_period, self._publish_diagnostics, clock=self.steady)
-        self._build()
+        # (profile, source) of the reference being published
+        self._active = self._build()
         if cfg.mode == 'lockstep':
             self.create_subscription(ClockMsg, '/clock', self._on_clock,
                                      data_qos(cfg.qos_depth))
-            self.gate_timer = self.create_timer(0.02, self._flush, clock=self.steady)
+            self.create_timer(0.02, self._flush, clock=self.steady)
         else:
-            self.t0_ns = None
             self.create_timer(cfg.step, self._realtime_tick, clock=self.steady)
         self.get_logger().info(f'command_node: {cfg.mode}, profile '
                                f'{self.profile.value.profile!r} on {cfg.reference_topic}')
@@ -220,6 +212,7 @@ class CommandNode(Node):
         encode_reference(stamp_ns, ref, joint=cfg.joint_name, horizon_ns=self.dt_ns,
                          preview=preview, position_only=cfg.position_only, msg=self.msg)
         self.ref_pub.publish(self.msg)
+        self.count(cfg.reference_topic)
         self.stats.computed(start)
 
     # -- inputs ------------------------------------------------------------------------------
@@ -234,7 +227,7 @@ class CommandNode(Node):
                                       throttle_duration_sec=1.0)
             return
         self.target = verdict.value
-        profile, source = getattr(self, '_active', (None, None))
+        profile, source = self._active
         if profile == SETPOINT:
             source.set_target(self.target)
         self.get_logger().info(f'setpoint {self.target:g} rad')
@@ -264,7 +257,7 @@ class CommandNode(Node):
         cfg = self.node_params.value
         if self.ref_pub.get_subscription_count() < cfg.wait_subscribers:
             now = time.monotonic()
-            if now - getattr(self, '_gate_logged', 0.0) > 5.0:
+            if now - self._gate_logged > 5.0:
                 self._gate_logged = now
                 self.get_logger().info(
                     f'waiting for {cfg.wait_subscribers} subscriptions on the reference topic '
@@ -289,15 +282,11 @@ class CommandNode(Node):
         self._publish(k, now)
         self.next_k = k + 1
 
-    def _publish_diagnostics(self):
-        s = self.stats
+    def status(self, s):
+        """Report the references published and the profile."""
         s.extra['published'] = self.next_k
         s.extra['profile'] = self.profile.value.profile
-        for key, value in self.inputs.counts.items():
-            s.extra[f'input_{key}'] = value
         s.message = f'profile {self.profile.value.profile}'
-        self.diag_pub.publish(diagnostics_array(self.get_clock().now().to_msg(),
-                                                [s.status()]))
 
 
 def main(args=None):

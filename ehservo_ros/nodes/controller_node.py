@@ -26,24 +26,19 @@ import math
 import sys
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from ehservo_ros.core.controllers import ControllerConfig, make_controller
 from ehservo_ros.core.paramspec import param, ParameterError
 from ehservo_ros.core.plant import Measurement
 from ehservo_ros.core.plant_params import load_plant_params
 from ehservo_ros.core.safety import SafetyParams, TripMonitor
-from ehservo_ros.core.validation import (check_joint_sample, check_reference, InputCounters,
-                                         Verdict)
-from ehservo_ros.nodes.common import (data_qos, LOOP_READ_ONLY, LoopNodeParams, MODES,
-                                      ns_from_stamp, run_node)
-from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
-from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
+from ehservo_ros.core.validation import check_joint_sample, check_reference, Verdict
+from ehservo_ros.nodes.common import data_qos, LoopNodeParams, MODES, ns_from_stamp, run_node
+from ehservo_ros.nodes.loopnode import LoopNode
+from ehservo_ros.nodes.paramsupport import ParamBinding
 from ehservo_ros.nodes.refmsg import decode_reference, PositionOnlyEstimator
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
-from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 __all__ = ['ControllerNodeParams', 'ControllerNode', 'TRIGGERS', 'main']
@@ -76,27 +71,27 @@ class ControllerNodeParams(LoopNodeParams):
                                   '-', low=4, high=1000)
 
 
-class ControllerNode(Node):
+class ControllerNode(LoopNode):
     """The controller as a ROS node; see the module docstring."""
 
     def __init__(self, **kwargs):
-        super().__init__('controller_node', **kwargs)
-        self.node_params = ParamBinding(
-            self, ControllerNodeParams, prefix='node.',
-            read_only=('mode', 'trigger', 'plant_file', 'joint_name', 'state_topic',
-                       'reference_topic', 'command_topic') + LOOP_READ_ONLY)
-        cfg = self.node_params.value
+        super().__init__('controller_node', ControllerNodeParams,
+                         read_only=('mode', 'trigger', 'plant_file', 'joint_name',
+                                    'state_topic', 'reference_topic', 'command_topic'),
+                         **kwargs)
+        cfg = self.cfg
         self.model = load_plant_params(cfg.plant_file or None, 'plant_node',
                                        extra_keys=('node',))
         self.dt = self.model.integrator.step
+        if cfg.mode == 'realtime':
+            self.stats.period = self.dt
         self.config = ParamBinding(self, ControllerConfig, check=self._config_check,
                                    on_change=self._config_changed)
         self.safety = ParamBinding(self, SafetyParams, prefix='safety.',
                                    on_change=lambda new, old: setattr(self.trips, 'params', new))
-        check_unknown_overrides(self, [self.node_params, self.config, self.safety])
+        self.check_overrides([self.config, self.safety])
         # the following-error trip (CiA 402 window and time-out) lives where r and theta meet
         self.trips = TripMonitor(self.safety.value)
-        self.create_service(Trigger, '~/reset_fault', self._reset_fault)
         self.controller = make_controller(self.config.value, self.model, dt=self.dt)
         self.controller.reset()
         self.estimator = PositionOnlyEstimator(self.dt, cfg.estimator_window)
@@ -104,27 +99,25 @@ class ControllerNode(Node):
         self.latest_ref = None
         self.latest_ref_wall = None
         self.last_ref_ns = None
+        # lockstep: the joint state waiting for its reference, and since when (monotonic)
         self.pending = None
+        self.pending_since = 0.0
         self.latest_state = None
         self.last_state_ns = None
-        self.inputs = InputCounters()
         self.last_command = None
         self.late_states = 0
         # why the commands are null for want of input: None, 'reference' or 'joint_state'
         self.stale = None
         self.ref_kinds = {}
-        self.stats = LoopStats('ehservo/controller_node', 0.0 if cfg.mode == 'lockstep'
-                               else self.dt)
+        # a controller error since the last diagnostics ('' none)
+        self.error = ''
         qos = data_qos(cfg.qos_depth)
         self.cmd_pub = self.create_publisher(Float64, cfg.command_topic,
                                              data_qos(cfg.qos_depth, transient_local=True))
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)
         self.create_subscription(JointState, cfg.state_topic, self._on_state, qos)
         self.create_subscription(JointTrajectory, cfg.reference_topic, self._on_reference,
                                  data_qos(cfg.qos_depth, transient_local=True))
         self.cmd = Float64()
-        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(cfg.diagnostics_period, self._publish_diagnostics, clock=self.steady)
         if cfg.mode == 'realtime' and cfg.trigger == 'timer':
             self.create_timer(self.dt, self._on_timer, clock=self.steady)
         if cfg.mode == 'lockstep':
@@ -224,6 +217,7 @@ class ControllerNode(Node):
             while self.cmd_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
                 time.sleep(0.001)
         self.cmd_pub.publish(self.cmd)
+        self.count(self.cfg.command_topic)
 
     def _reject(self, what, verdict):
         """Count a rejected input by its reason and say so (throttled)."""
@@ -278,15 +272,12 @@ class ControllerNode(Node):
             del self.refs[first]
         self._command(stamp * 1e-9, meas, ref)
 
-    def _reset_fault(self, request, response):
-        """Clear a latched following-error trip (service ``~/reset_fault``)."""
+    def reset_fault(self):
+        """Clear a latched following-error trip; the control law restarts."""
         fault = self.trips.fault
         self.trips.reset()
         self.controller.reset()
-        response.success = True
-        response.message = f'cleared {fault.kind}' if fault else 'no fault latched'
-        self.get_logger().warning(f'reset_fault: {response.message}')
-        return response
+        return f'cleared {fault.kind}' if fault else 'no fault latched'
 
     def _command(self, t, meas, ref):
         start = self.stats.tick()
@@ -307,7 +298,7 @@ class ControllerNode(Node):
             # a failing control law must not kill the loop: null command, reported
             self.get_logger().error(f'controller update failed: {exc!r}; null command',
                                     throttle_duration_sec=1.0)
-            self.stats.message = f'controller error: {exc!r}'
+            self.error = f'controller error: {exc!r}'
             u = float('nan')
         if not math.isfinite(u):
             self.stats.rejected += 1
@@ -339,15 +330,14 @@ class ControllerNode(Node):
     def _on_timer(self):
         self._realtime_command()
 
-    def _publish_diagnostics(self):
-        s = self.stats
+    def status(self, s):
+        """Report the controller, its inputs, a pending state, trips and staleness."""
         s.extra['controller'] = self.config.value.kind
-        for key, value in self.inputs.counts.items():
-            s.extra[f'input_{key}'] = value
         for key, value in self.ref_kinds.items():
             s.extra[f'reference_{key}'] = value
         s.extra['pending_references'] = len(self.refs)
         s.extra['late_states'] = self.late_states
+        s.message, self.error = self.error, ''
         if self.pending is not None and time.monotonic() - self.pending_since > 1.0:
             s.message = (f'lockstep: joint state t = {self.pending[0] * 1e-9:.6f} s waits for '
                          'its reference')
@@ -362,9 +352,6 @@ class ControllerNode(Node):
             s.message = f'stale {self.stale}: null command'
         if not s.message:
             s.message = f'{self.config.value.kind} running'
-        self.diag_pub.publish(diagnostics_array(self.get_clock().now().to_msg(),
-                                                [s.status()]))
-        s.message = ''
 
 
 def main(args=None):

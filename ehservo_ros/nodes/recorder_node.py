@@ -46,6 +46,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 # DDS reads the discovery range when rclpy.init creates the context: set it before that.
@@ -108,6 +109,12 @@ class RecorderConfig:
                            choices=('poll', 'callback'))
     poll_period: float = param(0.005, 'period of the drain in poll mode', 's',
                                low=1e-4, high=1.0)
+    wait_publishers: tuple = param((), "'topic=count' entries: once every listed topic's "
+                                   'subscription is matched with at least count publishers, '
+                                   'True goes out on ready_topic (at once when empty); a '
+                                   "lockstep plant waits for it ('' entries ignored)",
+                                   item=str, drop_empty=True)
+    ready_topic: str = param('~/ready', 'readiness (std_msgs/Bool, transient local)')
 
     def check(self, prefix=''):
         """Refuse what the single-field specs cannot express (names, lengths, types)."""
@@ -126,6 +133,11 @@ class RecorderConfig:
                 bad('topics', topic, 'absolute topic names such as /joint_states')
         if len(set(self.topics)) != len(self.topics):
             bad('topics', list(self.topics), 'each topic once')
+        for entry in self.wait_publishers:
+            topic, _, count = entry.partition('=')
+            if topic not in self.topics or not count.isdigit():
+                bad('wait_publishers', entry, "'topic=count' with a recorded topic and an "
+                    'integer count')
         if self.types and len(self.types) != len(self.topics):
             bad('types', list(self.types), f'empty or one type per topic ({len(self.topics)})')
         for msg_type in self.types:
@@ -134,6 +146,10 @@ class RecorderConfig:
                     normalize_type(msg_type)
                 except ValueError:
                     bad('types', msg_type, "'pkg/msg/Type' or '' (from the graph)")
+
+    def publishers_wanted(self):
+        """Return ``{topic: count}`` of :attr:`wait_publishers`."""
+        return {e.partition('=')[0]: int(e.partition('=')[2]) for e in self.wait_publishers}
 
     def topic_types(self):
         """Return ``{topic: type or ''}``: given, else the stack's, else '' (the graph's)."""
@@ -220,6 +236,12 @@ class RecorderNode(Node):
                           clock=self._steady)
         self.create_timer(self.config.discovery_period, self._discover, clock=self._steady)
         self.create_timer(0.02, _check_stop, clock=self._steady)
+        # readiness: matched with every publisher it must record before a lockstep run starts
+        self.ready = False
+        self._ready_pub = self.create_publisher(Bool, self.config.ready_topic, QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self._ready_timer = self.create_timer(0.02, self._check_ready, clock=self._steady)
         self.get_logger().info(f'recording {len(self.config.topics)} topics to {self.bag.path}')
 
     def _store_run_configuration(self):
@@ -356,6 +378,25 @@ class RecorderNode(Node):
             self.get_logger().error(f'recording stopped: {exc}')
             raise SystemExit(2) from None
         self._counts[topic] += 1
+
+    def matched(self):
+        """Return ``{topic: (matched publishers, wanted)}`` of ``wait_publishers``."""
+        out = {}
+        for topic, count in self.config.publishers_wanted().items():
+            entry = self._subs.get(topic)
+            out[topic] = (entry[1].get_publisher_count() if entry else 0, count)
+        return out
+
+    def _check_ready(self):
+        """Say True on ready_topic once every wanted publisher is matched."""
+        matched = self.matched()
+        if any(have < need for have, need in matched.values()):
+            return
+        self._ready_timer.cancel()
+        self.ready = True
+        self._ready_pub.publish(Bool(data=True))
+        self.get_logger().info('matched with every publisher: ' + ', '.join(
+            f'{t} {have}/{need}' for t, (have, need) in matched.items()))
 
     def _discover(self):
         wanted = self.config.topic_types()
