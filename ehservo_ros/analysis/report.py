@@ -73,7 +73,7 @@ def _section(a, plots, out):
     return '\n'.join(lines)
 
 
-def write_report(analyses, out_dir, *, plots=True):
+def write_report(analyses, out_dir, *, plots=True, failed=None):
     """
     Write the report of ``analyses`` (a list of BagAnalysis) into ``out_dir``.
 
@@ -85,6 +85,9 @@ def write_report(analyses, out_dir, *, plots=True):
         Report folder (created).
     plots : bool
         Write the PNG plots.
+    failed : dict, optional
+        ``{run: reason}`` of the runs that failed (not analysed): listed first, with the
+        reason (e.g. a topic missing from the bag, with both counts).
 
     Returns
     -------
@@ -105,10 +108,14 @@ def write_report(analyses, out_dir, *, plots=True):
         sections.append(_section(a, written, out))
     # side by side stays readable up to a handful of bags
     summary = format_summary(analyses, compare=len(analyses) <= 6)
+    failures = []
+    if failed:
+        failures = [f'## FAILED runs ({len(failed)}): not in the tables\n\n' + '\n'.join(
+            f'- **{name}**: {reason}' for name, reason in sorted(failed.items()))]
     text = '\n\n'.join([f'# Analysis of {len(analyses)} bag(s)',
                         f'Paper columns quote {PAPER} (reference-plant.md sec. 5); every '
-                        'other number is computed from the bags by `ehservo analyze`.',
-                        summary] + sections) + '\n'
+                        'other number is computed from the bags by `ehservo analyze`.']
+                       + failures + [summary] + sections) + '\n'
     report = out / 'report.md'
     report.write_text(text)
     (out / 'metrics.json').write_text(json.dumps([a.to_dict() for a in analyses], indent=1)

@@ -74,6 +74,15 @@ def _run_one(config, out, domain_id, mode):
     return code, time.monotonic() - t0
 
 
+def _failure(run_dir):
+    """Return why the run in ``run_dir`` failed, from its summary.json."""
+    try:
+        summary = json.loads((run_dir / 'summary.json').read_text())
+    except (OSError, ValueError):
+        return 'no summary.json (see run.log)'
+    return summary.get('failure') or 'analysis failed'
+
+
 def run_suite(args):
     """Run the suite; return the exit code (non-zero if any run or analysis failed)."""
     from ..analysis import analyze_bag, format_summary, write_report
@@ -124,17 +133,19 @@ def run_suite(args):
     summary = format_summary(analyses, compare=False)
     print()
     print(summary)
-    report = write_report(analyses, out / 'report', plots=args.plots) if analyses else None
+    reasons = {name: _failure(out / name) for name in failed}
+    report = write_report(analyses, out / 'report', plots=args.plots, failed=reasons) \
+        if analyses or failed else None
     (out / 'suite.json').write_text(json.dumps({
         'runs': dict(sorted(results.items())),
-        'failed': failed, 'wall_s': time.monotonic() - t0,
+        'failed': failed, 'failures': reasons, 'wall_s': time.monotonic() - t0,
         'analyses': [a.to_dict() for a in analyses]}, indent=1, default=str))
     print()
     print(f'ehservo suite: {len(configs) - len(failed)}/{len(configs)} runs analysed in '
           f'{time.monotonic() - t0:.0f} s; bags and report in {out}'
           + (f' ({report})' if report else ''))
     if failed:
-        print('ehservo suite: FAILED: ' + ', '.join(failed)
+        print('ehservo suite: FAILED: ' + '; '.join(f'{n} ({reasons[n]})' for n in failed)
               + f' (logs in {out}/<experiment>/)', file=sys.stderr)
         return 1
     return 0
