@@ -7,7 +7,7 @@ imports this module before it sets the loopback and domain environment.
 
 import time
 
-__all__ = ['Children', 'held', 'Peer', 'PlantBench', 'private_node', 'spin_until']
+__all__ = ['Children', 'held', 'Peer', 'PlantBench', 'private_node', 'spin_until', 'Watcher']
 
 
 def spin_until(executor, cond, timeout, period=0.02):
@@ -184,6 +184,77 @@ class ThreadedPeer(Peer):
             self._stop_spin.set()
             self._thread.join(5)
         super().close()
+
+
+class Watcher(ThreadedPeer):
+    """
+    Record every joint state, valve command and diagnostics status of a stack (own thread).
+
+    Parameters
+    ----------
+    transient_local : bool
+        Subscribe the data topics transient-local: a watcher matched late still gets every
+        sample the publishers keep (the lockstep comparisons need every step).
+
+    Attributes
+    ----------
+    states, commands : list
+        The ``JointState`` and ``Float64`` messages, in arrival order.
+    command_times : list
+        ``time.monotonic()`` at each command's arrival.
+    diags : list
+        ``(monotonic time, status name, level, message, values dict)`` per status.
+
+    """
+
+    def __init__(self, *, transient_local=False, name='test_watcher'):
+        super().__init__(name)
+        from diagnostic_msgs.msg import DiagnosticArray
+        from ehservo_ros.nodes.common import data_qos
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64
+        self.states, self.commands, self.command_times, self.diags = [], [], [], []
+        qos = data_qos(100000, transient_local=transient_local)
+        self.node.create_subscription(JointState, '/joint_states', self.states.append, qos)
+        self.node.create_subscription(Float64, '/valve_command', self._on_command, qos)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diag,
+                                      data_qos(1000))
+        self.start()
+
+    def _on_command(self, msg):
+        self.command_times.append(time.monotonic())
+        self.commands.append(msg)
+
+    def _diag(self, msg):
+        for st in msg.status:
+            self.diags.append((time.monotonic(), st.name, st.level, st.message,
+                               {kv.key: kv.value for kv in st.values}))
+
+    def diag(self, node, since=0.0):
+        """Return the diagnostics of ``node`` received after ``since`` (monotonic)."""
+        return [d for d in self.diags if d[1] == f'ehservo/{node}' and d[0] >= since]
+
+    def wait(self, cond, timeout, what):
+        """Wait until ``cond()``; fail naming ``what`` and the newest diagnostics."""
+        deadline = time.monotonic() + timeout
+        while not cond():
+            assert time.monotonic() < deadline, f'timed out waiting for {what}; {self.last()}'
+            time.sleep(0.02)
+
+    def last(self):
+        """Return what a failure message needs: the newest diagnostics of every node."""
+        newest = {}
+        for d in self.diags:
+            newest[d[1]] = d
+        now = time.monotonic()
+        return (f'{len(self.states)} states, {len(self.commands)} commands; newest '
+                'diagnostics: ' + '; '.join(f'{name} ({now - d[0]:.1f} s ago): {d[3]} {d[4]}'
+                                            for name, d in newest.items()))
+
+    def t_last(self):
+        """Return the plant time of the newest joint state [s]."""
+        stamp = self.states[-1].header.stamp
+        return (stamp.sec * 1_000_000_000 + stamp.nanosec) * 1e-9
 
 
 class PlantBench(Peer):

@@ -436,3 +436,14 @@ def test_recover_command_line(tmp_path):
                           env={**os.environ, 'PYTHONPATH': str(ROOT)})
     assert proc.returncode == 1 and 'no such bag' in proc.stderr
     assert 'Traceback' not in proc.stderr
+
+
+def test_every_bag_error_is_a_bag_error_and_its_builtin_kind():
+    from ehservo_ros.bag import errors
+    kinds = {'BagExistsError': FileExistsError, 'BagFormatError': ValueError,
+             'UnknownTopicError': KeyError, 'DefinitionNotFoundError': LookupError,
+             'BagClosedError': ValueError}
+    assert set(errors.__all__) == set(kinds) | {'BagError'}
+    for name, builtin in kinds.items():
+        cls = getattr(errors, name)
+        assert issubclass(cls, errors.BagError) and issubclass(cls, builtin), name

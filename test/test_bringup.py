@@ -1,6 +1,5 @@
 """``ehservo run``: the bring-up runs an experiment, stops every node and leaves no process."""
 
-import importlib.util
 import json
 from pathlib import Path
 import signal
@@ -15,19 +14,6 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.timeout(180)
-
-
-def _stack_available():
-    for module, name in (('ehservo_ros.core.controllers', 'make_controller'),
-                         ('ehservo_ros.core.signals', 'make_signal')):
-        spec = importlib.util.find_spec(module)
-        if spec is None or not hasattr(importlib.import_module(module), name):
-            return False
-    return True
-
-
-needs_stack = pytest.mark.skipif(not _stack_available(),
-                                 reason='core controllers/signals not merged yet')
 
 
 def ehservo(*args, timeout=150):
@@ -51,7 +37,6 @@ def assert_no_process_left(pids):
                 f'{name} (pid {pid}) is still running: {cmdline}'
 
 
-@needs_stack
 def test_run_smoke_experiment_leaves_summary_and_no_process(tmp_path):
     out = tmp_path / 'run'
     proc = ehservo('run', ROOT / 'config' / 'experiments' / 'smoke.yaml', '--out', out)
@@ -126,7 +111,6 @@ def test_bad_experiment_file_is_a_clear_error(tmp_path):
     assert proc.returncode == 2 and "unknown experiment key 'durration'" in proc.stderr
 
 
-@needs_stack
 def test_interrupted_run_stops_every_node(tmp_path):
     cfg = tmp_path / 'long.yaml'
     # real time, long: the runner is interrupted long before the end

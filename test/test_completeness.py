@@ -4,7 +4,7 @@ import json
 import math
 import time
 
-from ehservo_ros.cli.run import (check_completeness, Experiment, node_plan, NODE_CONTROLLER,
+from ehservo_ros.cli.run import (check_completeness, Experiment, NODE_CONTROLLER, node_plan,
                                  NODE_PLANT, NODE_RECORDER, stats_path)
 from ehservo_ros.nodes.procs import NodeProcess, stop_all
 import pytest

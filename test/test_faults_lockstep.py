@@ -4,13 +4,11 @@ import math
 from pathlib import Path
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from ehservo_ros.nodes.common import data_qos, ns_from_stamp
+from diagnostic_msgs.msg import DiagnosticStatus
+from ehservo_ros.nodes.common import ns_from_stamp
 from ehservo_ros.nodes.procs import NodeProcess, stop_all
 import pytest
-from rosutil import ThreadedPeer
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from rosutil import Watcher
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.timeout(180)
@@ -18,51 +16,6 @@ pytestmark = pytest.mark.timeout(180)
 AMPLITUDE = 0.03          # rad: stopped anywhere, the error stays inside the 5 deg window
 SIGNAL = {'amplitude': AMPLITUDE, 'frequency': 3.0}
 GRACE = 1.0               # node.lockstep.command_grace [s wall]
-
-
-class Watcher(ThreadedPeer):
-    """Record joint states, commands and every node's diagnostics (own context, own thread)."""
-
-    def __init__(self):
-        super().__init__('test_fault_watcher')
-        self.states, self.commands, self.diags = [], [], []
-        self.node.create_subscription(JointState, '/joint_states', self.states.append,
-                                      data_qos(100000))
-        self.node.create_subscription(Float64, '/valve_command',
-                                      lambda m: self.commands.append(
-                                          (time.monotonic(), m.data)), data_qos(100000))
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diag,
-                                      data_qos(1000))
-        self.start()
-
-    def _diag(self, msg):
-        for st in msg.status:
-            self.diags.append((time.monotonic(), st.name, st.level, st.message,
-                               {kv.key: kv.value for kv in st.values}))
-
-    def diag(self, node, since=0.0):
-        """Return the diagnostics of ``node`` received after ``since`` (monotonic)."""
-        return [d for d in self.diags if d[1] == f'ehservo/{node}' and d[0] >= since]
-
-    def wait(self, cond, timeout, what):
-        deadline = time.monotonic() + timeout
-        while not cond():
-            assert time.monotonic() < deadline, f'timed out waiting for {what}; {self.last()}'
-            time.sleep(0.02)
-
-    def last(self):
-        """Return what a failure message needs: the newest diagnostics of every node."""
-        newest = {}
-        for d in self.diags:
-            newest[d[1]] = d
-        now = time.monotonic()
-        return (f'{len(self.states)} states, {len(self.commands)} commands; newest '
-                'diagnostics: ' + '; '.join(f'{name} ({now - d[0]:.1f} s ago): {d[3]} {d[4]}'
-                                            for name, d in newest.items()))
-
-    def t_last(self):
-        """Return the plant time of the newest joint state [s]."""
-        return ns_from_stamp(self.states[-1].header.stamp) * 1e-9
 
 
 @pytest.fixture
@@ -173,7 +126,7 @@ def test_command_node_killed_controller_commands_null_and_resumes(tmp_path, watc
         # the loop goes on (the plant is not starved) with null commands only
         n = len(watcher.commands)
         watcher.wait(lambda: len(watcher.commands) >= n + 500, 30, '500 more commands')
-        assert all(u == 0.0 for _, u in watcher.commands[n:])
+        assert all(c.data == 0.0 for c in watcher.commands[n:])
         assert all(abs(m.velocity[0]) < 0.05 for m in watcher.states[-100:])
         assert not any(d[4].get('coasting') == 'True' for d in watcher.diag('plant_node'))
         # a new command node: references return, control resumes

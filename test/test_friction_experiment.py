@@ -198,17 +198,13 @@ def test_experiment_configs_load(name):
     if name == 'friction_table2':
         q = np.abs(speeds) / DEG
         assert len(speeds) == 20 and q.min() == pytest.approx(0.03) and q.max() == 1.0
-    try:
-        from ehservo_ros.cli.run import load_experiment
-    except ImportError:
-        return
+    from ehservo_ros.cli.run import load_experiment
     assert load_experiment(path).name == name
 
 
 def _write_state_bag(path, t, speed, torque):
     """Write /joint_states as the recorder does (header stamp = plant time)."""
-    bag = pytest.importorskip('ehservo_ros.bag')
-    pytest.importorskip('rclpy')
+    from ehservo_ros import bag
     from builtin_interfaces.msg import Time
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
@@ -258,15 +254,7 @@ def test_cli_bags_end_to_end(tmp_path, capsys):
         assert a['torque'] == pytest.approx(b['torque'], abs=1e-4)
 
 
-def _stack_available():
-    import importlib.util
-    return all(importlib.util.find_spec(m) is not None for m in
-               ('ehservo_ros.cli.run', 'ehservo_ros.nodes.plant_node',
-                'ehservo_ros.nodes.recorder_node'))
-
-
 @pytest.mark.timeout(180)
-@pytest.mark.skipif(not _stack_available(), reason='ehservo run / nodes not on this branch')
 def test_stack_friction_quick_to_points(tmp_path):
     """`ehservo run friction_quick.yaml` records a bag; `identify --bags` finds T_f + B omega."""
     import subprocess

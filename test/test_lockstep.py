@@ -1,40 +1,22 @@
 """The whole stack in lockstep: deterministic, equal to the offline closed loop, nothing lost."""
 
-import importlib.util
 import math
 from pathlib import Path
 import threading
 import time
 
+from ehservo_ros.core.closed_loop import simulate
 from ehservo_ros.core.plant_params import load_plant_params
 from ehservo_ros.core.reference import Reference
-from ehservo_ros.nodes.common import data_qos, ns_from_stamp
+from ehservo_ros.core.signals import make_signal
+from ehservo_ros.nodes.common import ns_from_stamp
 from ehservo_ros.nodes.refmsg import (decode_reference, encode_reference, hermite_jerk,
                                       PositionOnlyEstimator)
 import pytest
-from rosutil import ThreadedPeer
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from rosutil import Watcher
 
 ROOT = Path(__file__).resolve().parents[1]
 PLANT_YAML = ROOT / 'config' / 'plant.yaml'
-
-
-def _have(module, name):
-    try:
-        spec = importlib.util.find_spec(module)
-    except ModuleNotFoundError:
-        return False
-    if spec is None:
-        return False
-    return hasattr(importlib.import_module(module), name)
-
-
-STACK = _have('ehservo_ros.core.controllers', 'make_controller') and \
-    _have('ehservo_ros.core.signals', 'make_signal') and \
-    _have('ehservo_ros.core.closed_loop', 'simulate')
-needs_stack = pytest.mark.skipif(not STACK, reason='core controllers/signals/closed_loop '
-                                 'not merged yet')
 
 
 # -- the reference message (no ROS graph needed) ----------------------------------------------
@@ -91,20 +73,6 @@ def test_position_only_estimator_exact_on_cubics():
 
 
 # -- the stack ----------------------------------------------------------------------------------
-class Watcher(ThreadedPeer):
-    """Record every joint state and valve command the stack publishes."""
-
-    def __init__(self):
-        super().__init__('test_watcher')
-        self.states = []
-        self.commands = []
-        self.node.create_subscription(JointState, '/joint_states', self.states.append,
-                                      data_qos(100000, transient_local=True))
-        self.node.create_subscription(Float64, '/valve_command', self.commands.append,
-                                      data_qos(100000, transient_local=True))
-        self.start()
-
-
 def run_stack(tmp_path, name, controller, duration, signal, overrides=None, profile='sine',
               during=None):
     """Run the stack through ``ehservo run``'s machinery with the test as a second reader."""
@@ -117,7 +85,7 @@ def run_stack(tmp_path, name, controller, duration, signal, overrides=None, prof
         'name': name, 'mode': 'lockstep', 'duration': duration, 'step': 0.001,
         'controller': controller, 'profile': profile, 'signal': signal, 'record': False,
         'timeout': 120, 'overrides': merged})
-    watcher = Watcher()
+    watcher = Watcher(transient_local=True)
     helper = threading.Thread(target=during, daemon=True) if during else None
     if helper:
         helper.start()
@@ -135,12 +103,9 @@ def run_stack(tmp_path, name, controller, duration, signal, overrides=None, prof
 SIGNAL = {'amplitude': math.radians(1.0), 'frequency': 13.0}
 
 
-@needs_stack
 @pytest.mark.timeout(240)
 @pytest.mark.parametrize('controller', ['pid', 'smc_plus'])
 def test_lockstep_deterministic_and_equal_to_offline(tmp_path, controller):
-    from ehservo_ros.core.closed_loop import simulate
-    from ehservo_ros.core.signals import make_signal
     duration = 0.3
     steps = int(round(duration / 1e-3))
     a, summary_a = run_stack(tmp_path, 'a', controller, duration, SIGNAL)
@@ -187,11 +152,8 @@ class EstimatedSignal:
         return self.estimator.update(self.signal.evaluate(t).r)
 
 
-@needs_stack
 @pytest.mark.timeout(240)
 def test_position_only_reference_equals_offline_with_the_same_estimator(tmp_path):
-    from ehservo_ros.core.closed_loop import simulate
-    from ehservo_ros.core.signals import make_signal
     duration = 0.3
     steps = int(round(duration / 1e-3))
     w, _ = run_stack(tmp_path, 'pos', 'smc_plus', duration, SIGNAL,
@@ -209,7 +171,6 @@ def test_position_only_reference_equals_offline_with_the_same_estimator(tmp_path
     assert max(abs(c.data - y) for c, y in zip(w.commands[:steps], exact.u[0])) > 1e-3
 
 
-@needs_stack
 @pytest.mark.timeout(240)
 def test_setpoint_by_topic_moves_the_axis_there(tmp_path):
     from ehservo_ros.cli.setpoint import publish_setpoint
@@ -233,7 +194,6 @@ def test_setpoint_by_topic_moves_the_axis_there(tmp_path):
     assert max(angle) < target + 5e-3
 
 
-@needs_stack
 @pytest.mark.timeout(240)
 def test_controller_killed_and_restarted_resumes_lockstep(tmp_path):
     from ehservo_ros.cli.run import Experiment, node_plan
@@ -247,7 +207,7 @@ def test_controller_killed_and_restarted_resumes_lockstep(tmp_path):
                                                    # (coasting: test_faults_lockstep.py)
                                                    'node.lockstep.command_grace': 0.0}}})
     plan = dict(node_plan(exp, tmp_path))
-    watcher = Watcher()
+    watcher = Watcher(transient_local=True)
     procs = []
     try:
         controller = NodeProcess('controller_node', plan['controller_node'],
@@ -283,7 +243,6 @@ def test_controller_killed_and_restarted_resumes_lockstep(tmp_path):
     assert max(tail) > 0.8 * SIGNAL['amplitude'] and min(tail) < -0.8 * SIGNAL['amplitude']
 
 
-@needs_stack
 @pytest.mark.timeout(240)
 def test_following_error_trip_nulls_the_command(tmp_path):
     # a 3 rad jump: the axis (at most ~20 rad/s) stays outside the 5 deg window > 0.1 s

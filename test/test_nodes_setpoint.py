@@ -1,10 +1,10 @@
 """command_node: a setpoint sent by topic is reached within the shaping limits; runtime switch."""
 
-import importlib
 from pathlib import Path
 import subprocess
 import sys
 
+from ehservo_ros.core.signals import SetpointShaper  # noqa: F401 - fails, not skips, if renamed
 from ehservo_ros.nodes.common import data_qos, ns_from_stamp, stamp_from_ns
 from ehservo_ros.nodes.procs import NodeProcess
 from ehservo_ros.nodes.refmsg import decode_reference
@@ -19,15 +19,7 @@ from trajectory_msgs.msg import JointTrajectory
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _has_shaper():
-    try:
-        return hasattr(importlib.import_module('ehservo_ros.core.signals'), 'SetpointShaper')
-    except ImportError:
-        return False
-
-
-pytestmark = [pytest.mark.timeout(120),
-              pytest.mark.skipif(not _has_shaper(), reason='core SetpointShaper not merged')]
+pytestmark = pytest.mark.timeout(120)
 
 LIMITS = {'max_speed': 1.0, 'max_accel': 20.0, 'max_jerk': 1000.0}
 

@@ -1,5 +1,6 @@
 """
-Every error the bag package raises, each a subclass of a built-in exception.
+Every error the bag package raises: all derive from :class:`BagError`, so ``except BagError``
+catches each of them, and each is also the built-in exception its kind suggests.
 
 * :class:`BagError` (an :class:`OSError`): the bag cannot be written or read, e.g. the folder
   is not writable or the disk is full. ``errno`` and ``filename`` are set when known.
@@ -7,10 +8,10 @@ Every error the bag package raises, each a subclass of a built-in exception.
   bag is never overwritten.
 * :class:`BagFormatError` (also a :class:`ValueError`): the files are not a rosbag2 MCAP bag,
   or are damaged beyond what the tolerant reader accepts.
-* :class:`UnknownTopicError` (a :class:`KeyError`): a topic was written before it was added.
-* :class:`DefinitionNotFoundError` (a :class:`LookupError`): no ``.msg`` definition was found
+* :class:`UnknownTopicError` (also a :class:`KeyError`): a topic was written before it was added.
+* :class:`DefinitionNotFoundError` (also a :class:`LookupError`): no ``.msg`` definition was found
   for a message type among the installed ROS packages.
-* :class:`BagClosedError` (a :class:`ValueError`, as for a closed Python file): the writer was
+* :class:`BagClosedError` (also a :class:`ValueError`, as for a closed Python file): the writer was
   used after :meth:`~ehservo_ros.bag.BagWriter.finish`.
 """
 
@@ -36,13 +37,13 @@ class BagFormatError(BagError, ValueError):
     """The files are not a readable rosbag2 MCAP bag."""
 
 
-class UnknownTopicError(KeyError):
+class UnknownTopicError(BagError, KeyError):
     """A message was written to a topic that was not added to the bag."""
 
 
-class DefinitionNotFoundError(LookupError):
+class DefinitionNotFoundError(BagError, LookupError):
     """No ``.msg`` definition was found for a message type."""
 
 
-class BagClosedError(ValueError):
+class BagClosedError(BagError, ValueError):
     """The writer was used after it was finished."""

@@ -17,7 +17,6 @@ Modelling choices where the reference leaves room:
   edge when the load pressure exceeds supply).
 """
 
-from dataclasses import dataclass
 import math
 
 import numpy as np
@@ -36,28 +35,11 @@ __all__ = [
     'valve_flow',
     'plant_rhs',
     'plant_jacobian',
-    'PlantConstants',
 ]
 
 STATE_NAMES = ('theta', 'omega', 'p_L', 'xv', 'dxv')
 N_STATES = 5
 THETA, OMEGA, P_L, XV, DXV = range(N_STATES)
-
-
-@dataclass(frozen=True)
-class PlantConstants:
-    """Derived constants of :class:`~ehservo_ros.core.plant_params.HydraulicParams`."""
-
-    c_p: float      # 4 beta_e / V_t [Pa/m^3]
-    q_gain: float   # Q_n / sqrt(dp_n) [m^3/(s sqrt(Pa))]
-    i_per_v: float  # K_a / i_n [1/V]
-
-    @classmethod
-    def of(cls, hyd):
-        """Compute the constants of the hydraulic parameters ``hyd``."""
-        return cls(c_p=4.0 * hyd.bulk_modulus / hyd.oil_volume,
-                   q_gain=hyd.rated_flow / math.sqrt(hyd.rated_pressure_drop),
-                   i_per_v=hyd.amplifier_gain / hyd.rated_current)
 
 
 def load_torque(t, load):
