@@ -66,3 +66,55 @@ def test_installed_tool_runs_from_the_install_tree(install_dir):
                            '--help'], capture_output=True, text=True, env=env, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert 'ehservo' in proc.stdout
+
+
+def _imported_top_level(folder):
+    names = set()
+    for path in folder.rglob('*.py'):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names |= {a.name.split('.')[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names.add(node.module.split('.')[0])
+    return names
+
+
+def test_every_imported_ros_package_is_an_exec_depend():
+    import xml.etree.ElementTree as ET
+    share = Path(sys.prefix) / 'share'
+    # a ROS package is one whose package.xml is installed (the rclpy / message wheels' share)
+    ros = {name for name in _imported_top_level(ROOT / PACKAGE)
+           if (share / name / 'package.xml').is_file()}
+    assert {'rclpy', 'sensor_msgs', 'trajectory_msgs'} <= ros
+    depends = {e.text for e in ET.parse(ROOT / 'package.xml').getroot().iter('exec_depend')}
+    assert sorted(ros - depends) == []
+
+
+@pytest.mark.timeout(300)
+def test_editable_install_puts_ehservo_on_path_and_the_nodes_under_lib(tmp_path):
+    # the Makefile's install (`pip install --no-deps --no-build-isolation -e .`) into a fresh
+    # environment that borrows pip, setuptools and the dependencies of this one
+    import venv
+    src = tmp_path / 'src'
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+        '.venv', '.git', 'build', 'install', 'log', 'runs', '__pycache__', '*.egg-info',
+        '.pytest_cache'))
+    env_dir = tmp_path / 'venv'
+    venv.EnvBuilder(with_pip=False).create(env_dir)
+    site = next(Path(sys.prefix).glob('lib/python3*/site-packages'))
+    env = child_env({'PYTHONPATH': str(site)})
+    python = env_dir / 'bin' / 'python'
+    proc = subprocess.run([str(python), '-m', 'pip', 'install', '--quiet', '--no-deps',
+                           '--no-build-isolation', '-e', '.'], cwd=src, capture_output=True,
+                          text=True, env=env, timeout=240)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    for name in _nodes() + ['ehservo']:
+        assert (env_dir / 'lib' / PACKAGE / name).is_file(), f'{name} not under lib/{PACKAGE}'
+    tool = env_dir / 'bin' / 'ehservo'
+    assert tool.is_file(), 'ehservo is not on the PATH of the environment (bin/)'
+    # as a newcomer runs it: the environment's bin first on PATH
+    env['PATH'] = f'{env_dir / "bin"}:{env.get("PATH", "")}'
+    proc = subprocess.run(['ehservo', '--help'], capture_output=True, text=True, env=env,
+                          timeout=60, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert 'ehservo' in proc.stdout
