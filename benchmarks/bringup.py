@@ -1,5 +1,5 @@
 """
-Lockstep bring-ups in a loop: does every recorded bag hold every message of every topic?
+Lockstep bring-ups in a loop: every recorded bag must hold every message of every topic.
 
 ``python benchmarks/bringup.py [--json] [--count N] [--duration S]``
 

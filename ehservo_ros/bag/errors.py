@@ -1,6 +1,8 @@
 """
-Every error the bag package raises: all derive from :class:`BagError`, so ``except BagError``
-catches each of them, and each is also the built-in exception its kind suggests.
+Every error the bag package raises, each a :class:`BagError` and a built-in exception.
+
+``except BagError`` catches each of them; each is also the built-in exception its kind
+suggests.
 
 * :class:`BagError` (an :class:`OSError`): the bag cannot be written or read, e.g. the folder
   is not writable or the disk is full. ``errno`` and ``filename`` are set when known.

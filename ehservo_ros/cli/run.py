@@ -5,6 +5,7 @@ See :data:`CONFIG_HELP` (printed by ``ehservo run --help``) for the experiment f
 """
 
 import argparse
+from dataclasses import fields
 import importlib.util
 import json
 import os
@@ -13,7 +14,8 @@ import signal
 import sys
 import time
 
-from ehservo_ros.core.paramspec import ParameterError, read_yaml
+from ehservo_ros.core.experiment import ExperimentSpec, MODES
+from ehservo_ros.core.paramspec import from_mapping, ParameterError, read_yaml
 from ehservo_ros.nodes.procs import NodeProcess, stop_all
 import yaml
 
@@ -64,14 +66,14 @@ NODE_PLANT = 'plant_node'
 NODE_CONTROLLER = 'controller_node'
 NODE_COMMAND = 'command_node'
 NODE_RECORDER = 'recorder_node'
-MODES = ('lockstep', 'realtime')
+# the keys of ExperimentSpec; the others are mappings checked here
+SCALARS = tuple(f.name for f in fields(ExperimentSpec))
 
 
 class Experiment:
     """A validated experiment configuration (see :data:`CONFIG_HELP`)."""
 
-    KEYS = ('name', 'mode', 'duration', 'step', 'controller', 'profile', 'signal', 'record',
-            'timeout', 'params', 'overrides', 'security')
+    KEYS = SCALARS + ('signal', 'params', 'overrides', 'security')
 
     def __init__(self, data, path=None):
         self.path = Path(path) if path is not None else None
@@ -81,18 +83,18 @@ class Experiment:
         if unknown:
             raise ParameterError(f'unknown experiment key {unknown[0]!r}; known: '
                                  + ', '.join(self.KEYS))
-        self.name = str(data.get('name') or (self.path.stem if self.path else 'experiment'))
-        self.mode = data.get('mode', 'lockstep')
-        if self.mode not in MODES:
-            raise ParameterError(f"parameter 'experiment.mode' = {self.mode!r} is not "
-                                 f"allowed: one of 'lockstep', 'realtime'")
-        self.duration = self._number(data, 'duration', 1.0, 0.0, 1e6)
-        self.step = self._number(data, 'step', 0.001, 1e-6, 1.0)
-        self.controller = data.get('controller')
-        self.profile = data.get('profile')
+        scalars = {k: v for k, v in data.items() if k in SCALARS and v is not None}
+        spec = from_mapping(ExperimentSpec, scalars, prefix='experiment.')
+        self.spec = spec
+        self.name = spec.name or (self.path.stem if self.path else 'experiment')
+        self.mode = spec.mode
+        self.duration = spec.duration
+        self.step = spec.step
+        self.controller = spec.controller or None
+        self.profile = spec.profile or None
         self.signal = dict(data.get('signal') or {})
-        self.record = bool(data.get('record', True))
-        self.timeout = self._number(data, 'timeout', 0.0, 0.0, 1e7, low_open=False)
+        self.record = spec.record
+        self.timeout = spec.timeout
         self.params = dict(data.get('params') or {})
         for key in self.params:
             if key not in ('plant', 'controller', 'command', 'recorder'):
@@ -144,16 +146,6 @@ class Experiment:
         return ['--enclave', enclave], {'ROS_SECURITY_KEYSTORE': sec['keystore'],
                                         'ROS_SECURITY_ENABLE': 'true',
                                         'ROS_SECURITY_STRATEGY': sec['strategy']}
-
-    @staticmethod
-    def _number(data, key, default, low, high, low_open=True):
-        value = data.get(key, default)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                not (low < value <= high if low_open else low <= value <= high):
-            raise ParameterError(f'parameter {"experiment." + key!r} = {value!r} is out of '
-                                 f'range: allowed {low:g} {"<" if low_open else "<="} value '
-                                 f'<= {high:g}')
-        return float(value)
 
     def resolve(self, role):
         """Return the absolute path of a parameter file role, or None."""

@@ -27,6 +27,7 @@ import sys
 import time
 
 from ehservo_ros.core import signals as core_signals
+from ehservo_ros.core.experiment import PROFILES, SETPOINT
 from ehservo_ros.core.paramspec import param, ParameterError
 from ehservo_ros.core.validation import check_setpoint, Verdict
 from ehservo_ros.nodes.common import (data_qos, LoopNodeParams, MODES, ns_from_stamp, run_node,
@@ -41,8 +42,6 @@ from trajectory_msgs.msg import JointTrajectory
 __all__ = ['CommandNodeParams', 'ProfileParams', 'SetpointParams', 'CommandNode',
            'signal_classes', 'main']
 
-SETPOINT = 'setpoint'
-
 
 def signal_classes():
     """Return ``{profile: dataclass}`` for every signal of the core."""
@@ -53,9 +52,6 @@ def signal_classes():
                 getattr(obj, 'name', None) in core_signals.SIGNALS:
             out[obj.name] = obj
     return out
-
-
-PROFILES = tuple(core_signals.SIGNALS) + (SETPOINT,)
 
 
 @dataclass(frozen=True)

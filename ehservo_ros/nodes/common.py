@@ -14,6 +14,7 @@ import sys
 import time
 
 from builtin_interfaces.msg import Time
+from ehservo_ros.core.experiment import MODES
 from ehservo_ros.core.paramspec import param, ParameterError
 from ehservo_ros.nodes.rtsched import apply_scheduling, PRIORITY_MAX
 from ehservo_ros.rosenv import ensure_loopback
@@ -35,7 +36,6 @@ __all__ = [
     'run_node',
 ]
 
-MODES = ('lockstep', 'realtime')
 # wall time for a shutdown under way to show in the context [s] (see spin_until_done)
 SHUTDOWN_SETTLE = 1.0
 EXECUTORS = ('single', 'events')
