@@ -2,13 +2,14 @@
 
 import argparse
 import sys
+from typing import List, Optional
 
 from . import BagError, recover
 
 __all__ = ['main']
 
 
-def main(argv=None):
+def main(argv: Optional[List[str]] = None) -> int:
     """Recover each bag folder given; return 0, or 1 if one could not be recovered."""
     parser = argparse.ArgumentParser(
         prog='python -m ehservo_ros.bag',

@@ -1,6 +1,7 @@
 """The rosbag2 ``metadata.yaml`` (bag information version 9, as Jazzy writes it)."""
 
 from pathlib import Path
+from typing import Dict, List, Optional, Union
 
 import yaml
 
@@ -14,8 +15,9 @@ METADATA_VERSION = 9
 ROS_DISTRO = 'jazzy'
 
 
-def bag_information(*, files, topics, custom_data=None, compression_format='',
-                    compression_mode=''):
+def bag_information(*, files: List[dict], topics: List[dict],
+                    custom_data: Optional[Dict[str, str]] = None, compression_format: str = '',
+                    compression_mode: str = '') -> dict:
     """
     Return the ``rosbag2_bagfile_information`` mapping (``rosbag2_storage/yaml.hpp``).
 
@@ -71,12 +73,12 @@ def bag_information(*, files, topics, custom_data=None, compression_format='',
     }
 
 
-def dump_information(info):
+def dump_information(info: dict) -> str:
     """Return ``info`` as YAML text (the ``serialized_metadata`` of the MCAP record)."""
     return yaml.safe_dump(info, sort_keys=False, default_flow_style=False, width=1 << 16)
 
 
-def write_metadata_file(folder, info):
+def write_metadata_file(folder: Union[str, Path], info: dict) -> Path:
     """Write ``folder/metadata.yaml`` atomically (a temporary file renamed into place)."""
     folder = Path(folder)
     target = folder / METADATA_FILE
@@ -91,7 +93,7 @@ def write_metadata_file(folder, info):
     return target
 
 
-def read_metadata_file(folder):
+def read_metadata_file(folder: Union[str, Path]) -> dict:
     """Return the ``rosbag2_bagfile_information`` mapping of ``folder/metadata.yaml``."""
     path = Path(folder) / METADATA_FILE
     try:

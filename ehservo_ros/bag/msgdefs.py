@@ -15,6 +15,7 @@ import os
 from pathlib import Path
 import re
 import sys
+from typing import List
 
 from .errors import DefinitionNotFoundError
 
@@ -37,7 +38,7 @@ _PRIMITIVES = frozenset((
     'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'))
 
 
-def normalize_type(msg_type):
+def normalize_type(msg_type: str) -> str:
     """
     Return ``'pkg/msg/Type'`` for ``'pkg/msg/Type'`` or ``'pkg/Type'``.
 
@@ -53,7 +54,7 @@ def normalize_type(msg_type):
     return f'{match.group(1)}/{match.group(2) or "msg"}/{match.group(3)}'
 
 
-def share_dirs():
+def share_dirs() -> List[Path]:
     """Return the ``share`` folders searched for definitions, in order of preference."""
     roots = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
     roots += [sys.prefix, sys.base_prefix]
@@ -82,7 +83,7 @@ def _package_share(package):
     return None
 
 
-def find_definition_file(msg_type, suffix='.msg'):
+def find_definition_file(msg_type: str, suffix: str = '.msg') -> Path:
     """
     Return the path of the installed definition file of ``msg_type``.
 
@@ -115,7 +116,7 @@ def _dependencies(text, package):
 
 
 @functools.lru_cache(maxsize=None)
-def message_definition(msg_type):
+def message_definition(msg_type: str) -> str:
     """
     Return the full ``ros2msg`` schema text of ``msg_type`` in the rosbag2 layout.
 
@@ -144,7 +145,7 @@ def message_definition(msg_type):
 
 
 @functools.lru_cache(maxsize=None)
-def type_hash(msg_type):
+def type_hash(msg_type: str) -> str:
     """Return the ``RIHS01_...`` type description hash of ``msg_type``, or ``''`` if unknown."""
     canonical = normalize_type(msg_type)
     try:
@@ -159,7 +160,7 @@ def type_hash(msg_type):
 
 
 @functools.lru_cache(maxsize=None)
-def has_header_stamp(msg_type):
+def has_header_stamp(msg_type: str) -> bool:
     """
     Tell whether a CDR message of ``msg_type`` starts with a time stamp.
 

@@ -2,17 +2,19 @@
 
 from pathlib import Path
 import time
+from typing import Optional, Union
 
 __all__ = ['default_bag_name', 'unique_bag_path']
 
 
-def default_bag_name(prefix='rosbag2', when=None):
+def default_bag_name(prefix: str = 'rosbag2', when: Optional[float] = None) -> str:
     """Return ``'<prefix>_YYYY_MM_DD-HH_MM_SS'`` for ``when`` (local time; default now)."""
     stamp = time.strftime('%Y_%m_%d-%H_%M_%S', time.localtime(when))
     return f'{prefix}_{stamp}'
 
 
-def unique_bag_path(folder, name=None, prefix='rosbag2'):
+def unique_bag_path(folder: Union[str, Path], name: Optional[str] = None,
+                    prefix: str = 'rosbag2') -> Path:
     """
     Return a bag path that does not exist yet.
 

@@ -8,6 +8,7 @@ metadata and of the topic in ``metadata.yaml``.
 """
 
 from dataclasses import asdict, dataclass
+from typing import Iterable, List
 
 import yaml
 
@@ -62,7 +63,7 @@ class QosProfile:
             raise ValueError(f'QoS depth = {self.depth!r} must be >= 0')
 
     @classmethod
-    def from_dict(cls, data):
+    def from_dict(cls, data: dict) -> 'QosProfile':
         """Build a profile from one mapping of a rosbag2 ``offered_qos_profiles`` string."""
         def ns(value):
             if isinstance(value, dict):
@@ -95,7 +96,7 @@ class QosProfile:
                 data.get('avoid_ros_namespace_conventions', False)),
         )
 
-    def as_dict(self):
+    def as_dict(self) -> dict:
         """Return the mapping rosbag2 writes for this profile (durations as sec/nsec)."""
         out = asdict(self)
         for key in ('deadline_ns', 'lifespan_ns', 'liveliness_lease_duration_ns'):
@@ -106,7 +107,7 @@ class QosProfile:
         return {key: out[key] for key in order}
 
 
-def dump_qos_profiles(profiles):
+def dump_qos_profiles(profiles: Iterable['QosProfile']) -> str:
     """
     Return the YAML string rosbag2 stores for a list of offered QoS profiles.
 
@@ -131,7 +132,7 @@ def dump_qos_profiles(profiles):
     return '\n'.join(lines)
 
 
-def parse_qos_profiles(text):
+def parse_qos_profiles(text: str) -> List['QosProfile']:
     """Parse an ``offered_qos_profiles`` string into a list of :class:`QosProfile`."""
     if not text:
         return []

@@ -12,7 +12,7 @@ import io
 import os
 from pathlib import Path
 import struct
-from typing import NamedTuple
+from typing import Any, Dict, Iterable, Iterator, List, NamedTuple, Optional, Tuple, Union
 
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import make_reader
@@ -28,6 +28,8 @@ __all__ = ['BagMessage', 'BagReader', 'ScanResult', 'scan_mcap', 'deserialize',
            'message_class', 'find_mcap_files']
 
 MAGIC = b'\x89MCAP0\r\n'
+#: a file or folder path
+PathLike = Union[str, 'os.PathLike[str]']
 
 
 class BagMessage(NamedTuple):
@@ -60,12 +62,12 @@ class ScanResult:
 
     """
 
-    def __init__(self, size):
+    def __init__(self, size: int):
         self.complete = False
         self.valid_bytes = 0
         self.size = size
-        self.schemas = {}
-        self.channels = {}
+        self.schemas: Dict[int, Schema] = {}
+        self.channels: Dict[int, Channel] = {}
         self.messages = 0
         self.error = ''
 
@@ -74,7 +76,7 @@ def _open_error(exc, path):
     return BagError(exc.errno, f'cannot read the bag: {exc.strerror}', str(path))
 
 
-def scan_mcap(path, result=None):
+def scan_mcap(path: PathLike, result: Optional[ScanResult] = None) -> Iterator[Any]:
     """
     Yield the records of an MCAP file in file order, stopping at the first incomplete one.
 
@@ -150,7 +152,7 @@ def _parse_one(raw):
             return
 
 
-def find_mcap_files(path):
+def find_mcap_files(path: PathLike) -> List[Path]:
     """Return the MCAP files of a bag folder (from ``metadata.yaml`` if present) or file."""
     path = Path(path)
     if path.is_file():
@@ -191,14 +193,14 @@ class BagReader:
 
     """
 
-    def __init__(self, path):
+    def __init__(self, path: PathLike):
         self.path = Path(path)
         self.files = find_mcap_files(self.path)
         meta = self.path / METADATA_FILE
         self.metadata = read_metadata_file(self.path) if self.path.is_dir() and \
             meta.is_file() else None
         self.truncated = False
-        self.scan_errors = {}
+        self.scan_errors: Dict[Path, str] = {}
         self._summaries = {}
         for f in self.files:
             self._summaries[f] = self._summary(f)
@@ -237,7 +239,7 @@ class BagReader:
         return self.messages()
 
     # ----------------------------------------------------------------------- topics
-    def topics(self):
+    def topics(self) -> Dict[str, str]:
         """Return ``{topic: message type}``."""
         out = {}
         for f in self.files:
@@ -254,7 +256,7 @@ class BagReader:
                 out[channel.topic] = schema.name if schema else ''
         return out
 
-    def channels(self):
+    def channels(self) -> Dict[str, dict]:
         """Return ``{topic: {'type', 'offered_qos_profiles', 'qos', 'topic_type_hash'}}``."""
         out = {}
         for f in self.files:
@@ -278,9 +280,9 @@ class BagReader:
                 }
         return out
 
-    def message_counts(self):
+    def message_counts(self) -> Dict[str, int]:
         """Return ``{topic: count}`` (from the statistics, or counted when truncated)."""
-        counts = {}
+        counts: Dict[str, int] = {}
         for f in self.files:
             summary = self._summaries[f]
             if summary is not None:
@@ -300,12 +302,14 @@ class BagReader:
         return counts
 
     @property
-    def message_count(self):
+    def message_count(self) -> int:
         """Total number of readable messages."""
         return sum(self.message_counts().values())
 
     # ----------------------------------------------------------------------- messages
-    def messages(self, topics=None, *, start_ns=None, end_ns=None, with_publish_time=False):
+    def messages(self, topics: Union[None, str, Iterable[str]] = None, *,
+                 start_ns: Optional[int] = None, end_ns: Optional[int] = None,
+                 with_publish_time: bool = False) -> Iterator[Any]:
         """
         Yield the messages, optionally of some topics and in ``[start_ns, end_ns)``.
 
@@ -343,7 +347,8 @@ class BagReader:
                 yield scan.schemas.get(channel.schema_id), channel, record
         self.scan_errors[path] = scan.error
 
-    def decoded_messages(self, topics=None):
+    def decoded_messages(self, topics: Optional[Iterable[str]] = None
+                         ) -> Iterator[Tuple[BagMessage, Any]]:
         """
         Yield ``(BagMessage, decoded)`` decoded by ``mcap_ros2`` from the stored schemas.
 
@@ -352,7 +357,7 @@ class BagReader:
         """
         from mcap_ros2.decoder import DecoderFactory
         factory = DecoderFactory()
-        decoders = {}
+        decoders: Dict[Tuple[Path, int], Any] = {}
         for f in self.files:
             for schema, channel, message in self._file_messages(f):
                 if topics is not None and channel.topic not in topics:
@@ -364,25 +369,25 @@ class BagReader:
                 yield item, decoders[key](message.data)
 
     # ----------------------------------------------------------------------- run data
-    def metadata_records(self):
+    def metadata_records(self) -> Dict[str, dict]:
         """Return ``{name: dict}`` of the MCAP metadata records (``rosbag2`` included)."""
         out = {}
         for record in self._all_records(Metadata):
             out[record.name] = dict(record.metadata)
         return out
 
-    def bag_information(self):
+    def bag_information(self) -> Optional[dict]:
         """Return the bag information stored in the ``rosbag2`` metadata record, or None."""
         rec = self.metadata_records().get('rosbag2')
         if not rec or 'serialized_metadata' not in rec:
             return None
         return yaml.safe_load(rec['serialized_metadata'])
 
-    def attachments(self):
+    def attachments(self) -> List[Tuple[str, str, bytes]]:
         """Return the attachments as a list of ``(name, media_type, data)``."""
         return [(a.name, a.media_type, a.data) for a in self._all_records(Attachment)]
 
-    def statistics(self):
+    def statistics(self) -> List[Statistics]:
         """Return the MCAP statistics records of complete files (one per file)."""
         return [s.statistics for s in self._summaries.values() if s is not None and
                 isinstance(s.statistics, Statistics)]
@@ -404,7 +409,7 @@ class BagReader:
                         yield record
 
 
-def message_class(msg_type):
+def message_class(msg_type: str) -> type:
     """Return the rclpy message class of ``'pkg/msg/Type'`` (imports the ROS package)."""
     import importlib
 
@@ -414,7 +419,7 @@ def message_class(msg_type):
     return getattr(module, name)
 
 
-def deserialize(data, msg_type):
+def deserialize(data: bytes, msg_type: str) -> Any:
     """Deserialise CDR ``data`` into a message of ``msg_type`` with rclpy."""
     from rclpy.serialization import deserialize_message
     return deserialize_message(bytes(data), message_class(msg_type))

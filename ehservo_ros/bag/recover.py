@@ -15,7 +15,7 @@ What it does, per MCAP file of the bag folder:
 import errno as _errno
 import os
 from pathlib import Path
-from typing import NamedTuple
+from typing import NamedTuple, Union
 
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
@@ -94,7 +94,7 @@ def _information(bag_folder, files):
     return bag_information(files=entries, topics=topics)
 
 
-def reindex(bag):
+def reindex(bag: Union[str, Path]) -> Path:
     """
     Rewrite ``metadata.yaml`` of a bag whose MCAP files are complete (``ros2 bag reindex``).
 
@@ -108,7 +108,7 @@ def reindex(bag):
     return write_metadata_file(bag, _information(bag, files))
 
 
-def recover(bag):
+def recover(bag: Union[str, Path]) -> 'RecoveryReport':
     """
     Recover a bag folder cut short, in place; return a :class:`RecoveryReport`.
 

@@ -20,6 +20,7 @@ import errno as _errno
 import os
 from pathlib import Path
 import time
+from typing import Any, Dict, Iterable, Optional, Union
 
 from mcap.writer import CompressionType, Writer
 
@@ -89,8 +90,9 @@ class BagWriter:
 
     """
 
-    def __init__(self, path, *, chunk_size=DEFAULT_CHUNK_SIZE, compression=None,
-                 custom_data=None):
+    def __init__(self, path: Union[str, Path], *, chunk_size: int = DEFAULT_CHUNK_SIZE,
+                 compression: Optional[str] = None,
+                 custom_data: Optional[Dict[str, str]] = None):
         if compression not in _COMPRESSION:
             raise ValueError(f'compression = {compression!r} is not one of None, zstd, lz4')
         chunk_size = int(chunk_size)
@@ -101,18 +103,20 @@ class BagWriter:
         self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
         self.mcap_name = f'{self.path.name}_0.mcap'
         self.mcap_path = self.path / self.mcap_name
-        self._topics = {}  # name -> dict(type, channel, count, qos, hash)
-        self._schemas = {}  # type -> schema id
+        self._topics: Dict[str, dict] = {}  # name -> dict(type, channel, count, qos, hash)
+        self._schemas: Dict[str, int] = {}  # type -> schema id
         self._count = 0
-        self._start = None
-        self._end = None
+        self._start: Optional[int] = None
+        self._end: Optional[int] = None
         self._closed = False
         self._failed = None
         self._fd = None
         self._create_folder()
         try:
             self._fd = os.open(self.mcap_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-            self._mcap = Writer(_FileSink(self._fd), chunk_size=chunk_size,
+            # a file-like sink the mcap Writer accepts (it only calls write and tell)
+            sink: Any = _FileSink(self._fd)
+            self._mcap = Writer(sink, chunk_size=chunk_size,
                                 compression=_COMPRESSION[compression])
             self._mcap.start(profile=PROFILE, library=LIBRARY)
         except OSError as exc:
@@ -151,22 +155,22 @@ class BagWriter:
 
     # ----------------------------------------------------------------------- properties
     @property
-    def closed(self):
+    def closed(self) -> bool:
         """Tell whether :meth:`finish` ran (or opening failed)."""
         return self._closed
 
     @property
-    def message_count(self):
+    def message_count(self) -> int:
         """Messages written so far."""
         return self._count
 
     @property
-    def topic_counts(self):
+    def topic_counts(self) -> Dict[str, int]:
         """``{topic: messages written}``."""
         return {name: t['count'] for name, t in self._topics.items()}
 
     @property
-    def topics(self):
+    def topics(self) -> Dict[str, str]:
         """``{topic: message type}`` of every topic added."""
         return {name: t['type'] for name, t in self._topics.items()}
 
@@ -184,7 +188,8 @@ class BagWriter:
             self._failed = self._bag_error(exc, 'writing the bag failed')
             raise self._failed from None
 
-    def add_topic(self, name, msg_type, *, qos=None, definition=None, type_hash=None):
+    def add_topic(self, name: str, msg_type: str, *, qos: Optional[Iterable[QosProfile]] = None,
+                  definition: Optional[str] = None, type_hash: Optional[str] = None) -> int:
         """
         Add a topic (an MCAP channel and, for a new type, its schema); return the channel id.
 
@@ -237,7 +242,8 @@ class BagWriter:
                               'qos': qos_text, 'hash': type_hash}
         return channel
 
-    def write(self, topic, data, log_time_ns, publish_time_ns=None, sequence=0):
+    def write(self, topic: str, data: bytes, log_time_ns: int,
+              publish_time_ns: Optional[int] = None, sequence: int = 0) -> None:
         """
         Write one serialised (CDR) message.
 
@@ -279,7 +285,7 @@ class BagWriter:
         if self._end is None or log_time_ns > self._end:
             self._end = log_time_ns
 
-    def add_metadata(self, name, data):
+    def add_metadata(self, name: str, data: Dict[str, str]) -> None:
         """Add an MCAP metadata record ``name`` holding ``data`` (a str-to-str mapping)."""
         self._check_open()
         if name == 'rosbag2':
@@ -287,8 +293,10 @@ class BagWriter:
         clean = {str(k): str(v) for k, v in dict(data).items()}
         self._guard(self._mcap.add_metadata, name=str(name), data=clean)
 
-    def add_attachment(self, name, data, media_type='application/octet-stream', *,
-                       log_time_ns=None, create_time_ns=None):
+    def add_attachment(self, name: str, data: bytes,
+                       media_type: str = 'application/octet-stream', *,
+                       log_time_ns: Optional[int] = None,
+                       create_time_ns: Optional[int] = None) -> None:
         """Add an MCAP attachment (e.g. a parameter file of the run)."""
         self._check_open()
         now = time.time_ns()
@@ -300,7 +308,7 @@ class BagWriter:
                     name=str(name), media_type=str(media_type), data=bytes(data))
 
     # ----------------------------------------------------------------------- finishing
-    def information(self):
+    def information(self) -> dict:
         """Return the ``rosbag2_bagfile_information`` mapping for what was written so far."""
         start = self._start or 0
         end = self._end or 0
@@ -312,7 +320,7 @@ class BagWriter:
                     for name, t in self._topics.items()],
             custom_data=self.custom_data)
 
-    def finish(self):
+    def finish(self) -> None:
         """
         Write the summary, close the file and write ``metadata.yaml``; safe to call twice.
 
