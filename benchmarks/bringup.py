@@ -7,7 +7,8 @@ Runs ``--count`` (default 50) recorded lockstep bring-ups of the whole stack (pl
 controller, command and recorder nodes as processes, ``ehservo run``'s machinery) of
 ``--duration`` s of plant time each (default 0.2: a bring-up is mostly discovery), and checks
 each bag against what every publisher says it sent (``ehservo_ros.cli.run.check_completeness``:
-``/joint_states``, ``/valve_command``, ``/reference``, ``/clock``).
+``/joint_states``, ``/valve_command``, ``/reference``, ``/clock``). A failed run is reported
+with the runner's message and the tail of the log of each node that failed.
 
 JSON keys: ``bringups`` (runs made), ``complete`` (bags with every topic complete; the target
 is all of them), ``failed`` (``{run: failure}`` of the others), ``wall_s`` (mean wall time of
@@ -44,7 +45,8 @@ def bringups(count, duration):
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(count):
             start = time.monotonic()
-            code, summary = run_experiment(exp, Path(tmp) / f'run{i:03d}', log=lambda *a: None)
+            lines = []
+            code, summary = run_experiment(exp, Path(tmp) / f'run{i:03d}', log=lines.append)
             walls.append(time.monotonic() - start)
             rows = summary.get('completeness') or {}
             whole = code == 0 and rows and all(
@@ -53,7 +55,8 @@ def bringups(count, duration):
             if whole:
                 complete += 1
             else:
-                failed[f'run{i:03d}'] = summary.get('failure')
+                # the failure and the tail of the log of every node that failed
+                failed[f'run{i:03d}'] = '\n'.join(lines[1:])
     return {'bringups': count, 'complete': complete, 'failed': failed,
             'wall_s': sum(walls) / len(walls) if walls else None, 'duration_s': duration}
 

@@ -315,7 +315,8 @@ class LockstepProtocol:
         if self.phase is Phase.STEPPING:
             if gate.command_grace > 0.0 and now - self._last_command > gate.command_grace:
                 self._start_coast()
-        elif self.phase is Phase.RESYNC and now - self._resync_since >= gate.resync_settle:
+        elif self.phase is Phase.RESYNC and self._resync_since is not None \
+                and now - self._resync_since >= gate.resync_settle:
             self._end_coast()
 
     def _start_coast(self) -> None:

@@ -17,8 +17,12 @@ Nothing here imports ROS.
 from dataclasses import dataclass, field, fields, MISSING
 import math
 from pathlib import Path
+from typing import (Any, cast, Dict, List, Mapping, Optional, Sequence, Tuple, Type, TypeVar,
+                    Union)
 
 import yaml
+
+T = TypeVar('T')
 
 __all__ = [
     'ParameterError',
@@ -67,15 +71,15 @@ class Spec:
 
     description: str
     unit: str = '-'
-    low: float = None
-    high: float = None
+    low: Optional[float] = None
+    high: Optional[float] = None
     low_open: bool = False
     high_open: bool = False
-    choices: tuple = None
-    item: type = None
+    choices: Optional[tuple] = None
+    item: Optional[type] = None
     drop_empty: bool = False
 
-    def allowed(self):
+    def allowed(self) -> str:
         """Return the allowed set as text, e.g. ``'0 < value <= 10'``."""
         if self.choices is not None:
             return 'one of ' + ', '.join(repr(c) for c in self.choices)
@@ -88,7 +92,7 @@ class Spec:
         text = ''.join(parts)
         return 'a finite number' if text == 'value' else f'finite, {text}'
 
-    def check(self, name, value):
+    def check(self, name: str, value: Any) -> None:
         """Raise :class:`ParameterError` unless ``value`` is allowed."""
         if self.choices is not None:
             if value not in self.choices:
@@ -112,8 +116,10 @@ class Spec:
                 f'parameter {name!r} = {value!r} is out of range: allowed {self.allowed()}')
 
 
-def param(default, description, unit='-', *, low=None, high=None, low_open=False,
-          high_open=False, choices=None, item=None, drop_empty=False):
+def param(default: Any, description: str, unit: str = '-', *, low: Optional[float] = None,
+          high: Optional[float] = None, low_open: bool = False, high_open: bool = False,
+          choices: Optional[tuple] = None, item: Optional[type] = None,
+          drop_empty: bool = False) -> Any:
     """
     Declare a validated dataclass field (see :class:`Spec` for the keywords).
 
@@ -130,7 +136,7 @@ def param(default, description, unit='-', *, low=None, high=None, low_open=False
     return field(default=default, metadata={'spec': spec})
 
 
-def nested(cls, description=''):
+def nested(cls: type, description: str = '') -> Any:
     """Declare a field that holds another parameter dataclass (a ROS parameter group)."""
     return field(default_factory=cls, metadata={'nested': cls, 'description': description})
 
@@ -166,9 +172,9 @@ def _coerce(name, value, default, spec=None):
     return value
 
 
-def validate(obj, prefix=''):
+def validate(obj: T, prefix: str = '') -> T:
     """Check every field of a parameter dataclass (recursively); return ``obj``."""
-    for f in fields(obj):
+    for f in fields(cast(Any, obj)):
         value = getattr(obj, f.name)
         name = prefix + f.name
         if 'nested' in f.metadata:
@@ -204,7 +210,8 @@ def _unflatten(mapping):
     return out
 
 
-def from_mapping(cls, mapping=None, *, prefix='', strict=True):
+def from_mapping(cls: Type[T], mapping: Optional[Mapping[str, Any]] = None, *,
+                 prefix: str = '', strict: bool = True) -> T:
     """
     Build and validate a ``cls`` from a (possibly nested or dotted) mapping.
 
@@ -221,7 +228,7 @@ def from_mapping(cls, mapping=None, *, prefix='', strict=True):
 
     """
     mapping = _unflatten(mapping or {})
-    known = {f.name: f for f in fields(cls)}
+    known = {f.name: f for f in fields(cast(Any, cls))}
     if strict:
         unknown = sorted(set(mapping) - set(known))
         if unknown:
@@ -244,7 +251,7 @@ def from_mapping(cls, mapping=None, *, prefix='', strict=True):
     return validate(cls(**kwargs), prefix)
 
 
-def update(obj, mapping, *, prefix=''):
+def update(obj: T, mapping: Mapping[str, Any], *, prefix: str = '') -> T:
     """Return a validated copy of ``obj`` with the (dotted) values of ``mapping`` applied."""
     flat = to_flat(obj)
     for key, value in mapping.items():
@@ -254,7 +261,7 @@ def update(obj, mapping, *, prefix=''):
     return from_mapping(type(obj), flat, prefix=prefix)
 
 
-def to_flat(obj, prefix=''):
+def to_flat(obj: Any, prefix: str = '') -> Dict[str, Any]:
     """Return ``{'dotted.name': value}`` for every parameter of a dataclass instance."""
     out = {}
     for f in fields(obj):
@@ -266,7 +273,7 @@ def to_flat(obj, prefix=''):
     return out
 
 
-def flat_specs(cls, prefix=''):
+def flat_specs(cls: type, prefix: str = '') -> List[Tuple[str, Any, 'Spec']]:
     """Return ``[(dotted_name, default, Spec)]`` for every parameter of a dataclass type."""
     out = []
     for f in fields(cls):
@@ -277,7 +284,7 @@ def flat_specs(cls, prefix=''):
     return out
 
 
-def read_yaml(path, what='parameter file'):
+def read_yaml(path: Union[str, Path], what: str = 'parameter file') -> Any:
     """
     Return the YAML document in ``path``.
 
@@ -295,7 +302,7 @@ def read_yaml(path, what='parameter file'):
         raise ParameterError(f'{what} {str(path)!r} is not valid YAML: {exc}') from None
 
 
-def load_ros_parameters(path, node_name):
+def load_ros_parameters(path: Union[str, Path], node_name: str) -> Dict[str, Any]:
     """
     Read the ``ros__parameters`` of ``node_name`` from a ROS 2 parameter file.
 
@@ -332,7 +339,8 @@ def load_ros_parameters(path, node_name):
         f'parameter file {str(path)!r} has no "{node_name}: ros__parameters:" section')
 
 
-def load_params(cls, path, node_name, *, extra_keys=()):
+def load_params(cls: Type[T], path: Union[str, Path], node_name: str, *,
+                extra_keys: Sequence[str] = ()) -> T:
     """
     Build and validate a ``cls`` from the ``node_name`` section of a ROS 2 parameter file.
 

@@ -15,6 +15,7 @@ No ROS here: the nodes own the clocks, topics, services and diagnostics.
 
 from dataclasses import dataclass
 import math
+from typing import Optional
 
 from .paramspec import param, ParameterError
 
@@ -53,7 +54,7 @@ class SafetyParams:
         1.0e3, 'a speed beyond this is a diverging simulation, not a physical over-speed',
         'rad/s', low=0.0, high=1e9, low_open=True)
 
-    def check(self, prefix=''):
+    def check(self, prefix: str = '') -> None:
         """Refuse limits that contradict each other."""
         if self.divergence_speed < self.max_speed:
             raise ParameterError(
@@ -93,25 +94,25 @@ class CommandWatchdog:
 
     """
 
-    def __init__(self, timeout_steps):
+    def __init__(self, timeout_steps: int):
         self.timeout_steps = int(timeout_steps)
         self.steps_since_command = 0
         self.expirations = 0
         self._expired = False
 
     @property
-    def expired(self):
+    def expired(self) -> bool:
         """Whether the valve must be held at null now."""
         return self._expired
 
-    def feed(self):
+    def feed(self) -> bool:
         """Record a valid command for the current step; return True if this ends a time-out."""
         resumed = self._expired
         self.steps_since_command = 0
         self._expired = False
         return resumed
 
-    def expire(self):
+    def expire(self) -> bool:
         """
         Force the time-out now; return True if it starts at this call.
 
@@ -124,7 +125,7 @@ class CommandWatchdog:
         self.expirations += 1
         return True
 
-    def tick(self):
+    def tick(self) -> bool:
         """Advance one plant step; return True when the time-out starts at this step."""
         self.steps_since_command += 1
         if not self._expired and self.steps_since_command >= self.timeout_steps:
@@ -145,17 +146,17 @@ class TripMonitor:
 
     """
 
-    def __init__(self, params):
+    def __init__(self, params: SafetyParams):
         self.params = params
-        self.fault = None
-        self._outside_since = None
+        self.fault: Optional[Fault] = None
+        self._outside_since: Optional[float] = None
 
     @property
-    def tripped(self):
+    def tripped(self) -> bool:
         """Whether a fault is latched."""
         return self.fault is not None
 
-    def reset(self):
+    def reset(self) -> None:
         """Clear the latched fault (the caller decides whether it is safe to)."""
         self.fault = None
         self._outside_since = None
@@ -165,7 +166,8 @@ class TripMonitor:
             self.fault = Fault(kind, float(t), message)
         return self.fault
 
-    def check_state(self, t, omega, p_load, *others):
+    def check_state(self, t: float, omega: float, p_load: float,
+                    *others: float) -> Optional[Fault]:
         """
         Check the plant's state; return the latched :class:`Fault` or None.
 
@@ -200,7 +202,7 @@ class TripMonitor:
                               f'{p.max_pressure:g} Pa')
         return None
 
-    def check_following(self, t, error):
+    def check_following(self, t: float, error: float) -> Optional[Fault]:
         """
         Check the following error ``r - theta`` [rad]; return the latched fault or None.
 

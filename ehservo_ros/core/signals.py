@@ -15,12 +15,15 @@ reference within speed, acceleration and jerk limits.
 
 from dataclasses import dataclass, fields
 import math
-from typing import ClassVar
+from typing import Any, ClassVar, Mapping, Optional, Union
 
 import numpy as np
 
 from .paramspec import from_mapping, param, ParameterError, validate
 from .reference import Reference
+
+#: a time [s] or an array of times
+TimeLike = Union[float, np.ndarray]
 
 __all__ = [
     'DEG',
@@ -52,7 +55,7 @@ def _out(t, *values):
                        for v in values))
 
 
-def _time(t):
+def _time(t: TimeLike) -> np.ndarray:
     arr = np.asarray(t, dtype=float)
     if not np.all(np.isfinite(arr)):
         raise ParameterError('time t must be finite (got NaN or inf)')
@@ -97,7 +100,7 @@ class Constant(_Signal):
 
     value: float = param(0.0, 'constant reference angle', 'rad', low=-_BIG, high=_BIG)
 
-    def evaluate(self, t):
+    def evaluate(self, t: TimeLike) -> Reference:
         """Return the reference at time(s) ``t`` [s]."""
         t = _time(t)
         return _out(t, self.value, 0.0, 0.0, 0.0)
@@ -120,7 +123,7 @@ class Ramp(_Signal):
     start: float = param(0.0, 'time the ramp starts', 's', low=-_BIG, high=_BIG)
     offset: float = param(0.0, 'angle before the start', 'rad', low=-_BIG, high=_BIG)
 
-    def evaluate(self, t):
+    def evaluate(self, t: TimeLike) -> Reference:
         """Return the reference at time(s) ``t`` [s]."""
         t = _time(t)
         on = t >= self.start
@@ -149,7 +152,7 @@ class Sine(_Signal):
     fade_in: float = param(0.0, 'amplitude fade-in length in periods (0: none)', 'periods',
                            low=0.0, high=1e6)
 
-    def evaluate(self, t):
+    def evaluate(self, t: TimeLike) -> Reference:
         """Return the reference at time(s) ``t`` [s]."""
         t = _time(t)
         w = 2.0 * math.pi * self.frequency
@@ -187,7 +190,7 @@ class Step(_Signal):
     time: float = param(0.0, 'time of the step', 's', low=-_BIG, high=_BIG)
     offset: float = param(0.0, 'angle before the step', 'rad', low=-_BIG, high=_BIG)
 
-    def evaluate(self, t):
+    def evaluate(self, t: TimeLike) -> Reference:
         """Return the reference at time(s) ``t`` [s]."""
         t = _time(t)
         r = self.offset + np.where(t >= self.time, self.amplitude, 0.0)
@@ -215,7 +218,7 @@ class Chirp(_Signal):
     offset: float = param(0.0, 'mean angle', 'rad', low=-_BIG, high=_BIG)
     phase: float = param(0.0, 'phase at t = 0', 'rad', low=-_BIG, high=_BIG)
 
-    def check(self, prefix=''):
+    def check(self, prefix: str = '') -> None:
         """Refuse a log sweep through 0 Hz."""
         if self.method == 'log' and (self.f0 <= 0.0 or self.f1 <= 0.0):
             raise ParameterError(
@@ -245,7 +248,7 @@ class Chirp(_Signal):
         return (psi + self.phase, two_pi * f_in, np.where(inside, two_pi * df, 0.0),
                 np.where(inside, two_pi * ddf, 0.0))
 
-    def evaluate(self, t):
+    def evaluate(self, t: TimeLike) -> Reference:
         """Return the reference at time(s) ``t`` [s]."""
         t = _time(t)
         p0, p1, p2, p3 = self._psi(np.atleast_1d(t))
@@ -278,7 +281,7 @@ class Multisine(_Signal):
                           low=-_BIG, high=_BIG)
     offset: float = param(0.0, 'mean angle', 'rad', low=-_BIG, high=_BIG)
 
-    def check(self, prefix=''):
+    def check(self, prefix: str = '') -> None:
         """Refuse mismatched component lists."""
         n = len(self.frequencies)
         if n == 0 or len(self.amplitudes) != n or len(self.phases) not in (0, n):
@@ -287,7 +290,7 @@ class Multisine(_Signal):
                 f'lengths {len(self.amplitudes)}/{n}/{len(self.phases)}: allowed one '
                 'amplitude per frequency (at least one), phases empty or one per frequency')
 
-    def evaluate(self, t):
+    def evaluate(self, t: TimeLike) -> Reference:
         """Return the reference at time(s) ``t`` [s]."""
         t = _time(t)
         tt = t[..., None]
@@ -324,7 +327,7 @@ class SpeedStairs(_Signal):
     offset: float = param(0.0, 'angle at rest before the start', 'rad', low=-_BIG, high=_BIG)
     end_at_rest: bool = param(True, 'return to rest after the last stair')
 
-    def check(self, prefix=''):
+    def check(self, prefix: str = '') -> None:
         """Refuse an empty list of speeds."""
         if len(self.speeds) == 0:
             raise ParameterError(f'parameter {prefix}speeds = () must hold at least one speed')
@@ -347,7 +350,7 @@ class SpeedStairs(_Signal):
         rows.append((t, 1.0, levels[-1], levels[-1], ang))
         return tuple(np.array(c, dtype=float) for c in zip(*rows))
 
-    def evaluate(self, t):
+    def evaluate(self, t: TimeLike) -> Reference:
         """Return the reference at time(s) ``t`` [s]."""
         t = _time(t)
         t0, dur, va, vb, ang = self._segments()
@@ -371,7 +374,7 @@ SIGNALS = tuple(c.name for c in _CLASSES)
 """Profile names accepted by :func:`make_signal`."""
 
 
-def make_signal(profile, params=None):
+def make_signal(profile: str, params: Optional[Mapping[str, Any]] = None) -> Any:
     """
     Build a signal from a profile name and a parameter mapping (e.g. read from YAML).
 
@@ -529,17 +532,18 @@ class SetpointShaper:
 
     """
 
-    def __init__(self, max_speed=1.0, max_accel=20.0, max_jerk=1000.0, dt=1e-3):
+    def __init__(self, max_speed: float = 1.0, max_accel: float = 20.0,
+                 max_jerk: float = 1000.0, dt: float = 1e-3):
         self.params = validate(ShaperParams(max_speed=max_speed, max_accel=max_accel,
                                             max_jerk=max_jerk, dt=dt))
         self.reset(0.0)
 
     @classmethod
-    def from_params(cls, params):
+    def from_params(cls, params: Any) -> 'SetpointShaper':
         """Build a shaper from a :class:`ShaperParams` (e.g. ``from_mapping`` of YAML)."""
         return cls(params.max_speed, params.max_accel, params.max_jerk, params.dt)
 
-    def reset(self, r0=0.0):
+    def reset(self, r0: float = 0.0) -> None:
         """Put the reference at rest at ``r0`` [rad], with the target there too."""
         r0 = self._finite('r0', r0)
         self.p, self.v, self.a = r0, 0.0, 0.0
@@ -556,20 +560,20 @@ class SetpointShaper:
                                  'a finite number')
         return x
 
-    def set_target(self, angle):
+    def set_target(self, angle: float) -> None:
         """Set a new target angle [rad] (any finite value); motion continues from here."""
         self.target = self._finite('target', angle)
 
     @property
-    def settled(self):
+    def settled(self) -> bool:
         """Whether the reference rests at the target."""
         return self.p == self.target and self.v == 0.0 and self.a == 0.0
 
-    def state(self):
+    def state(self) -> Reference:
         """Return the current reference (the last :meth:`step` result, jerk 0)."""
         return Reference(self.p, self.v, self.a, 0.0)
 
-    def step(self):
+    def step(self) -> Reference:
         """Advance ``dt`` and return the new :class:`Reference` (rddd: the jerk applied)."""
         par = self.params
         vmax, amax, jmax, dt = par.max_speed, par.max_accel, par.max_jerk, par.dt

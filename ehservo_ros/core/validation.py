@@ -22,6 +22,7 @@ Every verdict has a ``reason`` word the node counts in its diagnostics.
 
 from dataclasses import dataclass
 import math
+from typing import Any, Optional, Sequence
 
 __all__ = [
     'REASONS',
@@ -54,11 +55,11 @@ class Verdict:
     """
 
     accepted: bool
-    value: object
+    value: Any
     reason: str
 
 
-def check_command(u, *, limit, absurd_factor=100.0):
+def check_command(u: Any, *, limit: float, absurd_factor: float = 100.0) -> 'Verdict':
     """
     Judge a valve command ``u`` [V] against the command ``limit`` [V].
 
@@ -82,9 +83,11 @@ def check_command(u, *, limit, absurd_factor=100.0):
     return Verdict(True, u, 'ok')
 
 
-def check_joint_sample(names, position, velocity, effort, *, joint, stamp_ns,
-                       last_stamp_ns=None, max_abs_position=1e9, max_abs_velocity=1e4,
-                       max_abs_effort=1e7):
+def check_joint_sample(names: Sequence[str], position: Sequence[float],
+                       velocity: Sequence[float], effort: Sequence[float], *, joint: str,
+                       stamp_ns: int, last_stamp_ns: Optional[int] = None,
+                       max_abs_position: float = 1e9, max_abs_velocity: float = 1e4,
+                       max_abs_effort: float = 1e7) -> 'Verdict':
     """
     Judge one ``sensor_msgs/JointState``-like sample for the joint named ``joint``.
 
@@ -126,7 +129,7 @@ def check_joint_sample(names, position, velocity, effort, *, joint, stamp_ns,
     return Verdict(True, values, 'ok')
 
 
-def check_reference(values, *, max_abs=1e9):
+def check_reference(values: Sequence[float], *, max_abs: float = 1e9) -> 'Verdict':
     """Judge a reference sample ``(r, rd, rdd, rddd)``; finite and within ``max_abs``."""
     try:
         values = tuple(float(v) for v in values)
@@ -139,7 +142,7 @@ def check_reference(values, *, max_abs=1e9):
     return Verdict(True, values, 'ok')
 
 
-def check_setpoint(target, *, max_abs):
+def check_setpoint(target: Any, *, max_abs: float) -> 'Verdict':
     """Judge a target angle [rad]: finite and ``|target| <= max_abs``, else rejected."""
     try:
         target = float(target)
@@ -158,12 +161,12 @@ class InputCounters:
     def __init__(self):
         self.counts = dict.fromkeys(REASONS, 0)
 
-    def add(self, verdict):
+    def add(self, verdict: 'Verdict') -> 'Verdict':
         """Count ``verdict``; return it (so a call can wrap a check)."""
         self.counts[verdict.reason] += 1
         return verdict
 
     @property
-    def rejected(self):
+    def rejected(self) -> int:
         """Count the rejected inputs."""
         return sum(v for k, v in self.counts.items() if k not in ('ok', 'clamped'))
