@@ -20,8 +20,10 @@ thresholds (:class:`ExtractionSettings`) and averaged into a :class:`FrictionPoi
 
 from dataclasses import dataclass, field
 import math
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .friction import friction_torque, FrictionParams, RAD_TO_DEG
 from .paramspec import param, ParameterError, validate
@@ -121,11 +123,11 @@ class FrictionPoint:
     reason: str = ''
 
     @property
-    def speed_deg_s(self):
+    def speed_deg_s(self) -> float:
         """Mean speed [deg/s], the friction model's unit."""
         return self.speed * RAD_TO_DEG
 
-    def as_dict(self):
+    def as_dict(self) -> dict:
         """Return a JSON-ready dict (speeds in rad/s and deg/s)."""
         out = {k: getattr(self, k) for k in self.__dataclass_fields__}
         out['speed_deg_s'] = self.speed_deg_s
@@ -143,16 +145,16 @@ class ExtractionResult:
     settings: ExtractionSettings = field(default_factory=ExtractionSettings)
 
     @property
-    def steady(self):
+    def steady(self) -> Tuple['FrictionPoint', ...]:
         """Return the accepted points."""
         return tuple(p for p in self.points if p.steady)
 
     @property
-    def rejected(self):
+    def rejected(self) -> Tuple['FrictionPoint', ...]:
         """Return the rejected points."""
         return tuple(p for p in self.points if not p.steady)
 
-    def arrays(self):
+    def arrays(self) -> Tuple[np.ndarray, np.ndarray]:
         """Return ``(speed [deg/s], torque [N*m])`` of the accepted points, for ``identify``."""
         pts = self.steady
         return (np.array([p.speed_deg_s for p in pts], dtype=float),
@@ -163,7 +165,7 @@ class ExtractionResult:
         return ExtractionResult(self.points + other.points, self.settings)
 
 
-def stair_windows(stairs):
+def stair_windows(stairs: Any) -> List[Tuple[float, float, float]]:
     """
     Return ``[(t0, t1, speed)]``: the dwell of each stair of a ``SpeedStairs`` [s], [rad/s].
 
@@ -193,8 +195,9 @@ def _check_series(t, speed, torque):
     return t, w, tq
 
 
-def detect_plateaus(t, speed, *, window=0.2, tolerance=0.02, min_speed=1e-5,
-                    min_duration=0.3):
+def detect_plateaus(t: ArrayLike, speed: ArrayLike, *, window: float = 0.2,
+                    tolerance: float = 0.02, min_speed: float = 1e-5,
+                    min_duration: float = 0.3) -> List[Tuple[float, float, float]]:
     """
     Find the constant-speed windows of a run from the measured speed alone.
 
@@ -277,8 +280,12 @@ def _judge(w, tq, scheduled, s):
     return ''
 
 
-def extract_points(t, speed, torque, windows=None, *, settings=ExtractionSettings(),
-                   viscous_damping=0.0, detect=None):
+def extract_points(t: np.ndarray, speed: np.ndarray, torque: np.ndarray,
+                   windows: Optional[Sequence[Tuple[float, float, float]]] = None, *,
+                   settings: 'ExtractionSettings' = ExtractionSettings(),
+                   viscous_damping: float = 0.0,
+                   detect: Optional[Mapping[str, Any]] = None
+                   ) -> 'ExtractionResult':
     """
     Average the settled part of each constant-speed window into friction points.
 
@@ -355,13 +362,14 @@ class TruthComparison:
     truth_slow_tf: float
     truth_slow_tf_b: float
 
-    def as_dict(self):
+    def as_dict(self) -> dict:
         """Return a JSON-ready dict."""
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
-def compare_to_truth(params, true_friction=FrictionParams(), viscous_damping=1.0, *,
-                     q_min=0.03, q_max=1.0, n_grid=200, q_slow=0.001):
+def compare_to_truth(params: FrictionParams, true_friction: FrictionParams = FrictionParams(),
+                     viscous_damping: float = 1.0, *, q_min: float = 0.03, q_max: float = 1.0,
+                     n_grid: int = 200, q_slow: float = 0.001) -> 'TruthComparison':
     """
     Compare identified ``params`` with the true ``T_f`` and ``T_f + B_m omega``.
 
@@ -403,10 +411,12 @@ def compare_to_truth(params, true_friction=FrictionParams(), viscous_damping=1.0
         truth_slow_tf=tfs, truth_slow_tf_b=tfs + viscous_damping * ws)
 
 
-def run_offline_experiment(speeds_deg_s=DEFAULT_SPEEDS_DEG_S, *, both_directions=True,
-                           dwell=1.0, transition=0.2, controller='smc_plus',
-                           plant_params=None, settings=ExtractionSettings(),
-                           viscous_damping=0.0):
+def run_offline_experiment(speeds_deg_s: Sequence[float] = DEFAULT_SPEEDS_DEG_S, *,
+                           both_directions: bool = True, dwell: float = 1.0,
+                           transition: float = 0.2, controller: str = 'smc_plus',
+                           plant_params: Any = None,
+                           settings: 'ExtractionSettings' = ExtractionSettings(),
+                           viscous_damping: float = 0.0) -> Any:
     """
     Run the friction experiment through the offline closed loop and extract the points.
 
@@ -441,11 +451,13 @@ def run_offline_experiment(speeds_deg_s=DEFAULT_SPEEDS_DEG_S, *, both_directions
     return ExtractionResult(points, settings)
 
 
-def feedforward_comparison(identified, *, plant_params=None,
-                           controllers=('smc_plus', 'smc_paper'),
-                           ramp_rate_deg_s=0.001, ramp_duration=5.0, ramp_skip=1.0,
-                           sine_frequency=15.0, amplitude_deg=1.0, settle_time=0.5,
-                           periods=3.0, window=0.2):
+def feedforward_comparison(identified: Union[FrictionParams, Dict[str, FrictionParams]], *,
+                           plant_params: Any = None,
+                           controllers: Sequence[str] = ('smc_plus', 'smc_paper'),
+                           ramp_rate_deg_s: float = 0.001, ramp_duration: float = 5.0,
+                           ramp_skip: float = 1.0, sine_frequency: float = 15.0,
+                           amplitude_deg: float = 1.0, settle_time: float = 0.5,
+                           periods: float = 3.0, window: float = 0.2) -> Any:
     """
     Close the loop with the identified friction model, the true one, and none.
 

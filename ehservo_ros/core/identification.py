@@ -33,12 +33,17 @@ plain per-individual loop (same random draws, same result), kept as the benchmar
 from dataclasses import dataclass, field
 import math
 from pathlib import Path
+from typing import Any, Optional, Tuple, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
 
 from .friction import friction_torque_deg, FrictionParams
 from .paramspec import param, ParameterError, validate
+
+#: gene bounds ``(lo, hi)``, one entry per gene
+Bounds = Tuple[np.ndarray, np.ndarray]
 
 __all__ = [
     'PARAM_NAMES',
@@ -109,7 +114,7 @@ class GASettings:
     rate_coding: str = param('linear', 'gene of a rate k2, k3, k5: k itself or log10 |k|', '-',
                              choices=('log', 'linear'))
 
-    def check(self, prefix=''):
+    def check(self, prefix: str = '') -> None:
         """Refuse combinations that the single-field ranges cannot express."""
         if self.population % 2:
             raise ParameterError(f'parameter {prefix + "population"!r} = {self.population!r} '
@@ -152,7 +157,7 @@ class ModelFit:
     max_abs_error_nm: float
     sse: float
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
         """Return a JSON-ready dict."""
         return {'params': _params_dict(self.params), 'rmse_nm': self.rmse_nm,
                 'max_abs_error_nm': self.max_abs_error_nm, 'sse': self.sse}
@@ -224,15 +229,15 @@ class IdentificationResult:
     n_points: int
     seed: object
     ga_pick: str
-    ga_mean: ModelFit
-    ga_best: ModelFit
+    ga_mean: Optional[ModelFit]
+    ga_best: Optional[ModelFit]
     ga_runs: tuple
-    lsq: ModelFit
+    lsq: Optional[ModelFit]
     paper_table1: ModelFit
     settings: GASettings
     bounds: tuple = field(repr=False)
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
         """Return a JSON-ready dict (keys ``params``, ``rmse_nm``, ... ``per_run``)."""
         lo, hi = self.bounds
         return {
@@ -263,7 +268,7 @@ def _params(vector):
     return FrictionParams(*(float(v) for v in vector))
 
 
-def load_friction_csv(path):
+def load_friction_csv(path: Union[str, Path]) -> Tuple[np.ndarray, np.ndarray]:
     """
     Read ``(speed [deg/s], torque [N*m])`` pairs from a CSV file.
 
@@ -313,7 +318,8 @@ def load_friction_csv(path):
     return np.array(speed), np.array(torque)
 
 
-def prepare_points(speed, torque, include_zero=False):
+def prepare_points(speed: ArrayLike, torque: ArrayLike, include_zero: bool = False
+                   ) -> Tuple[np.ndarray, np.ndarray]:
     """
     Check ``(speed [deg/s], torque [N*m])`` arrays and select the points to fit.
 
@@ -344,7 +350,8 @@ def prepare_points(speed, torque, include_zero=False):
     return q, t
 
 
-def gene_bounds(speed, torque, settings=GASettings()):
+def gene_bounds(speed: ArrayLike, torque: ArrayLike, settings: GASettings = GASettings()
+                ) -> Tuple[np.ndarray, np.ndarray]:
     """
     Return the gene bounds ``(lo, hi)`` for ``k1..k6``, from the data scale.
 
@@ -403,7 +410,7 @@ def _decode(genes, settings):
     return k
 
 
-def sse(params, speed, torque):
+def sse(params: ArrayLike, speed: ArrayLike, torque: ArrayLike) -> np.ndarray:
     """
     Return the objective J of seed eq. 10: the sum of squared torque errors [N^2*m^2].
 
@@ -417,7 +424,7 @@ def sse(params, speed, torque):
     return (err * err).sum(axis=-1)
 
 
-def evaluate(params, speed, torque):
+def evaluate(params: Any, speed: ArrayLike, torque: ArrayLike) -> 'ModelFit':
     """Return the :class:`ModelFit` of ``params`` (FrictionParams or 6 values) on the points."""
     fp = params if isinstance(params, FrictionParams) else _params(params)
     vec = fp.as_array()
@@ -426,13 +433,13 @@ def evaluate(params, speed, torque):
                     float((err * err).sum()))
 
 
-def crossover_probability(t, settings=GASettings()):
+def crossover_probability(t: int, settings: GASettings = GASettings()) -> float:
     """Return P_c at generation ``t`` (seed eq. 12)."""
     # seed eq. 12
     return max(settings.pc0 - settings.pc_step * t, settings.pc_min)
 
 
-def mutation_probability(t, settings=GASettings()):
+def mutation_probability(t: int, settings: GASettings = GASettings()) -> float:
     """Return P_m at generation ``t`` (seed eq. 13)."""
     # seed eq. 13
     return min(settings.pm0 + settings.pm_step * t, settings.pm_max)
@@ -454,7 +461,8 @@ def _fitness_eps(speed, torque):
     return 1e-12 * len(speed) * max(float(np.max(np.abs(torque))), 1.0) ** 2
 
 
-def run_ga(speed, torque, rng, settings=GASettings(), bounds=None):
+def run_ga(speed: ArrayLike, torque: ArrayLike, rng: np.random.Generator,
+           settings: GASettings = GASettings(), bounds: Optional[Bounds] = None) -> 'GARun':
     """
     Run the genetic algorithm once, vectorised over the population.
 
@@ -516,7 +524,9 @@ def run_ga(speed, torque, rng, settings=GASettings(), bounds=None):
     return GARun(evaluate(best_x, q, tq), history)
 
 
-def run_ga_loop(speed, torque, rng, settings=GASettings(), bounds=None):
+def run_ga_loop(speed: ArrayLike, torque: ArrayLike, rng: np.random.Generator,
+                settings: GASettings = GASettings(), bounds: Optional[Bounds] = None
+                ) -> 'GARun':
     """
     Run the same genetic algorithm as :func:`run_ga` as a plain per-individual loop.
 
@@ -535,11 +545,11 @@ def run_ga_loop(speed, torque, rng, settings=GASettings(), bounds=None):
     best_x, best_j = None, math.inf
     history = np.empty(g + 1)
     for t in range(g + 1):
-        k = [_decode(x, settings) for x in pop]
-        j = [float(sse(x, q, tq)) for x in k]
+        decoded = [_decode(x, settings) for x in pop]
+        j = [float(sse(x, q, tq)) for x in decoded]
         for i in range(n):
             if j[i] < best_j:
-                best_j, best_x = j[i], k[i].copy()
+                best_j, best_x = j[i], decoded[i].copy()
         history[t] = best_j
         if t == g:
             break
@@ -581,8 +591,9 @@ def run_ga_loop(speed, torque, rng, settings=GASettings(), bounds=None):
     return GARun(evaluate(best_x, q, tq), history)
 
 
-def ga_identify(speed, torque, runs=10, seed=0, settings=GASettings(), bounds=None,
-                loop=False):
+def ga_identify(speed: ArrayLike, torque: ArrayLike, runs: int = 10, seed: int = 0,
+                settings: GASettings = GASettings(), bounds: Optional[Bounds] = None,
+                loop: bool = False) -> Tuple['ModelFit', 'ModelFit', Tuple['GARun', ...]]:
     """
     Run the GA ``runs`` times and average the parameters, as the seed does (sec. 3.2).
 
@@ -616,7 +627,7 @@ def ga_identify(speed, torque, runs=10, seed=0, settings=GASettings(), bounds=No
     return mean, best, per_run
 
 
-def lsq_initial_guess(speed, torque):
+def lsq_initial_guess(speed: ArrayLike, torque: ArrayLike) -> np.ndarray:
     """
     Return a start for least squares without a GA, from the data scale.
 
@@ -634,7 +645,8 @@ def lsq_initial_guess(speed, torque):
                      1.0 / q_lo, 0.0])
 
 
-def lsq_refine(speed, torque, x0, bounds):
+def lsq_refine(speed: ArrayLike, torque: ArrayLike, x0: ArrayLike, bounds: Bounds
+               ) -> 'ModelFit':
     """
     Minimise seed eq. 10 by bounded least squares (scipy ``trf``) from ``x0``.
 
@@ -661,8 +673,9 @@ def lsq_refine(speed, torque, x0, bounds):
     return evaluate(sol.x, q, tq)
 
 
-def identify(speed, torque, method='ga+lsq', runs=10, seed=0, settings=GASettings(),
-             include_zero=False, ga_pick='mean'):
+def identify(speed: ArrayLike, torque: ArrayLike, method: str = 'ga+lsq', runs: int = 10,
+             seed: int = 0, settings: GASettings = GASettings(), include_zero: bool = False,
+             ga_pick: str = 'mean') -> 'IdentificationResult':
     """
     Identify ``k1..k6`` of seed eq. 8 from ``(speed [deg/s], torque [N*m])`` arrays.
 
@@ -697,19 +710,23 @@ def identify(speed, torque, method='ga+lsq', runs=10, seed=0, settings=GASetting
     validate(settings)
     q, tq = prepare_points(speed, torque, include_zero)
     bounds = gene_bounds(q, tq, settings)
-    ga_mean = ga_best = lsq = None
-    ga_runs = ()
+    ga_mean: Optional[ModelFit] = None
+    ga_best: Optional[ModelFit] = None
+    lsq: Optional[ModelFit] = None
+    ga_runs: Tuple[GARun, ...] = ()
     if method in ('ga', 'ga+lsq'):
         ga_mean, ga_best, ga_runs = ga_identify(q, tq, runs, seed, settings, bounds)
     if method == 'lsq':
         lsq = lsq_refine(q, tq, lsq_initial_guess(q, tq), bounds)
     elif method == 'ga+lsq':
+        assert ga_mean is not None
         starts = [ga_mean.params.as_array()] + [r.fit.params.as_array() for r in ga_runs]
         lsq = min((lsq_refine(q, tq, x0, bounds) for x0 in starts), key=lambda f: f.sse)
     if method == 'ga':
         chosen = ga_mean if ga_pick == 'mean' else ga_best
     else:
         chosen = lsq
+    assert chosen is not None
     return IdentificationResult(
         params=chosen.params, rmse_nm=chosen.rmse_nm,
         max_abs_error_nm=chosen.max_abs_error_nm, method=method,

@@ -22,6 +22,7 @@ Sine sweep conventions (documented parameters):
 
 from dataclasses import dataclass
 import math
+from typing import Any, List, Optional, Sequence, Union
 
 import numpy as np
 
@@ -47,7 +48,7 @@ __all__ = [
 DEG = math.pi / 180.0
 
 
-def trajectory_state(plant_params, ref):
+def trajectory_state(plant_params: PlantParams, ref: Any) -> np.ndarray:
     """
     Return the plant state ``(5,)`` or ``(5, N)`` that is on the reference at its instant.
 
@@ -82,17 +83,17 @@ class ColumnGroups:
 
     """
 
-    def __init__(self, controllers, sizes):
+    def __init__(self, controllers: Sequence[Any], sizes: Sequence[int]):
         self.controllers = list(controllers)
         edges = np.cumsum([0] + list(sizes))
         self.slices = [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
-    def reset(self):
+    def reset(self) -> None:
         """Reset every controller."""
         for c in self.controllers:
             c.reset()
 
-    def update(self, t, meas, ref):
+    def update(self, t: float, meas: Any, ref: Any) -> np.ndarray:
         """Return the commands of all blocks, concatenated."""
         out = []
         for c, sl in zip(self.controllers, self.slices):
@@ -113,7 +114,7 @@ class SweepRow:
     saturated_pct: float
     passes: bool
 
-    def as_dict(self):
+    def as_dict(self) -> dict:
         """Return the row as a JSON-ready dict."""
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
@@ -128,7 +129,7 @@ class SweepResult:
     rows: tuple
     f_limit_hz: object = None
 
-    def as_dict(self):
+    def as_dict(self) -> dict:
         """Return the JSON form (keys: controller, amplitude_deg, bandwidth_hz, ...)."""
         out = {'controller': self.controller, 'amplitude_deg': self.amplitude_deg,
                'bandwidth_hz': self.bandwidth_hz}
@@ -138,7 +139,8 @@ class SweepResult:
         return out
 
 
-def config_for(kind, config=None, **overrides):
+def config_for(kind: str, config: Optional[ControllerConfig] = None, **overrides: Any
+               ) -> ControllerConfig:
     """Return ``config`` (default: defaults) with ``kind`` and dotted ``overrides`` set."""
     if kind not in CONTROLLERS:
         raise ParameterError(f"parameter 'controller' = {kind!r} is not allowed: one of "
@@ -151,9 +153,11 @@ def _duration(frequencies, settle_time, periods, window):
     return settle_time + max(window, periods / min(frequencies))
 
 
-def sine_sweep(controllers, frequencies, *, amplitude_deg=1.0, plant_params=None,
-               config=None, settle_time=0.5, periods=3.0, window=0.2,
-               max_distortion_pct=10.0, model_params=None):
+def sine_sweep(controllers: Union[str, Sequence[str]], frequencies: Sequence[float], *,
+               amplitude_deg: float = 1.0, plant_params: Optional[PlantParams] = None,
+               config: Optional[ControllerConfig] = None, settle_time: float = 0.5,
+               periods: float = 3.0, window: float = 0.2, max_distortion_pct: float = 10.0,
+               model_params: Optional[PlantParams] = None) -> Any:
     """
     Run a sine sweep for one or several controllers in ONE batch; return rows per controller.
 
@@ -226,14 +230,17 @@ def sine_sweep(controllers, frequencies, *, amplitude_deg=1.0, plant_params=None
     return out
 
 
-def actuator_limit_hz(plant_params, amplitude_deg):
+def actuator_limit_hz(plant_params: PlantParams, amplitude_deg: float) -> float:
     """Return the actuator's sine-tracking limit [Hz] (:func:`.envelope.frequency_limit`)."""
     from .envelope import frequency_limit
     return round(float(frequency_limit(plant_params, amplitude_deg * DEG)), 2)
 
 
-def sweep_bandwidth(controller, *, amplitude_deg=1.0, f_min=1.0, f_max=30.0, f_step=1.0,
-                    resolution=0.1, plant_params=None, config=None, **sweep_kw):
+def sweep_bandwidth(controller: str, *, amplitude_deg: float = 1.0, f_min: float = 1.0,
+                    f_max: float = 30.0, f_step: float = 1.0, resolution: float = 0.1,
+                    plant_params: Optional[PlantParams] = None,
+                    config: Optional[ControllerConfig] = None, **sweep_kw: Any
+                    ) -> 'SweepResult':
     """
     Return the :class:`SweepResult` of one controller: sweep in one batch, then bisection.
 
@@ -283,14 +290,17 @@ class RampRow:
     min_speed_ratio: float
     max_speed_ratio: float
 
-    def as_dict(self):
+    def as_dict(self) -> dict:
         """Return the row as a JSON-ready dict."""
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
-def ramp_study(controllers=CONTROLLERS, *, rate_deg_s=0.001, duration=5.0, skip_time=1.0,
-               plant_params=None, config=None, unit='deg', friction_ff=(True, False),
-               model_params=None):
+def ramp_study(controllers: Sequence[str] = CONTROLLERS, *, rate_deg_s: float = 0.001,
+               duration: float = 5.0, skip_time: float = 1.0,
+               plant_params: Optional[PlantParams] = None,
+               config: Optional[ControllerConfig] = None, unit: str = 'deg',
+               friction_ff: Sequence[bool] = (True, False),
+               model_params: Optional[PlantParams] = None) -> List['RampRow']:
     """
     Track a ramp with every controller, friction feed-forward on and off, in ONE batch.
 
