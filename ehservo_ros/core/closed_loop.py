@@ -16,6 +16,7 @@ one controller state per column.
 """
 
 from dataclasses import dataclass
+from typing import Any, Optional
 
 import numpy as np
 
@@ -28,7 +29,7 @@ from .reference import Reference
 __all__ = ['reference_at', 'StepRecord', 'ClosedLoop', 'ClosedLoopResult', 'simulate']
 
 
-def reference_at(signal, t):
+def reference_at(signal: Any, t: float) -> Reference:
     """
     Evaluate ``signal`` at time ``t`` [s] as one :class:`Reference`.
 
@@ -50,10 +51,10 @@ class StepRecord:
 
     k: int
     t: float
-    x: object
-    meas: object
+    x: Any
+    meas: Any
     ref: Reference
-    u: object
+    u: Any
 
 
 @dataclass(frozen=True)
@@ -91,17 +92,17 @@ class ClosedLoopResult:
     dt: float
 
     @property
-    def theta(self):
+    def theta(self) -> np.ndarray:
         """Return the true shaft angle [rad], shape (N, K)."""
         return self.x[:, 0, :]
 
     @property
-    def omega(self):
+    def omega(self) -> np.ndarray:
         """Return the true shaft speed [rad/s], shape (N, K)."""
         return self.x[:, 1, :]
 
     @property
-    def error(self):
+    def error(self) -> np.ndarray:
         """Return the tracking error r - theta [rad] on the true angle, shape (N, K)."""
         return self.r - self.theta
 
@@ -125,7 +126,8 @@ class ClosedLoop:
 
     """
 
-    def __init__(self, plant_params, controller, signal, *, batch=None, x0=None):
+    def __init__(self, plant_params: Any, controller: Any, signal: Any, *,
+                 batch: Optional[int] = None, x0: Optional[np.ndarray] = None):
         if batch is None and isinstance(signal, (list, tuple)):
             batch = len(signal)
         self.dt = plant_params.integrator.step
@@ -138,13 +140,13 @@ class ClosedLoop:
         self.x0 = x0
         self.reset()
 
-    def reset(self):
+    def reset(self) -> None:
         """Put the plant at ``x0`` (rest by default) and the controller at its initial state."""
         self.k = 0
         self.plant.reset(self.x0, 0.0)
         self.controller.reset()
 
-    def step(self):
+    def step(self) -> 'StepRecord':
         """Run one control step and return its :class:`StepRecord`."""
         t = self.k * self.dt
         x = self.plant.x
@@ -156,7 +158,9 @@ class ClosedLoop:
         return StepRecord(k=self.k - 1, t=t, x=x, meas=meas, ref=ref, u=u)
 
 
-def simulate(plant_params, controller, signal, duration, *, dt=None, batch=None, x0=None):
+def simulate(plant_params: Any, controller: Any, signal: Any, duration: float, *,
+             dt: Optional[float] = None, batch: Optional[int] = None,
+             x0: Optional[np.ndarray] = None) -> 'ClosedLoopResult':
     """
     Run the closed loop for ``duration`` [s] and return a :class:`ClosedLoopResult`.
 

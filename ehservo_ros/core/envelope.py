@@ -20,6 +20,7 @@ valve supplies in a fraction of a millisecond. The friction level itself stays i
 
 from dataclasses import dataclass
 import math
+from typing import Any
 
 import numpy as np
 
@@ -50,12 +51,13 @@ class SineDemand:
     peak_pressure: float
 
     @property
-    def trackable(self):
+    def trackable(self) -> bool:
         """Whether the valve's full-opening flow covers the demand all period long."""
         return self.margin >= 0.0
 
 
-def sine_demand(params, amplitude, frequency, samples=2048):
+def sine_demand(params: Any, amplitude: float, frequency: float, samples: int = 2048
+                ) -> 'SineDemand':
     """
     Return the :class:`SineDemand` of ``theta = amplitude sin(2 pi frequency t)``.
 
@@ -98,12 +100,13 @@ def sine_demand(params, amplitude, frequency, samples=2048):
                       peak_pressure=float(np.abs(p_load).max()))
 
 
-def sine_trackable(params, amplitude, frequency):
+def sine_trackable(params: Any, amplitude: float, frequency: float) -> bool:
     """Return whether a shaft sine of ``amplitude`` [rad] at ``frequency`` [Hz] fits."""
     return sine_demand(params, amplitude, frequency).trackable
 
 
-def frequency_limit(params, amplitude, *, f_max=1000.0, step=0.25, tol=1e-3):
+def frequency_limit(params: Any, amplitude: float, *, f_max: float = 1000.0,
+                    step: float = 0.25, tol: float = 1e-3) -> float:
     """
     Return the highest frequency [Hz] up to which every sine of ``amplitude`` [rad] fits.
 

@@ -9,6 +9,7 @@ The seed's eq. 14 prints ``tan`` in the Coulomb term; eq. 8 and Table 1 make cle
 
 from dataclasses import dataclass
 import math
+from typing import Any
 
 import numpy as np
 
@@ -47,12 +48,13 @@ class FrictionParams:
     k6: float = param(0.3057, 'viscous coefficient k6 of seed eq. 8', 'N*m*s/deg',
                       low=-1e4, high=1e4)
 
-    def as_array(self):
+    def as_array(self) -> np.ndarray:
         """Return ``[k1, ..., k6]`` as a float array."""
         return np.array([self.k1, self.k2, self.k3, self.k4, self.k5, self.k6])
 
 
-def friction_torque_deg(qd_deg, k1, k2, k3, k4, k5, k6):
+def friction_torque_deg(qd_deg: Any, k1: float, k2: float, k3: float, k4: float, k5: float,
+                        k6: float) -> Any:
     """
     Friction torque [N*m] at speed ``qd_deg`` [deg/s]; seed eq. 8.
 
@@ -65,12 +67,12 @@ def friction_torque_deg(qd_deg, k1, k2, k3, k4, k5, k6):
             + k4 * tanh(k5 * qd_deg) + k6 * qd_deg)
 
 
-def friction_torque(omega, fp=FrictionParams()):
+def friction_torque(omega: Any, fp: 'FrictionParams' = FrictionParams()) -> Any:
     """Friction torque [N*m] at shaft speed ``omega`` [rad/s] (seed eq. 8 in deg/s)."""
     return friction_torque_deg(omega * RAD_TO_DEG, fp.k1, fp.k2, fp.k3, fp.k4, fp.k5, fp.k6)
 
 
-def friction_slope(omega, fp=FrictionParams()):
+def friction_slope(omega: Any, fp: 'FrictionParams' = FrictionParams()) -> Any:
     """Return the slope dT_f/domega [N*m*s/rad] of seed eq. 8 at ``omega`` [rad/s]."""
     q = omega * RAD_TO_DEG
     tanh = np.tanh if isinstance(q, np.ndarray) else math.tanh

@@ -227,7 +227,7 @@ class IdentificationResult:
     method: str
     runs: int
     n_points: int
-    seed: object
+    seed: Any
     ga_pick: str
     ga_mean: Optional[ModelFit]
     ga_best: Optional[ModelFit]

@@ -2,6 +2,7 @@
 
 from dataclasses import dataclass
 import math
+from typing import Any
 
 __all__ = ['Linearization', 'linearize']
 
@@ -30,26 +31,26 @@ class Linearization:
     kq: float
 
     @property
-    def wh(self):
+    def wh(self) -> float:
         """Hydraulic natural frequency [rad/s]."""
         return math.sqrt(self.wh2)
 
     @property
-    def wh_hz(self):
+    def wh_hz(self) -> float:
         """Hydraulic natural frequency [Hz]."""
         return self.wh / (2.0 * math.pi)
 
     @property
-    def xi_h(self):
+    def xi_h(self) -> float:
         """Hydraulic damping ratio [-]."""
         return self.two_xi_wh / (2.0 * self.wh)
 
-    def f(self, x2, x3):
+    def f(self, x2: Any, x3: Any) -> Any:
         """Evaluate the seed's model term -wh2 x2 - two_xi_wh x3 (eq. 27)."""
         return -self.wh2 * x2 - self.two_xi_wh * x3
 
 
-def linearize(hyd):
+def linearize(hyd: Any) -> 'Linearization':
     """
     Linearise :class:`~ehservo_ros.core.plant_params.HydraulicParams` (reference sec. 2).
 

@@ -13,6 +13,7 @@ gives result fields that are arrays of shape ``(N,)``.
 
 from dataclasses import dataclass, replace
 import math
+from typing import Any, Callable, Optional
 
 import numpy as np
 
@@ -98,10 +99,10 @@ class SineFit:
 
     """
 
-    amplitude: object
-    phase_rad: object
-    offset: object
-    residual_rms: object
+    amplitude: Any
+    phase_rad: Any
+    offset: Any
+    residual_rms: Any
     periods: int
     t_start: float
     t_end: float
@@ -124,7 +125,7 @@ def _whole_periods(t, frequency):
     return slice(start, t.size), periods
 
 
-def sine_fit(t, y, frequency):
+def sine_fit(t: np.ndarray, y: np.ndarray, frequency: float) -> 'SineFit':
     """
     Fit ``a sin(w t) + b cos(w t) + c`` at ``frequency`` over whole periods of ``y``.
 
@@ -180,8 +181,8 @@ class SineTracking:
 
     """
 
-    amplitude_error_pct: object
-    phase_error_deg: object
+    amplitude_error_pct: Any
+    phase_error_deg: Any
     frequency_hz: float
     ref_fit: SineFit
     out_fit: SineFit
@@ -192,7 +193,9 @@ def _wrap_deg(d):
     return 180.0 - np.mod(180.0 - d, 360.0)
 
 
-def tracking_error_at(t, ref, out, frequency, *, settle_time=None, settle_periods=5.0):
+def tracking_error_at(t: np.ndarray, ref: np.ndarray, out: np.ndarray, frequency: float, *,
+                      settle_time: Optional[float] = None, settle_periods: float = 5.0
+                      ) -> 'SineTracking':
     """
     Return the amplitude and phase error of ``out`` against ``ref`` at ``frequency``.
 
@@ -242,8 +245,9 @@ def tracking_error_at(t, ref, out, frequency, *, settle_time=None, settle_period
                         frequency_hz=frequency, ref_fit=fr, out_fit=fo)
 
 
-def double_ten(amplitude_error_pct, phase_error_deg, *, amplitude_threshold_pct=10.0,
-               phase_threshold_deg=10.0):
+def double_ten(amplitude_error_pct: Any, phase_error_deg: Any, *,
+               amplitude_threshold_pct: float = 10.0, phase_threshold_deg: float = 10.0
+               ) -> Any:
     """
     Return whether |amplitude error| < 10 % and |phase error| < 10 deg ("double ten").
 
@@ -289,13 +293,15 @@ class Bandwidth:
 
     bandwidth_hz: float
     rows: tuple
-    first_fail_hz: object
+    first_fail_hz: Any
     resolution: float
     evaluations: int
 
 
-def double_ten_bandwidth(evaluate, *, f_min, f_max, f_step=1.0, resolution=0.1,
-                         amplitude_threshold_pct=10.0, phase_threshold_deg=10.0):
+def double_ten_bandwidth(evaluate: Callable[[float], Any], *, f_min: float, f_max: float,
+                         f_step: float = 1.0, resolution: float = 0.1,
+                         amplitude_threshold_pct: float = 10.0,
+                         phase_threshold_deg: float = 10.0) -> 'Bandwidth':
     """
     Search the double-ten bandwidth: a sweep, then bisection to ``resolution``.
 
@@ -394,17 +400,17 @@ class RampMetrics:
 
     """
 
-    mse: object
-    mae: object
-    rmse: object
-    mape: object
-    max_abs_error: object
+    mse: Any
+    mae: Any
+    rmse: Any
+    mape: Any
+    max_abs_error: Any
     unit: str
     mape_min_ref: float
     n_samples: int
     n_mape: int
 
-    def to_unit(self, unit):
+    def to_unit(self, unit: str) -> 'RampMetrics':
         """Return the same metrics expressed in ``unit`` (``'rad'`` or ``'deg'``)."""
         if unit not in _UNITS:
             raise ParameterError(f'parameter {"unit"!r} = {unit!r} is not allowed: one of '
@@ -417,7 +423,8 @@ class RampMetrics:
                        mape_min_ref=self.mape_min_ref * k, unit=unit)
 
 
-def ramp_metrics(t, ref, out, *, unit='rad', mape_min_ref=None, skip_time=0.0):
+def ramp_metrics(t: np.ndarray, ref: np.ndarray, out: np.ndarray, *, unit: str = 'rad',
+                 mape_min_ref: Optional[float] = None, skip_time: float = 0.0) -> 'RampMetrics':
     """
     Return MSE, MAE, RMSE and MAPE of the ramp tracking error ``e = ref - out``.
 
@@ -515,8 +522,10 @@ def _crossing(t, z, level):
     return float(t[i - 1] + (level - z0) / (z1 - z0) * (t[i] - t[i - 1]))
 
 
-def step_metrics(t, ref_final, out, *, rise_low=0.1, rise_high=0.9, settle_band=0.02,
-                 initial=None, step_time=None):
+def step_metrics(t: np.ndarray, ref_final: float, out: np.ndarray, *, rise_low: float = 0.1,
+                 rise_high: float = 0.9, settle_band: float = 0.02,
+                 initial: Optional[float] = None, step_time: Optional[float] = None
+                 ) -> 'StepMetrics':
     """
     Return rise time, overshoot and settling time of a step response.
 
@@ -611,8 +620,10 @@ def _episodes(mask, min_samples):
     return int(np.count_nonzero(ends - starts >= min_samples))
 
 
-def creep_metrics(t, speed, *, expected_speed, stall_fraction=0.1, reversal_fraction=0.1,
-                  min_duration=0.005, smoothing=0.0, skip_time=0.2):
+def creep_metrics(t: np.ndarray, speed: np.ndarray, *, expected_speed: float,
+                  stall_fraction: float = 0.1, reversal_fraction: float = 0.1,
+                  min_duration: float = 0.005, smoothing: float = 0.0,
+                  skip_time: float = 0.2) -> 'CreepMetrics':
     """
     Detect stick-slip on a constant-speed run: speed reversals or stalls.
 

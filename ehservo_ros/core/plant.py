@@ -27,6 +27,7 @@ baseline of ``benchmarks/plant_speed.py``).
 
 from dataclasses import dataclass
 import math
+from typing import Any, List, Optional, Tuple
 
 import numpy as np
 
@@ -71,12 +72,12 @@ class Measurement:
 
     """
 
-    angle: object
-    speed: object
-    torque: object
+    angle: Any
+    speed: Any
+    torque: Any
 
 
-def valve_transition(tau, w, z):
+def valve_transition(tau: Any, w: float, z: float) -> Tuple[Any, Any, Any, Any]:
     """
     Return the transition matrix entries of the servo valve over ``tau`` seconds.
 
@@ -490,7 +491,8 @@ class PlantSimulator:
 
     """
 
-    def __init__(self, params, *, batch=None, _params_list=None):
+    def __init__(self, params: Any, *, batch: Optional[int] = None,
+                 _params_list: Optional[List[Any]] = None):
         self.params = params
         self.batch = batch
         plist = _params_list if _params_list is not None else [params] * (batch or 1)
@@ -512,7 +514,7 @@ class PlantSimulator:
         self.reset()
 
     @classmethod
-    def from_params_list(cls, params_list):
+    def from_params_list(cls, params_list: List[Any]) -> 'PlantSimulator':
         """Return a batch simulator with one plant per :class:`PlantParams` of the list."""
         params_list = list(params_list)
         if not params_list:
@@ -528,7 +530,7 @@ class PlantSimulator:
         self._v['kk'] = np.array([self._v['k2'], self._v['k3'], self._v['k5']])
         self._sine_load = bool(np.any(self._v['la'] != 0.0))
 
-    def reset(self, x0=None, t0=0.0):
+    def reset(self, x0: Optional[np.ndarray] = None, t0: float = 0.0) -> np.ndarray:
         """Set the state (default: rest, all zeros) and the time; return the state."""
         shape = (N_STATES,) if self.batch is None else (N_STATES, self.batch)
         self.x = np.zeros(shape) if x0 is None else np.array(x0, dtype=float).reshape(shape)
@@ -541,7 +543,7 @@ class PlantSimulator:
             return self.x[THETA], self.x[OMEGA], self._cores[0].dm * self.x[P_L]
         return self.x[THETA], self.x[OMEGA], self._v['dm'] * self.x[P_L]
 
-    def step(self, u):
+    def step(self, u: Any) -> np.ndarray:
         """Advance one plant step with command ``u`` [V] held; return the new state."""
         if self.method == 'rk4':
             self._step_rk4(u)
@@ -658,7 +660,7 @@ class PlantSimulator:
                                              float(extra[i]))
         self.x = x
 
-    def friction_torque(self):
+    def friction_torque(self) -> Any:
         """Return the true friction torque T_f(omega) [N*m] now (seed eq. 8)."""
         from .friction import friction_torque
         if self.batch is None:
@@ -667,16 +669,16 @@ class PlantSimulator:
                          for i, p in enumerate(self.params_list)])
 
     @property
-    def load_pressure(self):
+    def load_pressure(self) -> Any:
         """Load pressure p_L [Pa] (true state)."""
         return self.x[P_L]
 
     @property
-    def spool(self):
+    def spool(self) -> Tuple[Any, Any]:
         """Normalised spool position xv [-] and its rate [1/s] (true state)."""
         return self.x[XV], self.x[DXV]
 
-    def measure(self):
+    def measure(self) -> 'Measurement':
         """Return the sensor readings (reference sec. 4) as a :class:`Measurement`."""
         angle, speed, torque = self.sensor.read()
         return Measurement(angle=angle, speed=speed, torque=torque)

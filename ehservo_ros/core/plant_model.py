@@ -18,6 +18,7 @@ Modelling choices where the reference leaves room:
 """
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -42,13 +43,13 @@ N_STATES = 5
 THETA, OMEGA, P_L, XV, DXV = range(N_STATES)
 
 
-def load_torque(t, load):
+def load_torque(t: Any, load: Any) -> Any:
     """Return the external load torque T_L(t) [N*m] (reference sec. 1)."""
     sin = np.sin if isinstance(t, np.ndarray) else math.sin
     return load.constant + load.sine_amplitude * sin(2.0 * math.pi * load.sine_frequency * t)
 
 
-def valve_flow(xv, p_load, hyd):
+def valve_flow(xv: Any, p_load: Any, hyd: Any) -> Any:
     """
     Return the load flow Q_L [m^3/s] through the orifice (reference sec. 1).
 
@@ -60,7 +61,7 @@ def valve_flow(xv, p_load, hyd):
     return hyd.rated_flow * xv * np.sqrt(arg / hyd.rated_pressure_drop)
 
 
-def plant_rhs(t, x, u, params):
+def plant_rhs(t: float, x: np.ndarray, u: Any, params: Any) -> np.ndarray:
     """
     Return dx/dt of the full nonlinear plant (reference sec. 1, seed eqs. 1-6, 8).
 
@@ -100,7 +101,7 @@ def plant_rhs(t, x, u, params):
     return np.stack([theta_dot, domega, dp, dxv, ddxv])
 
 
-def plant_jacobian(t, x, u, params):
+def plant_jacobian(t: float, x: np.ndarray, u: float, params: Any) -> np.ndarray:
     """
     Return the Jacobian d(dx/dt)/dx of :func:`plant_rhs` for one state (shape (5, 5)).
 

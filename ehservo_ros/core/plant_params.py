@@ -6,6 +6,8 @@ shipped ``config/plant.yaml`` repeats them in ROS parameter-file form. All value
 """
 
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence, Union
 
 from .friction import FrictionParams
 from .paramspec import load_params, nested, param
@@ -111,7 +113,8 @@ class PlantParams:
     integrator: IntegratorParams = nested(IntegratorParams, 'fixed-step integration')
 
 
-def load_plant_params(path=None, node_name='plant_node', *, extra_keys=('node',)):
+def load_plant_params(path: Union[str, Path, None] = None, node_name: str = 'plant_node', *,
+                      extra_keys: Sequence[str] = ('node',)) -> 'PlantParams':
     """
     Load :class:`PlantParams` from a ROS parameter file (defaults if ``path`` is None).
 

@@ -1,6 +1,7 @@
 """The reference a controller tracks: angle and its first three time derivatives."""
 
 from dataclasses import dataclass
+from typing import Any
 
 __all__ = ['Reference']
 
@@ -25,7 +26,7 @@ class Reference:
 
     """
 
-    r: object
-    rd: object = 0.0
-    rdd: object = 0.0
-    rddd: object = 0.0
+    r: Any
+    rd: Any = 0.0
+    rdd: Any = 0.0
+    rddd: Any = 0.0

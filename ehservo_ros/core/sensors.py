@@ -11,6 +11,7 @@ read.
 
 from collections import deque
 import math
+from typing import Any, Optional, Tuple
 
 import numpy as np
 
@@ -19,7 +20,7 @@ from .paramspec import ParameterError
 __all__ = ['SensorModel', 'quantize_angle']
 
 
-def quantize_angle(angle, counts_per_rev):
+def quantize_angle(angle: Any, counts_per_rev: int) -> Any:
     """Return ``angle`` [rad] rounded to the encoder grid (``counts_per_rev`` 0: as is)."""
     if not counts_per_rev:
         return angle
@@ -43,7 +44,7 @@ class SensorModel:
 
     """
 
-    def __init__(self, sensors, batch=None):
+    def __init__(self, sensors: Any, batch: Optional[int] = None):
         if not isinstance(sensors, (list, tuple)):
             sensors = [sensors]
         first = sensors[0]
@@ -57,7 +58,8 @@ class SensorModel:
         self.seed = first.seed
         if batch is None:
             self.counts = first.angle_counts_per_rev
-            self.std = (first.angle_noise_std, first.speed_noise_std, first.torque_noise_std)
+            self.std: Tuple[Any, ...] = (first.angle_noise_std, first.speed_noise_std,
+                                         first.torque_noise_std)
         else:
             self.counts = np.array([s.angle_counts_per_rev for s in sensors], dtype=float)
             self.std = tuple(np.array([getattr(s, n) for s in sensors]) for n in
@@ -65,11 +67,11 @@ class SensorModel:
         self._noisy = [bool(np.any(np.asarray(s) != 0.0)) for s in self.std]
         self.reset(None)
 
-    def reset(self, channels):
+    def reset(self, channels: Optional[Tuple[Any, Any, Any]]) -> None:
         """Restart the noise streams and fill the delay line with ``channels`` (or nothing)."""
         streams = np.random.SeedSequence(self.seed).spawn(3)
         self._rng = [np.random.default_rng(s) for s in streams]
-        self._line = deque(maxlen=self.delay + 1)
+        self._line: deque = deque(maxlen=self.delay + 1)
         if channels is not None:
             sample = self._sample(channels)
             for _ in range(self.delay + 1):
@@ -96,10 +98,10 @@ class SensorModel:
                               out[0])
         return tuple(out)
 
-    def record(self, angle, speed, torque):
+    def record(self, angle: Any, speed: Any, torque: Any) -> None:
         """Record the true channels of one plant step (noise drawn now)."""
         self._line.append(self._sample((angle, speed, torque)))
 
-    def read(self):
+    def read(self) -> Tuple[Any, Any, Any]:
         """Return ``(angle, speed, torque)`` as seen ``delay_steps`` plant steps late."""
         return self._line[0]

@@ -127,7 +127,7 @@ class SweepResult:
     amplitude_deg: float
     bandwidth_hz: float
     rows: tuple
-    f_limit_hz: object = None
+    f_limit_hz: Any = None
 
     def as_dict(self) -> dict:
         """Return the JSON form (keys: controller, amplitude_deg, bandwidth_hz, ...)."""

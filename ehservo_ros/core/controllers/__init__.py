@@ -6,6 +6,9 @@ Controllers: measurement and reference in, valve command [V] out (:class:`.base.
 ``config/controller.yaml`` (``controller_node: ros__parameters:``).
 """
 
+from pathlib import Path
+from typing import Any, Optional, Sequence, Union
+
 from .base import Controller
 from .config import (ControllerConfig, CONTROLLERS, EstimatorParams, FrictionFfParams,
                      PidFfParams, PidParams, SmcParams, SmcPlusParams)
@@ -33,7 +36,9 @@ __all__ = [
 ]
 
 
-def load_controller_config(path=None, node_name='controller_node', *, extra_keys=()):
+def load_controller_config(path: Union[str, Path, None] = None,
+                           node_name: str = 'controller_node', *,
+                           extra_keys: Sequence[str] = ()) -> ControllerConfig:
     """
     Load a :class:`ControllerConfig` from a ROS parameter file (defaults if ``path`` is None).
 
@@ -44,7 +49,8 @@ def load_controller_config(path=None, node_name='controller_node', *, extra_keys
     return load_params(ControllerConfig, path, node_name, extra_keys=extra_keys)
 
 
-def make_controller(config, plant_params, *, dt, batch=None):
+def make_controller(config: Union[str, ControllerConfig], plant_params: Any, *, dt: float,
+                    batch: Optional[int] = None) -> Controller:
     """
     Build the controller ``config.kind`` for ``plant_params`` at control period ``dt`` [s].
 

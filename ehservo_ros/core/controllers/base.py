@@ -1,6 +1,6 @@
 """The interface every controller of the core honours."""
 
-from typing import Protocol
+from typing import Any, Protocol
 
 __all__ = ['Controller']
 
@@ -16,8 +16,8 @@ class Controller(Protocol):
     controller was built for a batch.
     """
 
-    def reset(self):
+    def reset(self) -> None:
         """Forget all internal state (integrators, filters, estimates)."""
 
-    def update(self, t, meas, ref):
+    def update(self, t: float, meas: Any, ref: Any) -> Any:
         """Return the valve command [V] for time ``t`` [s]."""

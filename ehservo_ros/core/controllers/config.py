@@ -19,6 +19,7 @@ user can build e.g. ``smc_paper`` with a boundary layer by setting
 """
 
 from dataclasses import dataclass
+from typing import Any
 
 from ..paramspec import nested, param
 
@@ -191,6 +192,6 @@ class ControllerConfig:
     friction_ff: FrictionFfParams = nested(FrictionFfParams, 'friction feed-forward')
     estimator: EstimatorParams = nested(EstimatorParams, 'acceleration estimate')
 
-    def group(self):
+    def group(self) -> Any:
         """Return the parameter group of the selected kind."""
         return getattr(self, self.kind)

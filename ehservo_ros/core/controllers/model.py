@@ -18,6 +18,7 @@ so the seed's linear model and this flow form are one model.
 """
 
 import math
+from typing import Any, Optional, Tuple
 
 import numpy as np
 
@@ -27,7 +28,7 @@ from ..linear import linearize
 __all__ = ['ModelBasedController', 'ModelTerms', 'clip', 'sign']
 
 
-def sign(x):
+def sign(x: Any) -> Any:
     """Return sgn(x) as float (0 at 0, NaN at NaN), for floats and arrays."""
     if isinstance(x, np.ndarray):
         return np.sign(x)
@@ -36,7 +37,7 @@ def sign(x):
     return x if x == 0.0 or x != x else math.copysign(1.0, x)
 
 
-def clip(x, low, high):
+def clip(x: Any, low: Any, high: Any) -> Any:
     """Return ``x`` clipped to ``[low, high]``, for floats and arrays (NaN stays NaN)."""
     if isinstance(x, np.ndarray):
         return np.clip(x, low, high)
@@ -55,7 +56,7 @@ class ModelTerms:
 
     """
 
-    def __init__(self, plant_params):
+    def __init__(self, plant_params: Any):
         hyd = plant_params.hydraulics
         self.hyd = hyd
         self.friction = plant_params.friction
@@ -71,11 +72,11 @@ class ModelTerms:
         self.u_max = hyd.command_limit
         self.valve_lag = 2.0 * hyd.valve_damping / hyd.valve_natural_frequency
 
-    def friction_torque(self, omega):
+    def friction_torque(self, omega: Any) -> Any:
         """Friction model T_f [N*m] at ``omega`` [rad/s] (seed eq. 8)."""
         return friction_torque(omega, self.friction)
 
-    def acceleration(self, meas, *, friction_model=True):
+    def acceleration(self, meas: Any, *, friction_model: bool = True) -> Any:
         """
         Estimate the shaft acceleration x3 [rad/s^2] from the torque balance (seed eq. 3).
 
@@ -89,7 +90,7 @@ class ModelTerms:
             torque = torque - self.friction_torque(meas.speed)
         return torque / self.inertia
 
-    def linear_flow(self, rd, rdd, rddd):
+    def linear_flow(self, rd: Any, rdd: Any, rddd: Any) -> Tuple[Any, Any]:
         """
         Return ``(Q, p)``: flow [m^3/s] and pressure [Pa] of a frictionless motion.
 
@@ -99,7 +100,8 @@ class ModelTerms:
         pd = (self.inertia * rddd + self.damping * rdd) / self.dm
         return self.dm * rd + self.leakage * p + pd / self.c_p, p
 
-    def friction_flow(self, speed, speed_next, dt, rate_term=True):
+    def friction_flow(self, speed: Any, speed_next: Any, dt: float, rate_term: bool = True
+                      ) -> Any:
         """
         Convert the friction model into a flow demand (seed sec. 3.3, Fig. 5).
 
@@ -139,7 +141,7 @@ class ModelTerms:
             q_f = q_f + (self.friction_torque(speed_next) - tf) / (self.dm * self.c_p * dt)
         return q_f, p_f
 
-    def orifice_factor(self, p_load, flow, floor=0.1):
+    def orifice_factor(self, p_load: Any, flow: Any, floor: float = 0.1) -> Any:
         """
         Return ``sqrt((P_s - sign(Q) p_L) / P_s)``, at least ``floor`` (reference sec. 1).
 
@@ -151,7 +153,7 @@ class ModelTerms:
         return sqrt(np.maximum(arg, floor * floor)) if isinstance(arg, np.ndarray) \
             else sqrt(max(arg, floor * floor))
 
-    def saturate(self, u):
+    def saturate(self, u: Any) -> Any:
         """Clip a command to ``+-command_limit`` [V]."""
         if isinstance(u, np.ndarray):
             return np.clip(u, -self.u_max, self.u_max)
@@ -177,7 +179,8 @@ class ModelBasedController:
 
     """
 
-    def __init__(self, params, plant_params, *, dt, batch, friction_ff):
+    def __init__(self, params: Any, plant_params: Any, *, dt: float, batch: Optional[int],
+                 friction_ff: Any):
         if plant_params is None:
             from ..plant_params import PlantParams
             plant_params = PlantParams()

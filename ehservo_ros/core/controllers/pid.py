@@ -16,6 +16,8 @@ V s/rad. The low-pass is first order (backward Euler), ``y += dt / (tau + dt) (x
 the model's own velocity and acceleration gains, no fitting.
 """
 
+from typing import Any, Optional
+
 import numpy as np
 
 from .config import FrictionFfParams, PidFfParams, PidParams
@@ -43,8 +45,9 @@ class PidController(ModelBasedController):
 
     """
 
-    def __init__(self, params=PidParams(), plant_params=None, *, dt, batch=None,
-                 friction_ff=FrictionFfParams()):
+    def __init__(self, params: PidParams = PidParams(), plant_params: Any = None, *,
+                 dt: float, batch: Optional[int] = None,
+                 friction_ff: FrictionFfParams = FrictionFfParams()):
         super().__init__(params, plant_params, dt=dt, batch=batch, friction_ff=friction_ff)
         lin = self.model.lin
         if isinstance(params, PidFfParams):
@@ -55,14 +58,14 @@ class PidController(ModelBasedController):
             self.kv = self.ka = self.kj = 0.0
         self.reset()
 
-    def reset(self):
+    def reset(self) -> None:
         """Zero the integrator, the derivative filter and the previous error."""
         zero = 0.0 if self.batch is None else np.zeros(self.batch)
         self.integral = zero
         self.derivative = zero
         self._prev_e = None
 
-    def feedforward(self, meas, ref):
+    def feedforward(self, meas: Any, ref: Any) -> Any:
         """Return the feed-forward command [V] (velocity/acceleration/jerk and friction)."""
         u = self.kv * ref.rd + self.ka * ref.rdd + self.kj * ref.rddd
         if self.params.friction_feedforward:
@@ -76,7 +79,7 @@ class PidController(ModelBasedController):
             u = u + qf / m.kq
         return u
 
-    def update(self, t, meas, ref):
+    def update(self, t: float, meas: Any, ref: Any) -> Any:
         """Return the valve command [V], saturated at the command limit."""
         p, dt = self.params, self.dt
         e = ref.r - meas.angle

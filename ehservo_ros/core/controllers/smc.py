@@ -35,6 +35,7 @@ plus the friction feed-forward ``u_f = Q_f / K_q`` (seed Fig. 5,
 """
 
 from dataclasses import dataclass
+from typing import Any, Optional
 
 import numpy as np
 
@@ -48,16 +49,16 @@ __all__ = ['SmcTerms', 'SlidingModeController']
 class SmcTerms:
     """Every intermediate of one SMC update (for tests, logging and plots)."""
 
-    e: object
-    ed: object
-    edd: object
-    x3: object
-    s: object
-    reach: object
-    u_ff: object
-    u_fb: object
-    u_unsat: object
-    u: object
+    e: Any
+    ed: Any
+    edd: Any
+    x3: Any
+    s: Any
+    reach: Any
+    u_ff: Any
+    u_fb: Any
+    u_unsat: Any
+    u: Any
 
 
 class SlidingModeController(ModelBasedController):
@@ -81,15 +82,17 @@ class SlidingModeController(ModelBasedController):
 
     """
 
-    def __init__(self, params=SmcParams(), plant_params=None, *, dt, batch=None,
-                 friction_ff=FrictionFfParams(), estimator=EstimatorParams()):
+    def __init__(self, params: SmcParams = SmcParams(), plant_params: Any = None, *,
+                 dt: float, batch: Optional[int] = None,
+                 friction_ff: FrictionFfParams = FrictionFfParams(),
+                 estimator: EstimatorParams = EstimatorParams()):
         super().__init__(params, plant_params, dt=dt, batch=batch, friction_ff=friction_ff)
         self.estimator = estimator
         self.lead = ((self.dt / 2.0 if params.zoh_lead else 0.0)
                      + (self.model.valve_lag if params.valve_compensation else 0.0))
         self.reset()
 
-    def reset(self):
+    def reset(self) -> None:
         """Forget the previous reference jerk (used for the lead's fourth derivative)."""
         self._prev_rddd = None
 
@@ -105,7 +108,7 @@ class SlidingModeController(ModelBasedController):
                 rdd + tau * rddd + tau ** 2 / 2.0 * r4,
                 rddd + tau * r4)
 
-    def terms(self, t, meas, ref):
+    def terms(self, t: float, meas: Any, ref: Any) -> 'SmcTerms':
         """Compute one update and return every intermediate as :class:`SmcTerms`."""
         p, m, lin = self.params, self.model, self.model.lin
         x1, x2 = meas.angle, meas.speed
@@ -148,6 +151,6 @@ class SlidingModeController(ModelBasedController):
         return SmcTerms(e=e, ed=ed, edd=edd, x3=x3, s=s, reach=reach, u_ff=u_ff, u_fb=u_fb,
                         u_unsat=u_unsat, u=m.saturate(u_unsat))
 
-    def update(self, t, meas, ref):
+    def update(self, t: float, meas: Any, ref: Any) -> Any:
         """Return the valve command [V], saturated at the command limit."""
         return self.terms(t, meas, ref).u
