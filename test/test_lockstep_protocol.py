@@ -3,7 +3,7 @@
 import math
 from pathlib import Path
 
-from ehservo_ros.core.lockstep import LockstepParams, LockstepProtocol, Phase
+from ehservo_ros.core.lockstep import LockstepParams, LockstepProtocol, Phase, references_due
 from ehservo_ros.core.plant import PlantSimulator
 from ehservo_ros.core.plant_params import load_plant_params
 from ehservo_ros.core.safety import SafetyParams
@@ -226,3 +226,15 @@ def test_protocol_loop_equals_the_offline_plant_bit_for_bit():
         reference.step(u)
         assert (rig.station.sim.x == reference.x).all()
     assert rig.done == [0]
+
+
+def test_references_due_from_step_zero_and_never_before_the_clock():
+    # a normal start: before the first /clock the first lookahead steps, then in step
+    assert references_due(0, None, 50) == range(0, 51)
+    assert references_due(51, 0, 50) == range(51, 51)
+    assert references_due(51, 10, 50) == range(51, 61)
+    # a command node restarted while the plant is at step 5000: 0..50 went out before its
+    # first /clock (the controller refuses them as old); then only from step 5000 on, not
+    # the 4950 references in between, which the plant can never use
+    assert references_due(51, 5000, 50) == range(5000, 5051)
+    assert references_due(5051, 5010, 50) == range(5051, 5061)

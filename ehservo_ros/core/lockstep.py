@@ -40,7 +40,7 @@ from typing import Callable, Iterable, List, Optional, Protocol, Tuple
 from ehservo_ros.core.paramspec import param
 from ehservo_ros.core.station import Log, PlantStation, quiet
 
-__all__ = ['GateRow', 'LockstepParams', 'LockstepProtocol', 'Phase', 'Stats']
+__all__ = ['GateRow', 'LockstepParams', 'LockstepProtocol', 'Phase', 'Stats', 'references_due']
 
 #: one condition of the start gate: ``(what, have, need)``
 GateRow = Tuple[str, int, int]
@@ -77,6 +77,22 @@ class LockstepParams:
     clock_every: int = param(10, 'publish /clock at every n-th step (and at step 0, at '
                              'stop_time and with a resend); keep the command node '
                              'node.lookahead at least this', 'steps', low=1, high=10000)
+
+
+def references_due(next_k: int, clock_k: Optional[int], lookahead: int) -> range:
+    """
+    Return the steps whose reference a lockstep command node publishes now.
+
+    Every step up to ``clock_k + lookahead`` not published yet (``next_k`` is the first),
+    from step 0 before the first ``/clock`` (the plant starts there), but none before
+    ``clock_k``: the plant has published that step's state, so an earlier reference can
+    never be used. That matters for a command node restarted while the plant runs on: it
+    starts at the current step instead of publishing the whole history first (thousands of
+    references, during which the controller answers with null commands and the plant runs
+    on, so that the references lag behind; ``test_faults_lockstep.py``).
+    """
+    start = next_k if clock_k is None else max(next_k, clock_k)
+    return range(start, (clock_k or 0) + lookahead + 1)
 
 
 class Phase(enum.Enum):

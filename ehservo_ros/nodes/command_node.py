@@ -28,6 +28,7 @@ import time
 
 from ehservo_ros.core import signals as core_signals
 from ehservo_ros.core.experiment import PROFILES, SETPOINT
+from ehservo_ros.core.lockstep import references_due
 from ehservo_ros.core.paramspec import param, ParameterError
 from ehservo_ros.core.validation import check_setpoint, Verdict
 from ehservo_ros.nodes.common import (data_qos, LoopNodeParams, MODES, ns_from_stamp, run_node,
@@ -261,10 +262,9 @@ class CommandNode(LoopNode):
             return
         # before the first /clock: the plant starts at step 0, so the references of the first
         # steps are ready (transient-local) even when this reader missed /clock 0
-        last = (self.clock_k or 0) + cfg.lookahead
-        while self.next_k <= last:
-            self._publish(self.next_k, self.next_k * self.dt_ns)
-            self.next_k += 1
+        for k in references_due(self.next_k, self.clock_k, cfg.lookahead):
+            self._publish(k, k * self.dt_ns)
+            self.next_k = k + 1
 
     def _realtime_tick(self):
         now = self.get_clock().now().nanoseconds
