@@ -109,13 +109,15 @@ def test_stamps_follow_clock_with_lookahead(ros, tmp_path):
         assert spin_until(executor, lambda: len(refs) >= 21, 10)
         clock.publish(Clock(clock=stamp_from_ns(5_000_000)))
         assert spin_until(executor, lambda: len(refs) >= 26, 10)
-        # a jump beyond the lookahead (a plant clock_every above it) is said, once
+        # a jump beyond the lookahead (a plant clock_every above it) is said, once; the
+        # references of the steps the plant has passed (26..29, 51..59) can never be used
+        # and are not published (core.lockstep.references_due)
         for k in (30, 60):
             clock.publish(Clock(clock=stamp_from_ns(k * 1_000_000)))
-        assert spin_until(executor, lambda: len(refs) >= 81, 10)
+        assert spin_until(executor, lambda: len(refs) >= 68, 10)
         spin_until(executor, lambda: False, 0.3)
     finally:
         cmd.stop()
-    assert refs == [k * 1_000_000 for k in range(81)]
+    assert refs == [k * 1_000_000 for k in [*range(26), *range(30, 51), *range(60, 81)]]
     log = cmd.output()
     assert log.count('more than node.lookahead = 20') == 1, log
