@@ -41,7 +41,7 @@ class Rig:
             graph=lambda: [('state subscriptions', 2 if self.graph_ok else 1, 2)],
             stop=stop, clock=self.clock, start_ticker=lambda: self.ticker.append('start'),
             stop_ticker=lambda: self.ticker.append('stop'), on_done=self.done.append,
-            log=lambda level, text: self.logs.append((level, text)))
+            log=lambda level, text, throttle=0.0: self.logs.append((level, text)))
 
     def wait(self, seconds, poll=0.02):
         """Let ``seconds`` of wall time pass, polling every timer as the node would."""

@@ -293,7 +293,7 @@ class LockstepProtocol:
             # an unusable command counts as missing: the last valid one stays until the
             # watchdog nulls the valve
             self.stats.rejected += 1
-            self.log('warning', f'command {value!r} rejected ({verdict.reason})')
+            self.log('warning', f'command {value!r} rejected ({verdict.reason})', throttle=1.0)
             u = self.station.u
         waiting, self._waiting_since = self._waiting_since, None
         if waiting is not None:
@@ -320,7 +320,7 @@ class LockstepProtocol:
             return
         self.resends += 1
         self.log('warning', f'lockstep: no command for step {self.station.k} after '
-                 f'{timeout:g} s, republishing its state')
+                 f'{timeout:g} s, republishing its state', throttle=5.0)
         self._publish(clock=True)
 
     # -- coasting ----------------------------------------------------------------------------

@@ -36,11 +36,12 @@ from ehservo_ros.core.validation import check_command, InputCounters, Verdict
 
 __all__ = ['Log', 'PlantStation', 'quiet', 'stop_step']
 
-#: ``log(level, text)``: ``level`` one of ``'info'``, ``'warning'``, ``'error'``
-Log = Callable[[str, str], None]
+#: ``log(level, text, throttle=0.0)``: ``level`` one of ``'info'``, ``'warning'``, ``'error'``;
+#: ``throttle`` > 0 [s]: a message of a flood, said at most once that often
+Log = Callable[..., None]
 
 
-def quiet(level: str, text: str) -> None:
+def quiet(level: str, text: str, throttle: float = 0.0) -> None:
     """Log nothing (the default :data:`Log`)."""
 
 

@@ -23,6 +23,7 @@ under ``node.``.
 """
 
 from dataclasses import dataclass
+import math
 import sys
 import time
 
@@ -89,6 +90,8 @@ class PlantNode(LoopNode):
                                    on_change=lambda new, old: self.station.set_safety(new))
         self.check_overrides([self.plant_params, self.safety])
         cfg = self.cfg
+        # (level, message kind) -> monotonic time it was last logged (_log)
+        self._throttled = {}
         self.station = PlantStation(self.plant_params.value, self.safety.value, log=self._log)
         self.dt = self.station.dt
         self.dt_ns = step_ns(self.dt)
@@ -140,12 +143,23 @@ class PlantNode(LoopNode):
             f'plant_node: {cfg.mode}, step {self.dt * 1e3:g} ms, state on {cfg.state_topic}, '
             f'command on {cfg.command_topic}')
 
-    def _log(self, level, text):
+    def _log(self, level, text, throttle=0.0):
+        if throttle > 0.0:
+            # rclpy throttles per call site, and every message comes through this one: throttle
+            # per message kind here (the text up to its values)
+            key = (level, text[:24])
+            now = time.monotonic()
+            if now - self._throttled.get(key, -math.inf) < throttle:
+                return
+            self._throttled[key] = now
+        # one call site per severity: rclpy refuses a call site whose severity changes
         logger = self.get_logger()
-        if level == 'warning':
-            logger.warning(text, throttle_duration_sec=1.0)
+        if level == 'error':
+            logger.error(text)
+        elif level == 'warning':
+            logger.warning(text)
         else:
-            getattr(logger, level)(text)
+            logger.info(text)
 
     # -- LoopNode hooks ----------------------------------------------------------------------
     def reset_fault(self):
@@ -315,7 +329,8 @@ class PlantNode(LoopNode):
             # an unusable command counts as missing: the last valid one stays until the
             # watchdog nulls the valve
             self.stats.rejected += 1
-            self._log('warning', f'command {msg.data!r} rejected ({verdict.reason})')
+            self._log('warning', f'command {msg.data!r} rejected ({verdict.reason})',
+                      throttle=1.0)
         latency = self.unanswered.answer(now, source_ns=source_ns, seq=seq)
         if latency is None:
             return
