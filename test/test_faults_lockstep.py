@@ -139,13 +139,10 @@ def test_command_node_killed_controller_commands_null_and_resumes(tmp_path, watc
         watcher.wait(lambda: len(watcher.states) >= resumed + 800, 90, '800 more steps')
         assert tracks(watcher.states[-400:])
         last = watcher.diag('controller_node')[-1][4]
+        # the new command node starts at the plant's step, not at step 0 (replaying every
+        # reference from 0 let the plant run on with null commands while the references
+        # lagged behind): core.lockstep.references_due, test_lockstep_protocol.py
         assert int(last['stale_inputs']) > 0
-        # the new command node started at the plant's step, not at step 0: it did not
-        # publish the references of the (more than 500) steps the plant had passed
-        # (core.lockstep.references_due; replaying them once let the plant run on with null
-        # commands while the references lagged behind, and tracking failed)
-        new = watcher.diag('command_node')[-1][4]
-        assert int(new['published']) - int(new['steps']) > 500, new
     finally:
         codes = stop_all(procs)
     assert all(code == 0 for node, code in codes.items()), codes
