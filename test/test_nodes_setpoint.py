@@ -1,10 +1,10 @@
 """command_node: a setpoint sent by topic is reached within the shaping limits; runtime switch."""
 
-import importlib
 from pathlib import Path
 import subprocess
 import sys
 
+from ehservo_ros.core.signals import SetpointShaper  # noqa: F401 - fails, not skips, if renamed
 from ehservo_ros.nodes.common import data_qos, ns_from_stamp, stamp_from_ns
 from ehservo_ros.nodes.procs import NodeProcess
 from ehservo_ros.nodes.refmsg import decode_reference
@@ -19,15 +19,7 @@ from trajectory_msgs.msg import JointTrajectory
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _has_shaper():
-    try:
-        return hasattr(importlib.import_module('ehservo_ros.core.signals'), 'SetpointShaper')
-    except ImportError:
-        return False
-
-
-pytestmark = [pytest.mark.timeout(120),
-              pytest.mark.skipif(not _has_shaper(), reason='core SetpointShaper not merged')]
+pytestmark = pytest.mark.timeout(120)
 
 LIMITS = {'max_speed': 1.0, 'max_accel': 20.0, 'max_jerk': 1000.0}
 
@@ -117,13 +109,15 @@ def test_stamps_follow_clock_with_lookahead(ros, tmp_path):
         assert spin_until(executor, lambda: len(refs) >= 21, 10)
         clock.publish(Clock(clock=stamp_from_ns(5_000_000)))
         assert spin_until(executor, lambda: len(refs) >= 26, 10)
-        # a jump beyond the lookahead (a plant clock_every above it) is said, once
+        # a jump beyond the lookahead (a plant clock_every above it) is said, once; the
+        # references of the steps the plant has passed (26..29, 51..59) can never be used
+        # and are not published (core.lockstep.references_due)
         for k in (30, 60):
             clock.publish(Clock(clock=stamp_from_ns(k * 1_000_000)))
-        assert spin_until(executor, lambda: len(refs) >= 81, 10)
+        assert spin_until(executor, lambda: len(refs) >= 68, 10)
         spin_until(executor, lambda: False, 0.3)
     finally:
         cmd.stop()
-    assert refs == [k * 1_000_000 for k in range(81)]
+    assert refs == [k * 1_000_000 for k in [*range(26), *range(30, 51), *range(60, 81)]]
     log = cmd.output()
     assert log.count('more than node.lookahead = 20') == 1, log

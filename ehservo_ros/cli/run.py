@@ -5,17 +5,18 @@ See :data:`CONFIG_HELP` (printed by ``ehservo run --help``) for the experiment f
 """
 
 import argparse
+from dataclasses import fields
 import importlib.util
 import json
 import os
 from pathlib import Path
-import re
 import signal
 import sys
 import time
 
 from ehservo_ros.cli.hosts import HOSTS_HELP, parse_hosts
-from ehservo_ros.core.paramspec import ParameterError, read_yaml
+from ehservo_ros.core.experiment import ExperimentSpec, MODES
+from ehservo_ros.core.paramspec import from_mapping, ParameterError, read_yaml
 from ehservo_ros.nodes.procs import NodeProcess, stop_all
 import yaml
 
@@ -55,22 +56,26 @@ experiment file (config/experiments/*.yaml), one experiment per file:
 """ + HOSTS_HELP + """
 
 Output in OUT (default runs/<timestamp>-<name>): params/<node>.yaml (the overrides the
-runner generated), logs/<node>.log, bag/ (when recorded) and summary.json. The exit code is
-0 only when the plant finished and every node stopped cleanly.
+runner generated), logs/<node>.log, stats/<node>.json (each loop node's final statistics and
+messages published per topic), bag/ (when recorded) and summary.json. The first step waits
+until the recorder is matched with every publisher it records. The exit code is 0 only when
+the plant finished, every node stopped cleanly and, when recorded, the bag holds every message
+of /joint_states, /valve_command, /reference (and /clock in lockstep) that its publisher says
+it sent (summary.json: completeness; a short topic fails the run, naming both counts).
 """
 
 NODE_PLANT = 'plant_node'
 NODE_CONTROLLER = 'controller_node'
 NODE_COMMAND = 'command_node'
 NODE_RECORDER = 'recorder_node'
-MODES = ('lockstep', 'realtime')
+# the keys of ExperimentSpec; the others are mappings checked here
+SCALARS = tuple(f.name for f in fields(ExperimentSpec))
 
 
 class Experiment:
     """A validated experiment configuration (see :data:`CONFIG_HELP`)."""
 
-    KEYS = ('name', 'mode', 'duration', 'step', 'controller', 'profile', 'signal', 'record',
-            'timeout', 'params', 'overrides', 'security', 'hosts')
+    KEYS = SCALARS + ('signal', 'params', 'overrides', 'security', 'hosts')
 
     def __init__(self, data, path=None):
         self.path = Path(path) if path is not None else None
@@ -80,18 +85,18 @@ class Experiment:
         if unknown:
             raise ParameterError(f'unknown experiment key {unknown[0]!r}; known: '
                                  + ', '.join(self.KEYS))
-        self.name = str(data.get('name') or (self.path.stem if self.path else 'experiment'))
-        self.mode = data.get('mode', 'lockstep')
-        if self.mode not in MODES:
-            raise ParameterError(f"parameter 'experiment.mode' = {self.mode!r} is not "
-                                 f"allowed: one of 'lockstep', 'realtime'")
-        self.duration = self._number(data, 'duration', 1.0, 0.0, 1e6)
-        self.step = self._number(data, 'step', 0.001, 1e-6, 1.0)
-        self.controller = data.get('controller')
-        self.profile = data.get('profile')
+        scalars = {k: v for k, v in data.items() if k in SCALARS and v is not None}
+        spec = from_mapping(ExperimentSpec, scalars, prefix='experiment.')
+        self.spec = spec
+        self.name = spec.name or (self.path.stem if self.path else 'experiment')
+        self.mode = spec.mode
+        self.duration = spec.duration
+        self.step = spec.step
+        self.controller = spec.controller or None
+        self.profile = spec.profile or None
         self.signal = dict(data.get('signal') or {})
-        self.record = bool(data.get('record', True))
-        self.timeout = self._number(data, 'timeout', 0.0, 0.0, 1e7, low_open=False)
+        self.record = spec.record
+        self.timeout = spec.timeout
         self.params = dict(data.get('params') or {})
         for key in self.params:
             if key not in ('plant', 'controller', 'command', 'recorder'):
@@ -145,16 +150,6 @@ class Experiment:
                                         'ROS_SECURITY_ENABLE': 'true',
                                         'ROS_SECURITY_STRATEGY': sec['strategy']}
 
-    @staticmethod
-    def _number(data, key, default, low, high, low_open=True):
-        value = data.get(key, default)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                not (low < value <= high if low_open else low <= value <= high):
-            raise ParameterError(f'parameter {"experiment." + key!r} = {value!r} is out of '
-                                 f'range: allowed {low:g} {"<" if low_open else "<="} value '
-                                 f'<= {high:g}')
-        return float(value)
-
     def resolve(self, role):
         """Return the absolute path of a parameter file role, or None."""
         name = self.params.get(role)
@@ -185,6 +180,67 @@ def _write_params(path, node, values):
     return path
 
 
+def stats_path(out, node):
+    """Return the file a loop node writes its final statistics to (``node.stats_file``)."""
+    return Path(out) / 'stats' / f'{node}.json'
+
+
+def read_stats(out, node):
+    """Return the final statistics ``node`` wrote in ``out``, or None when it wrote none."""
+    try:
+        return json.loads(stats_path(out, node).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def recorded_publishers(exp, mode):
+    """
+    Return ``{topic: publishers}`` the recorder must be matched with before the first step.
+
+    One publisher per data topic of the stack (``/clock`` in lockstep only); ``/diagnostics``
+    (every node) and ``/setpoint`` (published from outside, if at all) are not waited for.
+    """
+    out = {'/joint_states': 1, '/valve_command': 1, '/reference': 1}
+    if mode == 'lockstep':
+        out['/clock'] = 1
+    return out
+
+
+# who says how many messages of each checked topic it published (node.stats_file)
+PUBLISHED_BY = {'/joint_states': NODE_PLANT, '/clock': NODE_PLANT,
+                '/valve_command': NODE_CONTROLLER, '/reference': NODE_COMMAND}
+
+
+def check_completeness(out, bag, mode):
+    """
+    Compare, per topic, what each publisher says it sent with what the bag holds.
+
+    Returns ``(rows, problems)``: ``rows`` is ``{topic: {'published', 'recorded'}}`` for every
+    topic of :data:`PUBLISHED_BY` checked (``/clock`` in lockstep only); ``problems`` names
+    each missing or short topic with both counts, or a publisher that wrote no count.
+    """
+    from ehservo_ros.bag import BagReader
+    try:
+        with BagReader(bag) as reader:
+            counts = reader.message_counts()
+    except (OSError, ValueError) as exc:
+        return {}, [f'bag unreadable: {exc}']
+    rows, problems = {}, []
+    for topic, node in PUBLISHED_BY.items():
+        if topic == '/clock' and mode != 'lockstep':
+            continue
+        stats = read_stats(out, node)
+        published = (stats or {}).get('published', {}).get(topic)
+        recorded = counts.get(topic, 0)
+        rows[topic] = {'published': published, 'recorded': recorded}
+        if published is None:
+            problems.append(f'{topic}: {node} reported no count of its messages')
+        elif recorded < published:
+            problems.append(f'{topic}: {recorded} of {published} published messages '
+                            'in the bag')
+    return rows, problems
+
+
 def recorder_available():
     """Whether the recorder node of the bag layer is installed."""
     return importlib.util.find_spec('ehservo_ros.nodes.recorder_node') is not None
@@ -208,13 +264,16 @@ def node_plan(exp, out, mode=None):
         files = [str(f) for f in (exp.path, plant_file, exp.resolve('controller'),
                                   exp.resolve('command')) if f]
         values = {'use_sim_time': lockstep, 'output_dir': str(out), 'bag_name': 'bag',
-                  'config_files': files, 'command_line': ' '.join(sys.argv)}
+                  'config_files': files, 'command_line': ' '.join(sys.argv),
+                  'wait_publishers': [f'{t}={n}' for t, n in
+                                      recorded_publishers(exp, mode).items()]}
         values.update(exp.overrides.get(NODE_RECORDER, {}))
         files = [f for f in [exp.resolve('recorder')] if f]
         plan.append((NODE_RECORDER, files + [_write_params(
             params_dir / f'{NODE_RECORDER}.yaml', NODE_RECORDER, values)]))
     values = {'use_sim_time': lockstep, 'node.mode': mode,
-              'node.plant_file': str(plant_file) if plant_file else ''}
+              'node.plant_file': str(plant_file) if plant_file else '',
+              'node.stats_file': str(stats_path(out, NODE_CONTROLLER))}
     if exp.controller:
         values['kind'] = exp.controller
     values.update(exp.overrides.get(NODE_CONTROLLER, {}))
@@ -222,7 +281,8 @@ def node_plan(exp, out, mode=None):
     plan.append((NODE_CONTROLLER, files + [_write_params(
         params_dir / f'{NODE_CONTROLLER}.yaml', NODE_CONTROLLER, values)]))
     values = {'use_sim_time': lockstep, 'node.mode': mode, 'node.step': exp.step,
-              'node.wait_subscribers': readers}
+              'node.wait_subscribers': readers,
+              'node.stats_file': str(stats_path(out, NODE_COMMAND))}
     if exp.profile:
         values['profile'] = exp.profile
         values.update({f'{exp.profile}.{k}': v for k, v in exp.signal.items()})
@@ -232,10 +292,12 @@ def node_plan(exp, out, mode=None):
         params_dir / f'{NODE_COMMAND}.yaml', NODE_COMMAND, values)]))
     values = {'node.mode': mode, 'node.stop_time': exp.duration, 'node.exit_when_done': True,
               'integrator.step': exp.step,
+              'node.stats_file': str(stats_path(out, NODE_PLANT)),
               'node.lockstep.wait_subscribers': readers,
               'node.lockstep.wait_command_subscribers': readers,
               'node.lockstep.wait_clock_subscribers': readers,
-              'node.lockstep.start_timeout': 60.0}
+              'node.lockstep.start_timeout': 60.0,
+              'node.wait_recorder': record}
     if not lockstep:
         values['node.realtime_wait_subscribers'] = readers
     values.update(exp.overrides.get(NODE_PLANT, {}))
@@ -300,7 +362,10 @@ def run_experiment(exp, out, *, mode=None, log=print):
         interrupted = True
         failure = 'interrupted'
     finally:
-        codes = stop_all(procs)
+        # the recorder last: it takes what the others publish until they have stopped
+        codes = stop_all([p for p in procs if p.node != NODE_RECORDER])
+        time.sleep(0.3 if len(procs) > len(codes) else 0.0)
+        codes.update(stop_all([p for p in procs if p.node == NODE_RECORDER]))
         signal.signal(signal.SIGTERM, previous)
     wall = (t_plant_done or time.monotonic()) - t_start
     bad = {n: c for n, c in codes.items() if c not in (0, None)}
@@ -308,9 +373,13 @@ def run_experiment(exp, out, *, mode=None, log=print):
         failure = 'node(s) did not stop cleanly: ' + ', '.join(
             f'{n}={c}' for n, c in bad.items())
     steps = int(round(exp.duration / exp.step))
-    plant_log = procs[-1].output() if procs else ''
-    found = re.findall(r'steps_per_s=([0-9.]+)', plant_log)
-    stats = re.findall(r'final_stats=(\{.*\})', plant_log)
+    stats = read_stats(out, NODE_PLANT)
+    recorded = bool(exp.record and recorder_available())
+    completeness = None
+    if recorded and failure is None:
+        completeness, problems = check_completeness(out, out / 'bag', mode)
+        if problems:
+            failure = 'incomplete bag: ' + '; '.join(problems)
     summary = {
         'experiment': exp.name,
         'config': str(exp.path) if exp.path else None,
@@ -323,12 +392,13 @@ def run_experiment(exp, out, *, mode=None, log=print):
         'steps': steps,
         'wall_time_s': wall,
         'steps_per_s_incl_startup': steps / wall if wall > 0 else None,
-        'steps_per_s': float(found[-1]) if found else None,
-        'plant_stats': json.loads(stats[-1]) if stats else None,
+        'steps_per_s': stats.get('steps_per_s') if stats else None,
+        'plant_stats': stats,
         'exit_codes': codes,
         'pids': {p.node: p.pid for p in procs},
-        'recorded': bool(exp.record and recorder_available()),
-        'bag': str(out / 'bag') if exp.record and recorder_available() else None,
+        'recorded': recorded,
+        'bag': str(out / 'bag') if recorded else None,
+        'completeness': completeness,
         'messages_expected': {'/joint_states': steps + 1, '/valve_command': steps + 1}
         if mode == 'lockstep' else None,
         'hosts': exp.hosts.summary() if exp.hosts is not None else None,

@@ -97,6 +97,15 @@ def _run_one(config, out, domain_id, mode):
     return code, time.monotonic() - t0
 
 
+def _failure(run_dir):
+    """Return why the run in ``run_dir`` failed, from its summary.json."""
+    try:
+        summary = json.loads((run_dir / 'summary.json').read_text())
+    except (OSError, ValueError):
+        return 'no summary.json (see run.log)'
+    return summary.get('failure') or 'analysis failed'
+
+
 def run_suite(args):
     """Run the suite; return the exit code (non-zero if any run or analysis failed)."""
     from ..analysis import analyze_bag, format_reproduction, format_summary, write_report
@@ -166,13 +175,15 @@ def run_suite(args):
     print('\n\n'.join(sections))
     every = analyses['seed'] + analyses['reference']
     invalid = {a.name: a.metrics['status'] for a in every if not a.metrics.get('valid', True)}
+    reasons = {name: _failure(out / name) for name in failed}
     report = write_report(every, out / 'report', plots=args.plots, preamble=sections[:1],
-                          summary=sections[-1] if analyses['reference'] else '') \
-        if every else None
+                          summary=sections[-1] if analyses['reference'] else '',
+                          failed=reasons) if every or failed else None
     (out / 'suite.json').write_text(json.dumps({
         'runs': dict(sorted(results.items())),
         'machines': {m: [n for n, _, mm in runs if mm == m] for m in MACHINES},
-        'failed': failed, 'invalid': invalid, 'wall_s': time.monotonic() - t0,
+        'failed': failed, 'failures': reasons, 'invalid': invalid,
+        'wall_s': time.monotonic() - t0,
         'analyses': [a.to_dict() for a in every]}, indent=1, default=str))
     for name, status in sorted(invalid.items()):
         print(f'ehservo suite: {name}: {status} (marked in every table, metrics left empty)')
@@ -181,7 +192,7 @@ def run_suite(args):
           f'{time.monotonic() - t0:.0f} s; bags and report in {out}'
           + (f' ({report})' if report else ''))
     if failed:
-        print('ehservo suite: FAILED: ' + ', '.join(failed)
+        print('ehservo suite: FAILED: ' + '; '.join(f'{n} ({reasons[n]})' for n in failed)
               + f' (logs in {out}/<experiment>/)', file=sys.stderr)
         return 1
     return 0

@@ -19,8 +19,8 @@ Modelling choices where the reference leaves room:
   near ``hydraulics.relief_pressure`` when the shaft pumps against a closing spool.
 """
 
-from dataclasses import dataclass
 import math
+from typing import Any
 
 import numpy as np
 
@@ -41,7 +41,6 @@ __all__ = [
     'plant_jacobian',
     'REFERENCE_ATOL',
     'stiff_reference',
-    'PlantConstants',
 ]
 
 STATE_NAMES = ('theta', 'omega', 'p_L', 'xv', 'dxv')
@@ -49,29 +48,13 @@ N_STATES = 5
 THETA, OMEGA, P_L, XV, DXV = range(N_STATES)
 
 
-@dataclass(frozen=True)
-class PlantConstants:
-    """Derived constants of :class:`~ehservo_ros.core.plant_params.HydraulicParams`."""
-
-    c_p: float      # 4 beta_e / V_t [Pa/m^3]
-    q_gain: float   # Q_n / sqrt(dp_n) [m^3/(s sqrt(Pa))]
-    i_per_v: float  # K_a / i_n [1/V]
-
-    @classmethod
-    def of(cls, hyd):
-        """Compute the constants of the hydraulic parameters ``hyd``."""
-        return cls(c_p=4.0 * hyd.bulk_modulus / hyd.oil_volume,
-                   q_gain=hyd.rated_flow / math.sqrt(hyd.rated_pressure_drop),
-                   i_per_v=hyd.amplifier_gain / hyd.rated_current)
-
-
-def load_torque(t, load):
+def load_torque(t: Any, load: Any) -> Any:
     """Return the external load torque T_L(t) [N*m] (reference sec. 1)."""
     sin = np.sin if isinstance(t, np.ndarray) else math.sin
     return load.constant + load.sine_amplitude * sin(2.0 * math.pi * load.sine_frequency * t)
 
 
-def valve_flow(xv, p_load, hyd):
+def valve_flow(xv: Any, p_load: Any, hyd: Any) -> Any:
     """
     Return the load flow Q_L [m^3/s] through the orifice (reference sec. 1).
 
@@ -83,7 +66,7 @@ def valve_flow(xv, p_load, hyd):
     return hyd.rated_flow * xv * np.sqrt(arg / hyd.rated_pressure_drop)
 
 
-def relief_flow(p_load, hyd):
+def relief_flow(p_load: Any, hyd: Any) -> Any:
     """
     Return the flow [m^3/s] of the cross-port relief valves from the high to the low line.
 
@@ -98,7 +81,7 @@ def relief_flow(p_load, hyd):
     return np.sign(p_load) * hyd.relief_flow_gain * over
 
 
-def plant_rhs(t, x, u, params):
+def plant_rhs(t: float, x: np.ndarray, u: Any, params: Any) -> np.ndarray:
     """
     Return dx/dt of the full nonlinear plant (reference sec. 1, seed eqs. 1-6, 8).
 
@@ -139,7 +122,7 @@ def plant_rhs(t, x, u, params):
     return np.stack([theta_dot, domega, dp, dxv, ddxv])
 
 
-def plant_jacobian(t, x, u, params):
+def plant_jacobian(t: float, x: np.ndarray, u: float, params: Any) -> np.ndarray:
     """
     Return the Jacobian d(dx/dt)/dx of :func:`plant_rhs` for one state (shape (5, 5)).
 

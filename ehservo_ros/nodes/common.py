@@ -14,6 +14,7 @@ import sys
 import time
 
 from builtin_interfaces.msg import Time
+from ehservo_ros.core.experiment import MODES
 from ehservo_ros.core.paramspec import param, ParameterError
 from ehservo_ros.nodes.rtsched import apply_scheduling, PRIORITY_MAX
 from ehservo_ros.rosenv import ensure_loopback
@@ -35,7 +36,6 @@ __all__ = [
     'run_node',
 ]
 
-MODES = ('lockstep', 'realtime')
 # wall time for a shutdown under way to show in the context [s] (see spin_until_done)
 SHUTDOWN_SETTLE = 1.0
 EXECUTORS = ('single', 'events')
@@ -55,10 +55,13 @@ class LoopNodeParams:
     sched_priority: int = param(0, 'SCHED_FIFO priority of every thread of the process '
                                 '(0: normal scheduling; needs CAP_SYS_NICE, see rtsched)', '-',
                                 low=0, high=PRIORITY_MAX)
+    stats_file: str = param('', 'write the final loop statistics and the count of messages '
+                            'published per topic to this JSON file at the end ("": none; '
+                            'ehservo run reads it)', 'path')
 
 
 # the parameters of LoopNodeParams fixed once the node runs
-LOOP_READ_ONLY = ('qos_depth', 'executor', 'sched_priority')
+LOOP_READ_ONLY = ('qos_depth', 'executor', 'sched_priority', 'stats_file')
 
 
 def data_qos(depth=1000, *, transient_local=False):
@@ -191,6 +194,9 @@ def run_node(name, factory, args=None):
         code = 2
     finally:
         if node is not None:
+            if hasattr(node, 'write_stats'):
+                # the counts of what it published, for the run's completeness check
+                node.write_stats()
             node.destroy_node()
         rclpy.try_shutdown()
     return code
