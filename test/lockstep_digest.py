@@ -12,9 +12,10 @@ Regenerate after an intended change of the plant or a controller, and say so in 
 
     PYTHONPATH=$PWD .venv/bin/python test/lockstep_digest.py --write
 
-``sine_13hz_pid`` and ``sine_15hz_pid`` are saturated runs (the second trips on
-over-pressure); a change of the integrator's step control at saturation changes their
-digests and only theirs.
+``sine_13hz_pid`` and ``sine_15hz_pid`` are saturated runs. The step control that locates
+the spool's zero crossing near supply pressure (issue 13 part 2) changed their digests, and
+those of ``smoke`` and ``sine_15hz_smc_plus`` (by at most one encoder count, 3.75e-7 rad, per
+``benchmarks/plant_accuracy.py``'s author); ``ramp_smc_paper`` stayed bit-identical.
 """
 
 import argparse

@@ -779,7 +779,7 @@ def identify(speed: ArrayLike, torque: ArrayLike, method: str = 'ga+lsq', runs: 
             # of large, nearly cancelling k1 and k4 (Table 1's shape, visible in data down
             # to 0.002 deg/s or with the viscous part subtracted) is found more often by the
             # linear GA: start from both, within the wider of the two bounds
-            linear = dataclasses.replace(settings, **LINEAR_GA)
+            linear = dataclasses.replace(settings, **LINEAR_GA)  # type: ignore[arg-type]
             lin_bounds = gene_bounds(q, tq, linear)
             bounds = (np.minimum(bounds[0], lin_bounds[0]), np.maximum(bounds[1], lin_bounds[1]))
             mean, _, lin_runs = ga_identify(q, tq, runs, seed, linear, lin_bounds)
