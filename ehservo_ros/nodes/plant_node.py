@@ -128,6 +128,8 @@ class PlantNode(LoopNode):
         self._ready_since = None
         # real time: the plant has already stepped with the answer to the newest state
         self.advanced = False
+        # stop_time reached and reported (the last step may come from the command callback)
+        self.stop_reported = False
         if cfg.mode == 'lockstep':
             self.lockstep = LockstepProtocol(
                 self.station, cfg.lockstep, publish=self._publish_step, graph=self._gate_rows,
@@ -361,7 +363,7 @@ class PlantNode(LoopNode):
         return now - self._ready_since >= cfg.lockstep.start_delay
 
     def _realtime_tick(self):
-        if self.finished:
+        if self.stop_reported:
             return
         if self.t_first_step is None and not self._realtime_ready():
             return
@@ -370,7 +372,7 @@ class PlantNode(LoopNode):
             self._drain()
         if self.t_first_step is None:
             self.t_first_step = now
-        elif not self.advanced:
+        elif not self.advanced and not self.finished:
             # the command for the previous state is late: step with the last one (a miss)
             self.stats.missed_deadlines += 1
             self.station.advance()
@@ -380,6 +382,8 @@ class PlantNode(LoopNode):
         self.unanswered.published(time.perf_counter(), time.time_ns())
         self._publish_state(self.get_clock().now().nanoseconds)
         if self.finished:
+            # the state at stop_time is out; once, whichever callback took the last step
+            self.stop_reported = True
             self._on_done(0)
 
 
