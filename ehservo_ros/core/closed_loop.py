@@ -13,8 +13,20 @@ step is fixed and explicit (:meth:`ClosedLoop.step`)::
 Recorded per step: ``t_k``, ``x(t_k)``, ``y_k``, ``r_k``, ``u_k`` (so ``u_k`` acts on the
 interval after ``t_k``). A batch runs N plants as the columns of one array, one signal and
 one controller state per column.
+
+Real-time timing faults (``timing=``, :mod:`ehservo_ros.core.timing`): the command computed
+for state k arrives ``arrival[k]`` after ``t_k``. Only the commands that have arrived
+before the next tick ``t_k + dt`` count for period k, in order: the answer to state k itself
+is applied (as the real-time plant steps on it, exactly as in lockstep), an older one is
+held, and when the answer to k has not come the plant's :class:`~ehservo_ros.core.timing.
+MissingCommandRule` decides; the plant's command watchdog (``cmd_timeout_steps``) nulls the
+valve after that many periods without any command. A state the controller got too late is
+answered with its previous command (``repeat``), without an update. The same events for
+every column of a batch. ``u`` then records the command applied, ``u_sent`` what the
+controller sent. Without ``timing`` the loop is the lockstep oracle, unchanged.
 """
 
+import collections
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +36,8 @@ from .controllers.config import ControllerConfig
 from .paramspec import ParameterError, update
 from .plant import PlantSimulator
 from .reference import Reference
+from .safety import CommandWatchdog
+from .timing import MissingCommandRule, TimingModel
 
 __all__ = ['reference_at', 'StepRecord', 'ClosedLoop', 'ClosedLoopResult', 'simulate']
 
@@ -54,6 +68,7 @@ class StepRecord:
     meas: object
     ref: Reference
     u: object
+    sent: object = None
 
 
 @dataclass(frozen=True)
@@ -75,6 +90,11 @@ class ClosedLoopResult:
         Valve command [V] held over ``[t_k, t_k+1)``.
     dt : float
         Control period [s].
+    u_sent : numpy.ndarray, shape (N, K), optional
+        With timing faults: the command the controller sent for state k (``u`` is the one
+        applied).
+    events : TimingEvents, optional
+        With timing faults: the arrival events of the run.
 
     """
 
@@ -89,6 +109,8 @@ class ClosedLoopResult:
     rddd: np.ndarray
     u: np.ndarray
     dt: float
+    u_sent: np.ndarray = None
+    events: object = None
 
     @property
     def theta(self):
@@ -122,10 +144,23 @@ class ClosedLoop:
         Number of plants; defaults to ``len(signal)`` for a sequence, else scalar.
     x0 : array_like, optional
         Initial plant state (default rest).
+    timing : TimingModel or TimingEvents, optional
+        Real-time timing faults (module text); None: lockstep.
+    steps : int, optional
+        Steps to draw the events of a :class:`TimingModel` for (default 10 min of steps).
+    hold : str
+        The plant's rule for a missing command (:class:`MissingCommandRule`).
+    horizon : object, optional
+        Gives the commands predicted after each one: ``horizon.predict(t, meas, ref, u)``
+        returns a sequence (the rule ``hold='horizon'`` applies them); called after each
+        controller update.
+    cmd_timeout_steps : int
+        The plant's command watchdog (``safety.cmd_timeout_steps``).
 
     """
 
-    def __init__(self, plant_params, controller, signal, *, batch=None, x0=None):
+    def __init__(self, plant_params, controller, signal, *, batch=None, x0=None,
+                 timing=None, steps=None, hold='last', horizon=None, cmd_timeout_steps=20):
         if batch is None and isinstance(signal, (list, tuple)):
             batch = len(signal)
         self.dt = plant_params.integrator.step
@@ -136,6 +171,12 @@ class ClosedLoop:
         self.controller = controller
         self.signal = signal
         self.x0 = x0
+        if isinstance(timing, TimingModel):
+            timing = timing.events(int(round(600.0 / self.dt)) if steps is None else steps)
+        self.events = timing
+        self.rule = MissingCommandRule(hold)
+        self.horizon = horizon
+        self.watchdog = CommandWatchdog(cmd_timeout_steps)
         self.reset()
 
     def reset(self):
@@ -143,6 +184,47 @@ class ClosedLoop:
         self.k = 0
         self.plant.reset(self.x0, 0.0)
         self.controller.reset()
+        self.rule.reset()
+        self.watchdog = CommandWatchdog(self.watchdog.timeout_steps)
+        self._in_flight = collections.deque()
+        self._last = None
+        if self.horizon is not None and hasattr(self.horizon, 'reset'):
+            self.horizon.reset()
+
+    def _send(self, k, t, meas, ref):
+        """Return the command (and horizon) the controller sends for state k."""
+        if self.events.repeat[k] and self._last is not None:
+            # the backlog rule: the previous answer, as predicted for state k
+            j, u, hz = self._last
+            if hz is not None and len(hz) and k > j:
+                return hz[min(k - j, len(hz)) - 1], None
+            return u, None
+        u = self.controller.update(t, meas, ref)
+        hz = None if self.horizon is None else self.horizon.predict(t, meas, ref, u)
+        self._last = (k, u, hz)
+        return u, hz
+
+    def _applied(self, k, t, u, hz):
+        """Deliver what has arrived by the next tick; return the command over period k."""
+        ev = self.events
+        if k >= ev.arrival.size:
+            raise ParameterError(f'the timing events cover {ev.arrival.size} steps: step {k} '
+                                 'is beyond them (pass steps=)')
+        if np.isfinite(ev.arrival[k]):
+            self._in_flight.append((k, t + ev.arrival[k], u, hz))
+        applied = None
+        deadline = t + self.dt
+        while self._in_flight and self._in_flight[0][1] < deadline:
+            j, _, uj, hj = self._in_flight.popleft()
+            self.watchdog.feed()
+            if j == k:
+                applied = self.rule.fresh(j, uj, hj)
+            else:
+                self.rule.late(j, uj, hj)
+        if applied is None:
+            applied = self.rule.missing(k)
+        self.watchdog.tick()
+        return 0.0 * np.asarray(applied) if self.watchdog.expired else applied
 
     def step(self):
         """Run one control step and return its :class:`StepRecord`."""
@@ -150,13 +232,20 @@ class ClosedLoop:
         x = self.plant.x
         meas = self.plant.measure()
         ref = reference_at(self.signal, t)
-        u = self.controller.update(t, meas, ref)
+        if self.events is None:
+            u = self.controller.update(t, meas, ref)
+            self.plant.step(u)
+            self.k += 1
+            return StepRecord(k=self.k - 1, t=t, x=x, meas=meas, ref=ref, u=u)
+        sent, hz = self._send(self.k, t, meas, ref)
+        u = self._applied(self.k, t, sent, hz)
         self.plant.step(u)
         self.k += 1
-        return StepRecord(k=self.k - 1, t=t, x=x, meas=meas, ref=ref, u=u)
+        return StepRecord(k=self.k - 1, t=t, x=x, meas=meas, ref=ref, u=u, sent=sent)
 
 
-def simulate(plant_params, controller, signal, duration, *, dt=None, batch=None, x0=None):
+def simulate(plant_params, controller, signal, duration, *, dt=None, batch=None, x0=None,
+             timing=None, hold='last', horizon=None, cmd_timeout_steps=20):
     """
     Run the closed loop for ``duration`` [s] and return a :class:`ClosedLoopResult`.
 
@@ -176,6 +265,8 @@ def simulate(plant_params, controller, signal, duration, *, dt=None, batch=None,
         Number of plants (see :class:`ClosedLoop`).
     x0 : array_like, optional
         Initial plant state.
+    timing, hold, horizon, cmd_timeout_steps
+        Real-time timing faults, see :class:`ClosedLoop` (default: none, lockstep).
 
     """
     if dt is not None:
@@ -185,11 +276,15 @@ def simulate(plant_params, controller, signal, duration, *, dt=None, batch=None,
         raise ParameterError(f"parameter 'duration' = {duration!r} is out of range: "
                              'allowed 0 < value')
     n_steps = int(round(duration / dt))
-    loop = ClosedLoop(plant_params, controller, signal, batch=batch, x0=x0)
+    loop = ClosedLoop(plant_params, controller, signal, batch=batch, x0=x0, timing=timing,
+                      steps=n_steps, hold=hold, horizon=horizon,
+                      cmd_timeout_steps=cmd_timeout_steps)
     n = 1 if loop.batch is None else loop.batch
     xs = np.empty((n, 5, n_steps))
-    chans = {name: np.empty((n, n_steps)) for name in
-             ('angle', 'speed', 'torque', 'r', 'rd', 'rdd', 'rddd', 'u')}
+    names = ('angle', 'speed', 'torque', 'r', 'rd', 'rdd', 'rddd', 'u')
+    if timing is not None:
+        names += ('u_sent',)
+    chans = {name: np.empty((n, n_steps)) for name in names}
     for k in range(n_steps):
         rec = loop.step()
         xs[:, :, k] = np.asarray(rec.x).reshape(5, n).T
@@ -201,4 +296,7 @@ def simulate(plant_params, controller, signal, duration, *, dt=None, batch=None,
         chans['rdd'][:, k] = rec.ref.rdd
         chans['rddd'][:, k] = rec.ref.rddd
         chans['u'][:, k] = rec.u
-    return ClosedLoopResult(t=np.arange(n_steps) * dt, x=xs, dt=dt, **chans)
+        if timing is not None:
+            chans['u_sent'][:, k] = rec.sent
+    return ClosedLoopResult(t=np.arange(n_steps) * dt, x=xs, dt=dt, events=loop.events,
+                            **chans)

@@ -35,6 +35,7 @@ __all__ = [
     'make_signal',
     'ShaperParams',
     'SetpointShaper',
+    'ShapedSetpoints',
 ]
 
 DEG = math.pi / 180.0
@@ -634,3 +635,52 @@ class SetpointShaper:
         p1, v1, a1 = nxt(j)
         self.p, self.v, self.a = p1, v1, a1
         return Reference(p1, v1, a1, j)
+
+
+class ShapedSetpoints:
+    """
+    A sequence of setpoints shaped by :class:`SetpointShaper`, as a signal (``evaluate``).
+
+    The offline form of ``command_node`` with ``profile: setpoint`` and ``ehservo setpoint``
+    calls: target ``targets[i]`` is set at time ``times[i]``, and the reference of step k is
+    the shaper's k-th :meth:`SetpointShaper.step` (the command node steps its shaper once per
+    published reference). ``evaluate(t)`` returns the reference of step ``round(t / dt)``.
+
+    Parameters
+    ----------
+    targets, times : sequence of float
+        Target angles [rad] and the times they are set [s] (ascending).
+    duration : float
+        Length of the precomputed reference [s].
+    params : ShaperParams, optional
+        Limits and period (default: those of config/command.yaml).
+    initial : float
+        Angle at rest at t = 0 [rad].
+
+    """
+
+    name = 'setpoints'
+
+    def __init__(self, targets, times, duration, *, params=None, initial=0.0):
+        params = ShaperParams() if params is None else validate(params)
+        if len(targets) != len(times) or list(times) != sorted(times):
+            raise ParameterError(f"parameter 'times' = {list(times)!r} is not allowed: one "
+                                 'ascending time per target')
+        self.dt = params.dt
+        shaper = SetpointShaper.from_params(params)
+        shaper.reset(initial)
+        n = int(round(duration / self.dt)) + 1
+        out = np.empty((4, n))
+        i = 0
+        for k in range(n):
+            while i < len(times) and times[i] <= k * self.dt + 1e-12:
+                shaper.set_target(targets[i])
+                i += 1
+            ref = shaper.step()
+            out[:, k] = (ref.r, ref.rd, ref.rdd, ref.rddd)
+        self._ref = out
+
+    def evaluate(self, t):
+        """Return the :class:`Reference` of the step at ``t`` [s] (held after the end)."""
+        k = min(max(int(round(float(t) / self.dt)), 0), self._ref.shape[1] - 1)
+        return Reference(*(float(v) for v in self._ref[:, k]))
