@@ -150,17 +150,20 @@ class ClosedLoop:
         Steps to draw the events of a :class:`TimingModel` for (default 10 min of steps).
     hold : str
         The plant's rule for a missing command (:class:`MissingCommandRule`).
-    horizon : object, optional
-        Gives the commands predicted after each one: ``horizon.predict(t, meas, ref, u)``
-        returns a sequence (the rule ``hold='horizon'`` applies them); called after each
-        controller update.
+    horizon : CommandHorizon, optional
+        The controller's predicted feed-forward: ``horizon.predict(k, t, ref)`` after each
+        update returns it for periods k, k + 1, ... or None (the rule ``hold='horizon'``
+        applies it).
+    feedback : float
+        The rule's decay of the held feedback per period (:class:`MissingCommandRule`).
     cmd_timeout_steps : int
         The plant's command watchdog (``safety.cmd_timeout_steps``).
 
     """
 
     def __init__(self, plant_params, controller, signal, *, batch=None, x0=None,
-                 timing=None, steps=None, hold='last', horizon=None, cmd_timeout_steps=20):
+                 timing=None, steps=None, hold='last', horizon=None, feedback=0.5,
+                 cmd_timeout_steps=20):
         if batch is None and isinstance(signal, (list, tuple)):
             batch = len(signal)
         self.dt = plant_params.integrator.step
@@ -174,7 +177,9 @@ class ClosedLoop:
         if isinstance(timing, TimingModel):
             timing = timing.events(int(round(600.0 / self.dt)) if steps is None else steps)
         self.events = timing
-        self.rule = MissingCommandRule(hold)
+        self.rule = MissingCommandRule(hold, feedback)
+        # the controller's own copy: what it answers a backlog of old states with
+        self._sent = MissingCommandRule('horizon' if horizon is not None else 'last', feedback)
         self.horizon = horizon
         self.watchdog = CommandWatchdog(cmd_timeout_steps)
         self.reset()
@@ -185,23 +190,22 @@ class ClosedLoop:
         self.plant.reset(self.x0, 0.0)
         self.controller.reset()
         self.rule.reset()
+        self._sent.reset()
         self.watchdog = CommandWatchdog(self.watchdog.timeout_steps)
         self._in_flight = collections.deque()
-        self._last = None
         if self.horizon is not None and hasattr(self.horizon, 'reset'):
             self.horizon.reset()
 
     def _send(self, k, t, meas, ref):
         """Return the command (and horizon) the controller sends for state k."""
-        if self.events.repeat[k] and self._last is not None:
-            # the backlog rule: the previous answer, as predicted for state k
-            j, u, hz = self._last
-            if hz is not None and len(hz) and k > j:
-                return hz[min(k - j, len(hz)) - 1], None
-            return u, None
+        if self.events.repeat[k] and self._sent.k is not None:
+            # the backlog rule: the controller answers with what the plant would apply
+            return self._sent.missing(k), None
         u = self.controller.update(t, meas, ref)
-        hz = None if self.horizon is None else self.horizon.predict(t, meas, ref, u)
-        self._last = (k, u, hz)
+        self._sent.command(k, u)
+        hz = None if self.horizon is None else self.horizon.predict(k, t, ref)
+        if hz is not None:
+            self._sent.set_horizon(k, hz)
         return u, hz
 
     def _applied(self, k, t, u, hz):
@@ -217,10 +221,13 @@ class ClosedLoop:
         while self._in_flight and self._in_flight[0][1] < deadline:
             j, _, uj, hj = self._in_flight.popleft()
             self.watchdog.feed()
+            # the horizon goes out right after its command and arrives with it
+            if hj is not None:
+                self.rule.set_horizon(j, hj)
             if j == k:
-                applied = self.rule.fresh(j, uj, hj)
+                applied = self.rule.fresh(j, uj)
             else:
-                self.rule.late(j, uj, hj)
+                self.rule.command(j, uj)
         if applied is None:
             applied = self.rule.missing(k)
         self.watchdog.tick()
@@ -245,7 +252,7 @@ class ClosedLoop:
 
 
 def simulate(plant_params, controller, signal, duration, *, dt=None, batch=None, x0=None,
-             timing=None, hold='last', horizon=None, cmd_timeout_steps=20):
+             timing=None, hold='last', horizon=None, feedback=0.5, cmd_timeout_steps=20):
     """
     Run the closed loop for ``duration`` [s] and return a :class:`ClosedLoopResult`.
 
@@ -265,7 +272,7 @@ def simulate(plant_params, controller, signal, duration, *, dt=None, batch=None,
         Number of plants (see :class:`ClosedLoop`).
     x0 : array_like, optional
         Initial plant state.
-    timing, hold, horizon, cmd_timeout_steps
+    timing, hold, horizon, feedback, cmd_timeout_steps
         Real-time timing faults, see :class:`ClosedLoop` (default: none, lockstep).
 
     """
@@ -277,7 +284,7 @@ def simulate(plant_params, controller, signal, duration, *, dt=None, batch=None,
                              'allowed 0 < value')
     n_steps = int(round(duration / dt))
     loop = ClosedLoop(plant_params, controller, signal, batch=batch, x0=x0, timing=timing,
-                      steps=n_steps, hold=hold, horizon=horizon,
+                      steps=n_steps, hold=hold, horizon=horizon, feedback=feedback,
                       cmd_timeout_steps=cmd_timeout_steps)
     n = 1 if loop.batch is None else loop.batch
     xs = np.empty((n, 5, n_steps))

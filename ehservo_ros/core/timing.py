@@ -34,9 +34,11 @@ import math
 import numpy as np
 
 from .paramspec import param, ParameterError, validate
+from .reference import Reference
 
 __all__ = ['TimingParams', 'TimingModel', 'TimingEvents', 'fit_latencies',
-           'MissingCommandRule', 'HOLD_RULES', 'Z99']
+           'MissingCommandRule', 'CommandHorizon', 'extrapolate', 'first_trip', 'HOLD_RULES',
+           'Z99']
 
 # the standard normal's 99th percentile: p99 = median * exp(Z99 * sigma) for a log-normal
 Z99 = 2.3263478740408408
@@ -222,51 +224,193 @@ class MissingCommandRule:
     The command a plant applies over each period, given the commands that have arrived.
 
     Commands are indexed by the step of the state they answer. Per period ``k`` the caller
-    says either :meth:`fresh` (the answer to state k came in time: apply it) or
-    :meth:`missing` (the deadline passed without it); late answers to older states go to
-    :meth:`late` (they become the command held). The rules for a missing command
-    (``hold``), the held command being the answer to state ``j < k``:
+    either has the answer to state k in time (:meth:`fresh`: apply it), or the deadline
+    passed without it (:meth:`missing`); answers to older states that come late go to
+    :meth:`command` (they become the command held). The rules for a missing command
+    (``hold``), the newest command received being ``u_j``, the answer to state ``j < k``:
 
-    * ``'last'``: that command stays applied (a drive holding its set value; the old rule);
-    * ``'horizon'``: the controller sent with its command the commands it predicts for the
-      periods after ``j`` (docs/interface.md); period ``k`` applies the ``(k - j)``-th, the
-      last one beyond the horizon. Without a horizon it is ``'last'``;
+    * ``'last'``: ``u_j`` stays applied (a drive holding its set value; the old rule);
+    * ``'horizon'``: the controller also sends, now and then, the feed-forward it predicts
+      for the periods ``h .. h + H`` after a state ``h`` (:class:`CommandHorizon`,
+      :meth:`set_horizon`; docs/interface.md). Period ``k`` then applies the predicted
+      feed-forward plus the feedback of the last command, decaying by ``feedback`` per
+      period::
+
+          u = ff[k - h] + feedback ** (k - j) * (u_j - ff[j - h])
+
+      (beyond the horizon its last value is held). Without a horizon covering ``j`` it is
+      ``'last'``;
     * ``'null'``: the valve to null (0 V).
 
     Parameters
     ----------
     hold : {'last', 'horizon', 'null'}
         The rule for a missing command.
+    feedback : float
+        Decay per period of the held feedback under ``'horizon'`` (0 drops it, 1 holds it).
 
     """
 
-    def __init__(self, hold='horizon'):
+    def __init__(self, hold='horizon', feedback=0.5):
         if hold not in HOLD_RULES:
             raise ParameterError(f"parameter 'hold' = {hold!r} is not allowed: one of "
                                  + ', '.join(repr(h) for h in HOLD_RULES))
+        if not 0.0 <= feedback <= 1.0:
+            raise ParameterError(f"parameter 'feedback' = {feedback!r} is out of range: "
+                                 'allowed 0 <= value <= 1')
         self.hold = hold
+        self.feedback = float(feedback)
         self.reset()
 
     def reset(self):
-        """Forget every command: null until the first one."""
+        """Forget every command and horizon: null until the first command."""
         self.u = 0.0
         self.k = None
-        self.horizon = ()
+        self.horizon_k = None
+        self.ff = None
 
-    def late(self, k, u, horizon=None):
-        """Take the answer ``u`` to the older state ``k``: it becomes the one held."""
+    def command(self, k, u):
+        """Take the answer ``u`` to state ``k`` (late or not): it becomes the one held."""
         self.k, self.u = k, u
-        self.horizon = tuple(horizon) if horizon is not None else ()
 
-    def fresh(self, k, u, horizon=None):
+    def fresh(self, k, u):
         """Take the answer ``u`` to state ``k`` in time for period k; return ``u``."""
-        self.late(k, u, horizon)
+        self.command(k, u)
         return u
+
+    def set_horizon(self, k, ff):
+        """Take the feed-forward ``ff[i]`` predicted for period ``k + i``, i = 0 .. H."""
+        ff = np.asarray(ff, dtype=float)
+        if ff.ndim == 0 or ff.shape[0] < 1:
+            raise ParameterError('parameter \'ff\': a horizon needs at least one value')
+        if self.horizon_k is None or k >= self.horizon_k:
+            self.horizon_k, self.ff = k, ff
 
     def missing(self, k):
         """Return the command to apply over period ``k``, whose answer has not come."""
         if self.hold == 'null':
             return 0.0
-        if self.hold == 'horizon' and self.horizon and self.k is not None and k > self.k:
-            return self.horizon[min(k - self.k, len(self.horizon)) - 1]
+        h, j = self.horizon_k, self.k
+        if self.hold == 'horizon' and h is not None and j is not None and h <= j < k:
+            last = self.ff.shape[0] - 1
+            ff_k, ff_j = self.ff[min(k - h, last)], self.ff[min(j - h, last)]
+            return ff_k + self.feedback ** (k - j) * (self.u - ff_j)
         return self.u
+
+
+def extrapolate(ref, tau):
+    """
+    Return the reference ``ref`` carried ``tau`` [s] ahead with its jerk held (Taylor).
+
+    ``tau`` may be an array (one column per lead); the result's fields have its shape.
+    """
+    tau = np.asarray(tau, dtype=float)
+    r, rd, rdd, j = (float(v) for v in (ref.r, ref.rd, ref.rdd, ref.rddd))
+    return Reference(r=r + tau * rd + tau ** 2 / 2.0 * rdd + tau ** 3 / 6.0 * j,
+                     rd=rd + tau * rdd + tau ** 2 / 2.0 * j,
+                     rdd=rdd + tau * j, rddd=j + 0.0 * tau)
+
+
+class CommandHorizon:
+    """
+    The feed-forward a controller predicts for the periods after a state.
+
+    For period ``k + i`` (``i = 0 .. steps``) the prediction is what the same control law
+    (a second instance of it for ``steps + 1`` columns, reset at every call so that its own
+    state stays untouched) gives on the reference carried ``i`` periods ahead with its jerk
+    held (:func:`extrapolate`), with the axis exactly on that reference (its angle, speed
+    and the hydraulic torque that carries it): the command that keeps the axis on the
+    reference, i.e. the feed-forward. One prediction costs about ten control updates, so it
+    is made every ``every`` periods only, after the command is out.
+
+    Parameters
+    ----------
+    config : ControllerConfig or str
+        The controller's configuration.
+    plant_params : PlantParams
+        The model the controller is built for.
+    dt : float
+        Control period [s].
+    steps : int
+        Periods predicted beyond the current one.
+    every : int
+        Periods between predictions.
+
+    """
+
+    def __init__(self, config, plant_params, *, dt, steps=25, every=5):
+        from .controllers import make_controller
+        from .controllers.model import ModelTerms
+        if not 1 <= int(steps) <= 1000:
+            raise ParameterError(f"parameter 'steps' = {steps!r} is out of range: allowed "
+                                 '1 <= value <= 1000')
+        if not 1 <= int(every) <= int(steps):
+            raise ParameterError(f"parameter 'every' = {every!r} is out of range: allowed "
+                                 f'1 <= value <= steps ({steps})')
+        self.steps = int(steps)
+        self.every = int(every)
+        self.dt = float(dt)
+        self.model = ModelTerms(plant_params)
+        self.controller = make_controller(config, plant_params, dt=dt, batch=self.steps + 1)
+        self.lead = np.arange(self.steps + 1) * self.dt
+        self.reset()
+
+    def reset(self):
+        """Make the next call predict."""
+        self.last_k = None
+
+    def due(self, k):
+        """Whether a prediction is due at state ``k``."""
+        return self.last_k is None or k - self.last_k >= self.every or k < self.last_k
+
+    def feedforward(self, t, ref):
+        """Return the feed-forward predicted for ``t + i dt``, i = 0 .. steps, shape (steps+1,)."""
+        from .plant import Measurement
+        fut = extrapolate(ref, self.lead)
+        m = self.model
+        torque = m.inertia * fut.rdd + m.damping * fut.rd + m.friction_torque(fut.rd)
+        self.controller.reset()
+        return np.asarray(self.controller.update(
+            t + self.lead, Measurement(angle=fut.r, speed=fut.rd, torque=torque), fut),
+            dtype=float)
+
+    def predict(self, k, t, ref):
+        """Return the prediction after state ``k`` at ``t`` when one is due, else None."""
+        if not self.due(k):
+            return None
+        self.last_k = k
+        return self.feedforward(t, ref)
+
+
+def first_trip(result, safety=None, *, column=0):
+    """
+    Return the first trip the nodes would latch on a closed-loop run, or None.
+
+    The plant's checks (:meth:`~ehservo_ros.core.safety.TripMonitor.check_state`: speed,
+    load pressure) and the controller's following error on the true angle, step by step,
+    as the real-time nodes run them.
+
+    Parameters
+    ----------
+    result : ClosedLoopResult
+        The run.
+    safety : SafetyParams, optional
+        The limits (default: the shipped ones).
+    column : int
+        The plant of a batch.
+
+    Returns
+    -------
+    Fault or None
+
+    """
+    from .safety import SafetyParams, TripMonitor
+    plant = TripMonitor(SafetyParams() if safety is None else safety)
+    ctl = TripMonitor(plant.params)
+    x, err = result.x[column], result.error[column]
+    for k, t in enumerate(result.t):
+        fault = plant.check_state(t, float(x[1, k]), float(x[2, k]), float(x[0, k])) or \
+            ctl.check_following(t, float(err[k]))
+        if fault is not None:
+            return fault
+    return None

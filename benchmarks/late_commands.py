@@ -1,0 +1,135 @@
+"""
+Late commands, offline: which rule for a missing command keeps the loop stable.
+
+``python benchmarks/late_commands.py [--json] [--seed N] [--controller KIND]``
+
+Runs the offline closed loop (:func:`ehservo_ros.core.closed_loop.simulate`) with the
+timing model of :mod:`ehservo_ros.core.timing` for four timing cases (a persistent latency
+beyond the period, as at normal priority with a busy core; stalls of 6 ms at 20/s on a
+1.2 ms latency; 10 ms stalls at 50/s; 20 ms stalls at 20/s) and every candidate design:
+
+* ``last``: the plant holds the last command (the rule before issue 14);
+* ``null``: the valve to null on a missing command;
+* ``horizon_fbX``: the controller's predicted feed-forward
+  (:class:`~ehservo_ros.core.timing.CommandHorizon`, 25 periods, every 5th) plus the
+  last command's feedback decaying by X per period;
+* ``soft_last``: the last command held, with the SMC's gains reduced (c1 10000, c2 200,
+  k1 100) -- a real-time-mode gain reduction.
+
+Per case and design: the README's setpoint sequence (0.5, -0.3, 0 rad, 6 s apart) -- the
+first trip the nodes would latch, the largest load pressure and tracking error, the end
+errors -- and a 1 deg 5 Hz sine's amplitude and phase errors minus those of the lockstep
+run (no timing faults) of the same controller.
+"""
+
+import argparse
+import json
+import math
+from pathlib import Path
+import sys
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from ehservo_ros.core.closed_loop import simulate  # noqa: E402
+from ehservo_ros.core.metrics import tracking_error_at  # noqa: E402
+from ehservo_ros.core.plant_params import PlantParams  # noqa: E402
+from ehservo_ros.core.signals import ShapedSetpoints, Sine  # noqa: E402
+from ehservo_ros.core.sweep import config_for  # noqa: E402
+from ehservo_ros.core.timing import (CommandHorizon, first_trip, TimingModel,  # noqa: E402
+                                     TimingParams)
+import numpy as np  # noqa: E402
+
+DT = 1e-3
+CASES = {
+    'latency_2.5ms': dict(latency=2.5e-3, jitter=0.3),
+    'stalls_6ms_20/s': dict(latency=1.2e-3, jitter=0.3, stall_rate=20.0, stall_mean=6e-3),
+    'stalls_10ms_50/s': dict(latency=4e-4, jitter=0.5, stall_rate=50.0, stall_mean=10e-3),
+    'stalls_20ms_20/s': dict(latency=4e-4, jitter=0.5, stall_rate=20.0, stall_mean=20e-3),
+}
+TARGETS, TIMES, SEQ_DURATION = (0.5, -0.3, 0.0), (0.5, 6.5, 12.5), 18.0
+
+
+def setpoint_run(plant, ctl, timing=None, **kw):
+    """Return the setpoint-sequence figures of one run (trip, pressures, end errors)."""
+    sig = ShapedSetpoints(TARGETS, TIMES, SEQ_DURATION)
+    res = simulate(plant, ctl, sig, SEQ_DURATION, timing=timing, **kw)
+    fault = first_trip(res)
+    ends = [float(res.theta[0, int(round(t / DT)) - 1] - target)
+            for t, target in zip(TIMES[1:] + (SEQ_DURATION,), TARGETS)]
+    return {'trip': None if fault is None else f'{fault.kind} at {fault.time:.3f} s',
+            'max_pressure_mpa': float(np.max(np.abs(res.x[0, 2]))) / 1e6,
+            'max_error_deg': math.degrees(float(np.max(np.abs(res.error[0])))),
+            'end_error_mrad': [1e3 * e for e in ends],
+            'miss_pct': None if res.events is None else res.events.miss_pct}
+
+
+def sine_run(plant, ctl, timing=None, *, frequency=5.0, duration=3.0, **kw):
+    """Return (amplitude error [%], phase error [deg], trip) of a 1 deg sine."""
+    res = simulate(plant, ctl, Sine(amplitude=math.radians(1.0), frequency=frequency),
+                   duration, timing=timing, **kw)
+    tr = tracking_error_at(res.t, res.r[0], res.theta[0], frequency, settle_time=0.5)
+    fault = first_trip(res)
+    return (float(tr.amplitude_error_pct), float(tr.phase_error_deg),
+            None if fault is None else fault.kind)
+
+
+def designs(plant, kind):
+    """Return ``{name: (controller config, simulate keywords factory)}``."""
+    cfg = config_for(kind)
+    soft = config_for(kind, None, **{f'{kind}.c1': 10000.0, f'{kind}.c2': 200.0,
+                                     f'{kind}.k1': 100.0}) if kind.startswith('smc') else cfg
+
+    def horizon(fb):
+        return lambda: {'hold': 'horizon', 'feedback': fb,
+                        'horizon': CommandHorizon(cfg, plant, dt=DT)}
+    out = {'last': (cfg, lambda: {'hold': 'last'}),
+           'null': (cfg, lambda: {'hold': 'null'})}
+    for fb in (0.0, 0.5, 0.8, 1.0):
+        out[f'horizon_fb{fb:g}'] = (cfg, horizon(fb))
+    out['soft_last'] = (soft, lambda: {'hold': 'last'})
+    return out
+
+
+def main(argv=None):
+    """Run the comparison; print JSON or a table."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--json', action='store_true', help='print JSON only')
+    parser.add_argument('--seed', type=int, default=1, help='seed of the timing model')
+    parser.add_argument('--controller', default='smc_plus', help='controller kind')
+    args = parser.parse_args(argv)
+    plant = PlantParams()
+    out = {'controller': args.controller, 'seed': args.seed, 'cases': {}}
+    table = designs(plant, args.controller)
+    lock = {name: sine_run(plant, cfg) for name, (cfg, _) in
+            (('nominal', table['last']), ('soft', table['soft_last']))}
+    out['lockstep_sine'] = {k: {'amplitude_error_pct': v[0], 'phase_error_deg': v[1]}
+                            for k, v in lock.items()}
+    out['lockstep_setpoints'] = setpoint_run(plant, table['last'][0])
+    for case, kw in CASES.items():
+        tp = TimingParams(seed=args.seed, **kw)
+        rows = {}
+        for name, (cfg, make_kw) in table.items():
+            ref = lock['soft' if name.startswith('soft') else 'nominal']
+            row = setpoint_run(plant, cfg, TimingModel(tp, DT), **make_kw())
+            a, p, trip = sine_run(plant, cfg, TimingModel(tp, DT), **make_kw())
+            row.update(sine_amplitude_vs_lockstep_pt=a - ref[0],
+                       sine_phase_vs_lockstep_deg=p - ref[1], sine_trip=trip)
+            rows[name] = row
+        out['cases'][case] = rows
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    for case, rows in out['cases'].items():
+        print(f'[{case}] misses {rows["last"]["miss_pct"]:.1f} %')
+        for name, r in rows.items():
+            ends = ' '.join(f'{e:+.3f}' for e in r['end_error_mrad'])
+            print(f'  {name:14s} trip={str(r["trip"]):28s} p_max={r["max_pressure_mpa"]:6.2f} '
+                  f'MPa e_max={r["max_error_deg"]:6.2f} deg ends[mrad]={ends}  sine '
+                  f'{r["sine_amplitude_vs_lockstep_pt"]:+.2f} pt '
+                  f'{r["sine_phase_vs_lockstep_deg"]:+.2f} deg {r["sine_trip"] or ""}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
