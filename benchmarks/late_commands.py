@@ -42,10 +42,13 @@ import numpy as np  # noqa: E402
 
 DT = 1e-3
 CASES = {
-    'latency_2.5ms': dict(latency=2.5e-3, jitter=0.3),
-    'stalls_6ms_20/s': dict(latency=1.2e-3, jitter=0.3, stall_rate=20.0, stall_mean=6e-3),
-    'stalls_10ms_50/s': dict(latency=4e-4, jitter=0.5, stall_rate=50.0, stall_mean=10e-3),
-    'stalls_20ms_20/s': dict(latency=4e-4, jitter=0.5, stall_rate=20.0, stall_mean=20e-3),
+    'latency_2.5ms': {'latency': 2.5e-3, 'jitter': 0.3},
+    'stalls_6ms_20/s': {'latency': 1.2e-3, 'jitter': 0.3, 'stall_rate': 20.0,
+                        'stall_mean': 6e-3},
+    'stalls_10ms_50/s': {'latency': 4e-4, 'jitter': 0.5, 'stall_rate': 50.0,
+                         'stall_mean': 10e-3},
+    'stalls_20ms_20/s': {'latency': 4e-4, 'jitter': 0.5, 'stall_rate': 20.0,
+                         'stall_mean': 20e-3},
 }
 TARGETS, TIMES, SEQ_DURATION = (0.5, -0.3, 0.0), (0.5, 6.5, 12.5), 18.0
 

@@ -40,6 +40,12 @@ def add_parser(subparsers):
     p.add_argument('--ramp', action='store_true', help='ramp study instead of a sine sweep')
     p.add_argument('--rate-deg-s', type=float, default=0.001, help='ramp speed [deg/s]')
     p.add_argument('--duration', type=float, default=5.0, help='ramp duration [s]')
+    p.add_argument('--timing', action='append', default=[], metavar='NAME=VALUE',
+                   help='real-time timing faults (core/timing.py TimingParams: latency, '
+                   'jitter, stall_rate, stall_mean, stall_max, loss, repeat_after, seed), '
+                   'e.g. --timing stall_rate=20 --timing stall_mean=0.006; none: lockstep')
+    p.add_argument('--hold', choices=('last', 'horizon', 'null'), default='horizon',
+                   help='with --timing: the plant\'s rule for a missing command')
     p.add_argument('--json', action='store_true', help='print JSON')
     p.set_defaults(func=run)
     return p
@@ -89,11 +95,17 @@ def run(args):
             rows = ramp_study(kinds, rate_deg_s=args.rate_deg_s, duration=args.duration,
                               plant_params=plant, config=config, model_params=model)
             return _print_ramp(rows, args)
+        timing = {}
+        if args.timing:
+            from ..core.paramspec import from_mapping
+            from ..core.timing import TimingParams
+            timing = {'timing': from_mapping(TimingParams, _overrides(args.timing)),
+                      'hold': args.hold}
         results = [sweep_bandwidth(k, amplitude_deg=args.amplitude_deg, f_min=args.f_min,
                                    f_max=args.f_max, f_step=args.f_step,
                                    resolution=args.resolution, plant_params=plant,
                                    config=config, settle_time=args.settle_time,
-                                   model_params=model)
+                                   model_params=model, **timing)
                    for k in (args.controller or ['smc_plus'])]
     except (ParameterError, ValueError) as exc:
         print(f'ehservo sweep: error: {exc}')

@@ -198,6 +198,9 @@ class ClosedLoop:
 
     def _send(self, k, t, meas, ref):
         """Return the command (and horizon) the controller sends for state k."""
+        if k >= self.events.arrival.size:
+            raise ParameterError(f'the timing events cover {self.events.arrival.size} steps: '
+                                 f'step {k} is beyond them (pass steps=)')
         if self.events.repeat[k] and self._sent.k is not None:
             # the backlog rule: the controller answers with what the plant would apply
             return self._sent.missing(k), None
@@ -211,9 +214,6 @@ class ClosedLoop:
     def _applied(self, k, t, u, hz):
         """Deliver what has arrived by the next tick; return the command over period k."""
         ev = self.events
-        if k >= ev.arrival.size:
-            raise ParameterError(f'the timing events cover {ev.arrival.size} steps: step {k} '
-                                 'is beyond them (pass steps=)')
         if np.isfinite(ev.arrival[k]):
             self._in_flight.append((k, t + ev.arrival[k], u, hz))
         applied = None

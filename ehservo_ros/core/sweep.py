@@ -92,6 +92,14 @@ class ColumnGroups:
         for c in self.controllers:
             c.reset()
 
+    def predict(self, k, t, ref):
+        """Return the blocks' horizons (:class:`~.timing.CommandHorizon`) side by side."""
+        out = []
+        for c, sl in zip(self.controllers, self.slices):
+            r = type(ref)(r=ref.r[sl], rd=ref.rd[sl], rdd=ref.rdd[sl], rddd=ref.rddd[sl])
+            out.append(c.predict(k, t, r))
+        return None if out[0] is None else np.concatenate(out, axis=1)
+
     def update(self, t, meas, ref):
         """Return the commands of all blocks, concatenated."""
         out = []
@@ -153,7 +161,7 @@ def _duration(frequencies, settle_time, periods, window):
 
 def sine_sweep(controllers, frequencies, *, amplitude_deg=1.0, plant_params=None,
                config=None, settle_time=0.5, periods=3.0, window=0.2,
-               max_distortion_pct=10.0, model_params=None):
+               max_distortion_pct=10.0, model_params=None, timing=None, hold='last'):
     """
     Run a sine sweep for one or several controllers in ONE batch; return rows per controller.
 
@@ -176,6 +184,12 @@ def sine_sweep(controllers, frequencies, *, amplitude_deg=1.0, plant_params=None
     model_params : PlantParams, optional
         The plant the controllers are designed for (default ``plant_params``); a
         different one is a model-mismatch (robustness) study.
+    timing : TimingModel or TimingParams, optional
+        Real-time timing faults (:mod:`.timing`; the same events for every column); None:
+        lockstep.
+    hold : {'last', 'horizon', 'null'}
+        The plant's rule for a missing command; ``'horizon'`` gives every controller its
+        :class:`~.timing.CommandHorizon`.
 
     Returns
     -------
@@ -207,7 +221,16 @@ def sine_sweep(controllers, frequencies, *, amplitude_deg=1.0, plant_params=None
     from .closed_loop import reference_at
     x0 = trajectory_state(plant_params, reference_at(signals, 0.0))
     duration = _duration(freqs, settle_time, periods, window)
-    res = simulate(plant_params, ctl, signals, duration, x0=x0)
+    kw = {}
+    if timing is not None:
+        from .timing import CommandHorizon, TimingModel, TimingParams
+        if isinstance(timing, TimingParams):
+            timing = TimingModel(timing, dt)
+        kw = {'timing': timing, 'hold': hold}
+        if hold == 'horizon':
+            kw['horizon'] = ColumnGroups([CommandHorizon(c, model_params, dt=dt, batch=nf)
+                                          for c in configs], [nf] * len(configs))
+    res = simulate(plant_params, ctl, signals, duration, x0=x0, **kw)
     out = {}
     u_max = plant_params.hydraulics.command_limit
     settled = res.t >= settle_time - 1e-12

@@ -196,7 +196,7 @@ def fit_latencies(latency, dt, *, seed=0, repeat_after=1.5e-3, lost=0):
     n_lost = int(np.count_nonzero(~finite)) + int(lost)
     ok = finite & (lat < dt)
     if np.count_nonzero(ok) < 10:
-        raise ParameterError('parameter \'latency\': fewer than 10 on-time samples, nothing '
+        raise ParameterError("parameter 'latency': fewer than 10 on-time samples, nothing "
                              'to fit the latency to')
     on = lat[ok]
     median = float(np.median(on))
@@ -282,7 +282,7 @@ class MissingCommandRule:
         """Take the feed-forward ``ff[i]`` predicted for period ``k + i``, i = 0 .. H."""
         ff = np.asarray(ff, dtype=float)
         if ff.ndim == 0 or ff.shape[0] < 1:
-            raise ParameterError('parameter \'ff\': a horizon needs at least one value')
+            raise ParameterError("parameter 'ff': a horizon needs at least one value")
         if self.horizon_k is None or k >= self.horizon_k:
             self.horizon_k, self.ff = k, ff
 
@@ -302,10 +302,13 @@ def extrapolate(ref, tau):
     """
     Return the reference ``ref`` carried ``tau`` [s] ahead with its jerk held (Taylor).
 
-    ``tau`` may be an array (one column per lead); the result's fields have its shape.
+    ``tau`` may be an array of leads (shape (L,)) and the fields of ``ref`` arrays of a
+    batch (shape (N,)); the result's fields then have shape (L,) or (L, N).
     """
     tau = np.asarray(tau, dtype=float)
-    r, rd, rdd, j = (float(v) for v in (ref.r, ref.rd, ref.rdd, ref.rddd))
+    r, rd, rdd, j = (np.asarray(v, dtype=float) for v in (ref.r, ref.rd, ref.rdd, ref.rddd))
+    if r.ndim and tau.ndim:
+        tau = tau[:, None]
     return Reference(r=r + tau * rd + tau ** 2 / 2.0 * rdd + tau ** 3 / 6.0 * j,
                      rd=rd + tau * rdd + tau ** 2 / 2.0 * j,
                      rdd=rdd + tau * j, rddd=j + 0.0 * tau)
@@ -335,10 +338,12 @@ class CommandHorizon:
         Periods predicted beyond the current one.
     every : int
         Periods between predictions.
+    batch : int, optional
+        Columns of a batch (the prediction then has shape (steps + 1, batch)).
 
     """
 
-    def __init__(self, config, plant_params, *, dt, steps=25, every=5):
+    def __init__(self, config, plant_params, *, dt, steps=25, every=5, batch=None):
         from .controllers import make_controller
         from .controllers.model import ModelTerms
         if not 1 <= int(steps) <= 1000:
@@ -351,7 +356,9 @@ class CommandHorizon:
         self.every = int(every)
         self.dt = float(dt)
         self.model = ModelTerms(plant_params)
-        self.controller = make_controller(config, plant_params, dt=dt, batch=self.steps + 1)
+        self.batch = batch
+        self.controller = make_controller(config, plant_params, dt=dt,
+                                          batch=(self.steps + 1) * (batch or 1))
         self.lead = np.arange(self.steps + 1) * self.dt
         self.reset()
 
@@ -364,15 +371,19 @@ class CommandHorizon:
         return self.last_k is None or k - self.last_k >= self.every or k < self.last_k
 
     def feedforward(self, t, ref):
-        """Return the feed-forward predicted for ``t + i dt``, i = 0 .. steps, shape (steps+1,)."""
+        """Return the feed-forward predicted for ``t + i dt``, i = 0 .. steps (one row each)."""
         from .plant import Measurement
         fut = extrapolate(ref, self.lead)
+        shape = fut.r.shape
+        fut = Reference(*(np.ravel(v) for v in (fut.r, fut.rd, fut.rdd, fut.rddd)))
         m = self.model
         torque = m.inertia * fut.rdd + m.damping * fut.rd + m.friction_torque(fut.rd)
         self.controller.reset()
-        return np.asarray(self.controller.update(
-            t + self.lead, Measurement(angle=fut.r, speed=fut.rd, torque=torque), fut),
-            dtype=float)
+        times = np.ravel(np.broadcast_to(
+            t + (self.lead[:, None] if len(shape) == 2 else self.lead), shape))
+        u = self.controller.update(times, Measurement(angle=fut.r, speed=fut.rd,
+                                                      torque=torque), fut)
+        return np.asarray(u, dtype=float).reshape(shape)
 
     def predict(self, k, t, ref):
         """Return the prediction after state ``k`` at ``t`` when one is due, else None."""

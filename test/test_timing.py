@@ -1,0 +1,176 @@
+"""Timing faults offline: the timing model, its fit, the missing-command rule (issue 14)."""
+
+import math
+
+from ehservo_ros.core.closed_loop import simulate
+from ehservo_ros.core.paramspec import ParameterError
+from ehservo_ros.core.plant_params import PlantParams
+from ehservo_ros.core.reference import Reference
+from ehservo_ros.core.signals import ShapedSetpoints, Sine
+from ehservo_ros.core.timing import (CommandHorizon, extrapolate, first_trip, fit_latencies,
+                                     MissingCommandRule, TimingEvents, TimingModel,
+                                     TimingParams)
+import numpy as np
+import pytest
+
+DT = 1e-3
+
+
+def test_events_are_seeded_and_deterministic():
+    tp = TimingParams(latency=4e-4, jitter=0.5, stall_rate=30.0, stall_mean=5e-3, loss=0.01,
+                      seed=7)
+    a, b = TimingModel(tp, DT).events(5000), TimingModel(tp, DT).events(5000)
+    assert np.array_equal(a.arrival, b.arrival) and np.array_equal(a.repeat, b.repeat)
+    c = TimingModel(TimingParams(**{**tp.__dict__, 'seed': 8}), DT).events(5000)
+    assert not np.array_equal(a.arrival, c.arrival)
+
+
+def test_delivery_is_in_order_and_stalls_make_late_runs():
+    tp = TimingParams(latency=3e-4, jitter=0.2, stall_rate=20.0, stall_mean=8e-3, seed=3)
+    ev = TimingModel(tp, DT).events(20000)
+    absolute = np.arange(20000) * DT + ev.arrival
+    assert np.all(np.diff(absolute) >= 0.0)
+    # about 20 stalls/s of ~8 ms: ~16 % of the steps late, in runs, not scattered
+    assert 5.0 < ev.miss_pct < 30.0
+    late = ev.late.astype(int)
+    runs = np.count_nonzero(np.diff(late) == 1)
+    assert runs < 0.5 * np.count_nonzero(late)
+    # the backlog rule fires inside stalls only
+    assert ev.repeat.any() and not ev.repeat[~ev.late].any()
+
+
+def test_no_faults_without_stalls_and_losses_lost():
+    ev = TimingModel(TimingParams(latency=2e-4, jitter=0.1), DT).events(3000)
+    assert ev.miss_pct == 0.0 and not ev.repeat.any()
+    ev = TimingModel(TimingParams(loss=0.1, seed=1), DT).events(10000)
+    assert 0.07 < np.mean(np.isinf(ev.arrival)) < 0.13
+
+
+def test_bad_parameters_are_refused_with_the_name():
+    with pytest.raises(ParameterError, match='jitter'):
+        TimingModel(TimingParams(jitter=-1.0), DT)
+    with pytest.raises(ParameterError, match='hold'):
+        MissingCommandRule('sometimes')
+    with pytest.raises(ParameterError, match='latency'):
+        fit_latencies([1e-4] * 5, DT)
+
+
+def test_fit_recovers_the_model_it_was_drawn_from():
+    tp = TimingParams(latency=4e-4, jitter=0.3, stall_rate=15.0, stall_mean=6e-3, seed=2)
+    ev = TimingModel(tp, DT).events(60000)
+    fit = fit_latencies(ev.arrival, DT)
+    assert fit.latency == pytest.approx(tp.latency, rel=0.05)
+    assert fit.jitter == pytest.approx(tp.jitter, rel=0.15)
+    # stalls that merge or fall short of a deadline are seen as fewer, longer ones
+    assert fit.stall_rate == pytest.approx(tp.stall_rate, rel=0.35)
+    refit = TimingModel(fit, DT).events(60000)
+    assert refit.miss_pct == pytest.approx(ev.miss_pct, rel=0.25)
+
+
+def test_rule_last_null_and_horizon():
+    last, null = MissingCommandRule('last'), MissingCommandRule('null')
+    for rule in (last, null):
+        assert rule.fresh(0, 2.0) == 2.0
+    assert last.missing(1) == 2.0 and null.missing(1) == 0.0
+    rule = MissingCommandRule('horizon', feedback=0.5)
+    assert rule.missing(0) == 0.0                    # nothing yet: null
+    assert rule.fresh(10, 3.0) == 3.0
+    assert rule.missing(11) == 3.0                   # no horizon: holds the last
+    rule.set_horizon(10, [1.0, 1.5, 2.0, 2.5])       # ff for periods 10..13
+    # ff of the period plus the last command's feedback (3 - 1), halved per period
+    assert rule.missing(11) == pytest.approx(1.5 + 0.5 * 2.0)
+    assert rule.missing(12) == pytest.approx(2.0 + 0.25 * 2.0)
+    assert rule.missing(20) == pytest.approx(2.5 + 0.5 ** 10 * 2.0)  # beyond: last ff held
+    rule.command(12, 2.2)                            # a late answer to state 12 arrives
+    assert rule.missing(13) == pytest.approx(2.5 + 0.5 * (2.2 - 2.0))
+    rule.set_horizon(5, [9.0])                       # an older horizon never replaces
+    assert rule.horizon_k == 10
+
+
+def test_extrapolate_is_the_constant_jerk_motion():
+    ref = Reference(0.1, 0.2, 3.0, 40.0)
+    fut = extrapolate(ref, np.array([0.0, 0.01]))
+    assert fut.r[0] == 0.1 and fut.rdd[1] == pytest.approx(3.4)
+    assert fut.r[1] == pytest.approx(0.1 + 0.002 + 1.5e-4 + 40.0e-6 / 6.0)
+
+
+def test_horizon_predicts_the_lockstep_commands_on_the_reference():
+    pp = PlantParams()
+    sig = Sine(amplitude=math.radians(1.0), frequency=5.0)
+    res = simulate(pp, 'smc_plus', sig, 1.0)
+    hz = CommandHorizon('smc_plus', pp, dt=DT, steps=10, every=5)
+    k = 600
+    ff = hz.predict(k, res.t[k], sig.evaluate(res.t[k]))
+    assert ff.shape == (11,) and hz.predict(k + 1, 0.0, sig.evaluate(0.0)) is None
+    # tracking well, the commands are the feed-forward: within 2 % of the command swing
+    swing = np.ptp(res.u[0, 500:])
+    assert np.max(np.abs(ff - res.u[0, k:k + 11])) < 0.02 * swing
+
+
+def test_zero_latency_is_bit_identical_to_lockstep():
+    pp = PlantParams()
+    sig = Sine(amplitude=math.radians(1.0), frequency=13.0)
+    lock = simulate(pp, 'smc_plus', sig, 0.3)
+    rt = simulate(pp, 'smc_plus', sig, 0.3, timing=TimingModel(TimingParams(jitter=0.2), DT),
+                  hold='horizon', horizon=CommandHorizon('smc_plus', pp, dt=DT))
+    assert rt.events.miss_pct == 0.0
+    assert np.array_equal(lock.x, rt.x) and np.array_equal(lock.u, rt.u)
+    assert lock.events is None and lock.u_sent is None
+
+
+def test_events_beyond_their_length_are_an_error():
+    ev = TimingEvents(arrival=np.zeros(10), repeat=np.zeros(10, dtype=bool), dt=DT)
+    with pytest.raises(ParameterError, match='timing events cover 10 steps'):
+        simulate(PlantParams(), 'pid', Sine(amplitude=0.01, frequency=1.0), 0.02, timing=ev)
+
+
+def _setpoints(hold, horizon, tp):
+    pp = PlantParams()
+    sig = ShapedSetpoints([0.5, -0.3], [0.2, 2.2], 4.0)
+    kw = {} if horizon is None else {'horizon': CommandHorizon('smc_plus', pp, dt=DT)}
+    res = simulate(pp, 'smc_plus', sig, 4.0, timing=TimingModel(tp, DT), hold=hold, **kw)
+    return res, first_trip(res)
+
+
+def test_late_commands_trip_with_the_old_rule_and_not_with_the_horizon():
+    """Issue 14's observation, offline: stalls on a setpoint move; the chosen rule holds."""
+    tp = TimingParams(latency=4e-4, jitter=0.5, stall_rate=50.0, stall_mean=10e-3, seed=1)
+    _, fault = _setpoints('last', None, tp)
+    assert fault is not None and fault.kind in ('overpressure', 'following_error')
+    res, fault = _setpoints('horizon', True, tp)
+    assert fault is None
+    assert abs(res.theta[0, 2199] - 0.5) < 1e-3 and abs(res.theta[0, -1] + 0.3) < 1e-3
+    assert np.max(np.abs(res.x[0, 2])) < 0.8 * 21e6
+
+
+def test_shaped_setpoints_follow_the_shaper():
+    sig = ShapedSetpoints([0.5], [0.1], 2.0)
+    assert sig.evaluate(0.0).r == 0.0 and sig.evaluate(0.05).rd == 0.0
+    assert sig.evaluate(2.0).r == 0.5 and sig.evaluate(0.4).rd > 0.5
+    with pytest.raises(ParameterError, match='times'):
+        ShapedSetpoints([0.5, 0.1], [1.0, 0.5], 2.0)
+
+
+def test_batch_horizon_equals_the_scalar_one_per_column():
+    pp = PlantParams()
+    batch = CommandHorizon('smc_plus', pp, dt=DT, steps=8, every=1, batch=3)
+    one = CommandHorizon('smc_plus', pp, dt=DT, steps=8, every=1)
+    ref = Reference(np.array([0.1, 0.2, 0.3]), np.array([0.5, 0.1, -0.2]),
+                    np.array([3.0, 1.0, 0.0]), np.array([10.0, 0.0, -5.0]))
+    ff = batch.feedforward(0.1, ref)
+    assert ff.shape == (9, 3)
+    for i in range(3):
+        col = Reference(*(float(v[i]) for v in (ref.r, ref.rd, ref.rdd, ref.rddd)))
+        assert np.array_equal(one.feedforward(0.1, col), ff[:, i])
+
+
+def test_sweep_accepts_timing_faults_and_the_rule_matters():
+    from ehservo_ros.core.sweep import sine_sweep
+    tp = TimingParams(latency=4e-4, jitter=0.5, stall_rate=50.0, stall_mean=10e-3, seed=1)
+    kw = {'settle_time': 0.5, 'periods': 6}
+    lock = sine_sweep('smc_plus', [5.0], **kw)['smc_plus'][0]
+    last = sine_sweep('smc_plus', [5.0], timing=tp, hold='last', **kw)['smc_plus'][0]
+    horizon = sine_sweep('smc_plus', [5.0], timing=tp, hold='horizon', **kw)['smc_plus'][0]
+    assert lock.passes and not last.passes
+    assert abs(horizon.amplitude_error_pct - lock.amplitude_error_pct) < \
+        abs(last.amplitude_error_pct - lock.amplitude_error_pct)
