@@ -11,7 +11,7 @@ beyond the period, as at normal priority with a busy core; stalls of 6 ms at 20/
 * ``last``: the plant holds the last command (the rule before issue 14);
 * ``null``: the valve to null on a missing command;
 * ``horizon_fbX``: the controller's predicted feed-forward
-  (:class:`~ehservo_ros.core.timing.CommandHorizon`, 25 periods, every 5th) plus the
+  (:class:`~ehservo_ros.core.timing.CommandHorizon`, 50 periods, every 5th) plus the
   last command's feedback decaying by X per period;
 * ``soft_last``: the last command held, with the SMC's gains reduced (c1 10000, c2 200,
   k1 100) -- a real-time-mode gain reduction.

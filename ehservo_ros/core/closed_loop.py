@@ -20,7 +20,7 @@ before the next tick ``t_k + dt`` count for period k, in order: the answer to st
 is applied (as the real-time plant steps on it, exactly as in lockstep), an older one is
 held, and when the answer to k has not come the plant's :class:`~ehservo_ros.core.timing.
 MissingCommandRule` decides; the plant's command watchdog (``cmd_timeout_steps``) nulls the
-valve after that many periods without any command. A state the controller got too late is
+valve after that many periods without any command (or predicted one). A state the controller got too late is
 answered with its previous command (``repeat``), without an update. The same events for
 every column of a batch. ``u`` then records the command applied, ``u_sent`` what the
 controller sent. Without ``timing`` the loop is the lockstep oracle, unchanged.
@@ -229,6 +229,8 @@ class ClosedLoop:
             else:
                 self.rule.command(j, uj)
         if applied is None:
+            if self.rule.covers(k):
+                self.watchdog.feed()
             applied = self.rule.missing(k)
         self.watchdog.tick()
         return 0.0 * np.asarray(applied) if self.watchdog.expired else applied

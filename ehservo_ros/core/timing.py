@@ -286,6 +286,17 @@ class MissingCommandRule:
         if self.horizon_k is None or k >= self.horizon_k:
             self.horizon_k, self.ff = k, ff
 
+    def covers(self, k):
+        """
+        Whether a horizon predicts period ``k`` (then the plant's watchdog is not counting).
+
+        The command watchdog nulls the valve ``cmd_timeout_steps`` periods after the last
+        command, or after the end of the horizon that came with it, whichever is later.
+        """
+        h, j = self.horizon_k, self.k
+        return (self.hold == 'horizon' and h is not None and j is not None and h <= j < k
+                and k - h < self.ff.shape[0])
+
     def missing(self, k):
         """Return the command to apply over period ``k``, whose answer has not come."""
         if self.hold == 'null':
@@ -343,7 +354,7 @@ class CommandHorizon:
 
     """
 
-    def __init__(self, config, plant_params, *, dt, steps=25, every=5, batch=None):
+    def __init__(self, config, plant_params, *, dt, steps=50, every=5, batch=None):
         from .controllers import make_controller
         from .controllers.model import ModelTerms
         if not 1 <= int(steps) <= 1000:

@@ -28,7 +28,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from ehservo_ros.core.controllers import ControllerConfig, make_controller
-from ehservo_ros.core.paramspec import param, ParameterError
+from ehservo_ros.core.paramspec import nested, param, ParameterError
 from ehservo_ros.core.plant import Measurement
 from ehservo_ros.core.plant_params import load_plant_params
 from ehservo_ros.core.safety import SafetyParams, TripMonitor
@@ -36,6 +36,7 @@ from ehservo_ros.core.validation import (check_joint_sample, check_reference, In
                                          Verdict)
 from ehservo_ros.nodes.common import (data_qos, LOOP_READ_ONLY, LoopNodeParams, MODES,
                                       ns_from_stamp, run_node)
+from ehservo_ros.nodes.horizon import ControllerHorizon, DelayInjector, HorizonParams
 from ehservo_ros.nodes.loopstats import diagnostics_array, LoopStats
 from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
 from ehservo_ros.nodes.refmsg import decode_reference, PositionOnlyEstimator
@@ -74,6 +75,12 @@ class ControllerNodeParams(LoopNodeParams):
         'references return', 's', low=0.0, high=3600.0, low_open=True)
     estimator_window: int = param(8, 'samples of the position-only derivative estimator',
                                   '-', low=4, high=1000)
+    # issue 14: late commands in real time (nodes/horizon.py)
+    horizon: HorizonParams = nested(HorizonParams, 'real time: the command horizon')
+    inject_delay: float = param(0.0, 'tests: stall the real-time loop this long every '
+                                'inject_delay_every (0: never)', 's', low=0.0, high=10.0)
+    inject_delay_every: float = param(0.0, 'tests: spacing of the injected stalls', 's',
+                                      low=0.0, high=3600.0)
 
 
 class ControllerNode(Node):
@@ -84,7 +91,8 @@ class ControllerNode(Node):
         self.node_params = ParamBinding(
             self, ControllerNodeParams, prefix='node.',
             read_only=('mode', 'trigger', 'plant_file', 'joint_name', 'state_topic',
-                       'reference_topic', 'command_topic') + LOOP_READ_ONLY)
+                       'reference_topic', 'command_topic', 'horizon.', 'inject_delay')
+            + LOOP_READ_ONLY)
         cfg = self.node_params.value
         self.model = load_plant_params(cfg.plant_file or None, 'plant_node',
                                        extra_keys=('node',))
@@ -118,6 +126,10 @@ class ControllerNode(Node):
         self.cmd_pub = self.create_publisher(Float64, cfg.command_topic,
                                              data_qos(cfg.qos_depth, transient_local=True))
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)
+        # issue 14: the command horizon and injected stalls, real time only
+        self.horizon = None if cfg.mode != 'realtime' else ControllerHorizon(
+            self, cfg.horizon, self.config.value, self.model, self.dt, qos, cfg.joint_name)
+        self.injector = DelayInjector(cfg.inject_delay, cfg.inject_delay_every)
         self.create_subscription(JointState, cfg.state_topic, self._on_state, qos)
         self.create_subscription(JointTrajectory, cfg.reference_topic, self._on_reference,
                                  data_qos(cfg.qos_depth, transient_local=True))
@@ -139,6 +151,8 @@ class ControllerNode(Node):
             raise ParameterError(str(exc)) from None
         controller.reset()
         self.controller = controller
+        if self.horizon is not None:
+            self.horizon.rebuild(new, self.model, self.dt)
         self.get_logger().info(f'controller rebuilt: {new.kind}')
 
     # -- inputs ------------------------------------------------------------------------------
@@ -195,6 +209,7 @@ class ControllerNode(Node):
             return
         self.latest_state = (stamp, meas, time.monotonic())
         if cfg.trigger == 'state':
+            self.injector.maybe_stall()
             age = self.get_clock().now().nanoseconds - stamp
             # the first half of the plant's round trip (the stamp is the plant's wall clock)
             self.stats.latency(age * 1e-9)
@@ -202,7 +217,10 @@ class ControllerNode(Node):
                 # a backlog after a hiccup: answer the old state at once with the last
                 # command (one per state keeps the plant's pairing) instead of computing
                 self.late_states += 1
-                self.cmd.data = self.last_command
+                # with a horizon: what the plant applies meanwhile (the same rule)
+                self.cmd.data = self.last_command if self.horizon is None or \
+                    self.trips.fault is not None or self.stale is not None \
+                    else self.horizon.backlog()
                 self._send()
                 return
             self._realtime_command()
@@ -330,6 +348,8 @@ class ControllerNode(Node):
         if self.stale is not None:
             self._stale_over()
         self._command(stamp * 1e-9, meas, self.latest_ref)
+        if self.horizon is not None and self.trips.fault is None:
+            self.horizon.sent(stamp, stamp * 1e-9, self.latest_ref, self.last_command)
 
     def _on_timer(self):
         self._realtime_command()
@@ -343,6 +363,7 @@ class ControllerNode(Node):
             s.extra[f'reference_{key}'] = value
         s.extra['pending_references'] = len(self.refs)
         s.extra['late_states'] = self.late_states
+        s.extra['injected_delays'] = self.injector.count
         if self.pending is not None and time.monotonic() - self.pending_since > 1.0:
             s.message = (f'lockstep: joint state t = {self.pending[0] * 1e-9:.6f} s waits for '
                          'its reference')

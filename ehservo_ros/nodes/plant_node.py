@@ -37,6 +37,7 @@ from ehservo_ros.core.safety import CommandWatchdog, SafetyParams, TripMonitor
 from ehservo_ros.core.validation import check_command, InputCounters
 from ehservo_ros.nodes.common import (data_qos, LOOP_READ_ONLY, LoopNodeParams, MODES,
                                       run_node, stamp_from_ns, step_ns)
+from ehservo_ros.nodes.horizon import HorizonParams, PlantHorizon
 from ehservo_ros.nodes.loopstats import AnswerTracker, diagnostics_array, LoopStats
 from ehservo_ros.nodes.paramsupport import check_unknown_overrides, ParamBinding
 import rclpy
@@ -106,6 +107,8 @@ class PlantNodeParams(LoopNodeParams):
                                            'lockstep.start_delay to settle, before the first '
                                            'step (0: start at once)', '-', low=0, high=100)
     lockstep: LockstepParams = nested(LockstepParams, 'lockstep start-up gate')
+    # issue 14: the command over a late period (nodes/horizon.py)
+    horizon: HorizonParams = nested(HorizonParams, 'real time: the command horizon')
 
 
 class PlantNode(Node):
@@ -115,7 +118,8 @@ class PlantNode(Node):
         super().__init__('plant_node', **kwargs)
         self.node_params = ParamBinding(
             self, PlantNodeParams, prefix='node.',
-            read_only=('mode', 'joint_name', 'command_topic', 'state_topic', 'lockstep.')
+            read_only=('mode', 'joint_name', 'command_topic', 'state_topic', 'lockstep.',
+                       'horizon.')
             + LOOP_READ_ONLY)
         self.plant_params = ParamBinding(self, PlantParams, read_only=('integrator.',),
                                          on_change=self._plant_params_changed)
@@ -162,6 +166,10 @@ class PlantNode(Node):
             else (lambda msg: self._on_command(msg, None))
         self.cmd_sub = (self._take_node or self).create_subscription(
             Float64, cfg.command_topic, callback, qos)
+        # issue 14: horizons from the controller and the rule for a late command
+        self.horizon = None if cfg.mode != 'realtime' else PlantHorizon(
+            self, cfg.horizon, qos, cfg.joint_name, reject=self._reject_horizon)
+        self._published_k = 0
         self.state_msg = JointState()
         self.state_msg.name = [cfg.joint_name]
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -202,6 +210,8 @@ class PlantNode(Node):
         self.trips.reset()
         # never resume with a command from before the trip: null until a new one arrives
         self.u = 0.0
+        if self.horizon is not None:
+            self.horizon.rule.reset()
         response.success = True
         response.message = f'cleared {fault.kind}' if fault else 'no fault latched'
         self.get_logger().warning(f'reset_fault: {response.message}')
@@ -279,6 +289,8 @@ class PlantNode(Node):
             s.extra['commands_lost'] = self.unanswered.lost
             s.extra['commands_unpaired'] = self.unanswered.unpaired
             s.extra['states_dropped'] = self.unanswered.dropped
+            s.extra['horizons_received'] = self.horizon.received
+            s.extra['horizons_rejected'] = self.horizon.rejected
         for key, value in self.inputs.counts.items():
             s.extra[f'input_{key}'] = value
 
@@ -476,6 +488,9 @@ class PlantNode(Node):
         latency = self.unanswered.answer(now, source_ns=source_ns, seq=seq)
         if latency is not None:
             self.stats.latency(latency)
+            if self.horizon is not None and verdict.accepted:
+                # the states still waiting are the newest ones, consecutive
+                self.horizon.answered(self._published_k - len(self.unanswered.waiting), u)
         elif self.started and not self.finished and cfg.mode == 'lockstep':
             # a second command for the same step: keep the first (documented rule)
             self.stats.rejected += 1
@@ -558,14 +573,24 @@ class PlantNode(Node):
         if not self.started:
             self.t_first_step = now
         elif not self.advanced:
-            # the command for the previous state is late: step with the last one (a miss)
+            # the command for the previous state is late: a miss; the rule decides
             self.stats.missed_deadlines += 1
+            if self.horizon is not None and self.horizon.rule.hold != 'last':
+                self.u = self.horizon.missing(self.k, self.watchdog)
             self._advance()
             self.stats.computed(now)
         self.started = True
         self.advanced = False
-        self._publish_state(self.get_clock().now().nanoseconds)
+        stamp_ns = self.get_clock().now().nanoseconds
+        if self.horizon is not None:
+            self._published_k = self.k
+            self.horizon.published(stamp_ns, self.k)
+        self._publish_state(stamp_ns)
         self._check_stop()
+
+    def _reject_horizon(self, reason):
+        self.get_logger().warning(f'command horizon rejected ({reason})',
+                                  throttle_duration_sec=1.0)
 
 
 def main(args=None):

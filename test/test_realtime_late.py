@@ -1,0 +1,84 @@
+"""
+Real time at normal priority with a CPU hog and injected command delays (issue 14.5).
+
+Plant, controller and command node in real time at normal scheduling priority, a busy
+process spinning on one core, the controller stalled 8 ms every 150 ms on purpose
+(``node.inject_delay``): the README's setpoints (0.5, -0.3, 0 rad) are reached within
+1 mrad each, no trip latches, and the plant did meet missed deadlines (the test tests the
+late-command rule, not a quiet machine).
+"""
+
+from pathlib import Path
+import subprocess
+import sys
+
+from ehservo_ros.nodes.common import data_qos
+from ehservo_ros.nodes.procs import NodeProcess
+from ehservo_ros.rosenv import child_env
+import pytest
+from rosutil import held, Peer
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / 'config'
+pytestmark = pytest.mark.timeout(240)
+TARGETS = (0.5, -0.3, 0.0)
+HOLD = 5.0  # seconds per setpoint: a 0.8 rad move takes about 1 s
+
+
+@pytest.fixture
+def peer():
+    """Yield a test peer in a private context that records states and diagnostics."""
+    yield from held(Peer('test_realtime_late', diagnostics=True, period=0.005))
+
+
+def _first_setpoint(value):
+    """The user's helper, as a separate process (later ones from the peer: faster)."""
+    proc = subprocess.run([sys.executable, '-m', 'ehservo_ros.cli', 'setpoint', str(value)],
+                          env=child_env({'PYTHONPATH': str(ROOT)}), capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_setpoints_reached_at_normal_priority_with_hog_and_injected_delays(peer, tmp_path):
+    states = peer.record(JointState, '/joint_states')
+    hog = subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+    rt = ['-p', 'node.mode:=realtime', '-p', 'node.diagnostics_period:=0.5']
+    procs = []
+    try:
+        procs.append(NodeProcess('controller_node', [CONFIG / 'controller.yaml'],
+                                 rt + ['-p', 'node.inject_delay:=0.008',
+                                       '-p', 'node.inject_delay_every:=0.15'],
+                                 log_dir=tmp_path))
+        procs.append(NodeProcess('command_node', [CONFIG / 'command.yaml'],
+                                 rt + ['-p', 'profile:=setpoint'], log_dir=tmp_path))
+        procs.append(NodeProcess('plant_node', [CONFIG / 'plant.yaml'],
+                                 rt + ['-p', 'node.realtime_wait_subscribers:=2'],
+                                 log_dir=tmp_path))
+        peer.wait_for(lambda: len(states) > 500, 60, 'the loop to run')
+        setpoint = peer.node.create_publisher(Float64, '/setpoint', data_qos())
+        reached = []
+        for i, target in enumerate(TARGETS):
+            if i == 0:
+                _first_setpoint(target)
+            else:
+                setpoint.publish(Float64(data=target))
+            peer.spin(HOLD)
+            reached.append(states[-1].position[0])
+        plant = peer.last_diag('plant_node')
+        ctl = peer.last_diag('controller_node')
+        assert all(p.poll() is None for p in procs), [p.output() for p in procs]
+    finally:
+        hog.kill()
+        hog.wait()
+        codes = [p.stop() for p in procs]
+    logs = '\n'.join(p.output()[-3000:] for p in procs)
+    assert codes == [0, 0, 0], logs
+    assert plant.get('fault') == 'none' and ctl.get('fault') == 'none', (plant, ctl, logs)
+    for target, angle in zip(TARGETS, reached):
+        assert abs(angle - target) < 1e-3, (reached, plant, ctl)
+    # the stalls happened and were late: the rule was exercised
+    assert int(ctl['injected_delays']) > 10, ctl
+    assert int(plant['missed_deadlines']) > 50, plant
+    assert int(plant['horizons_received']) > 100, plant
