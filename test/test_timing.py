@@ -80,7 +80,8 @@ def test_rule_last_null_and_horizon():
     # ff of the period plus the last command's feedback (3 - 1), halved per period
     assert rule.missing(11) == pytest.approx(1.5 + 0.5 * 2.0)
     assert rule.missing(12) == pytest.approx(2.0 + 0.25 * 2.0)
-    assert rule.missing(20) == pytest.approx(2.5 + 0.5 ** 10 * 2.0)  # beyond: last ff held
+    assert rule.covers(13) and not rule.covers(14)
+    assert rule.missing(20) == 3.0                   # beyond the horizon: the last command
     rule.command(12, 2.2)                            # a late answer to state 12 arrives
     assert rule.missing(13) == pytest.approx(2.5 + 0.5 * (2.2 - 2.0))
     rule.set_horizon(5, [9.0])                       # an older horizon never replaces

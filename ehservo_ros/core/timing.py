@@ -238,8 +238,7 @@ class MissingCommandRule:
 
           u = ff[k - h] + feedback ** (k - j) * (u_j - ff[j - h])
 
-      (beyond the horizon its last value is held). Without a horizon covering ``j`` it is
-      ``'last'``;
+      Beyond the horizon, or without a horizon covering ``j``, it is ``'last'``;
     * ``'null'``: the valve to null (0 V).
 
     Parameters
@@ -302,27 +301,33 @@ class MissingCommandRule:
         if self.hold == 'null':
             return 0.0
         h, j = self.horizon_k, self.k
-        if self.hold == 'horizon' and h is not None and j is not None and h <= j < k:
-            last = self.ff.shape[0] - 1
-            ff_k, ff_j = self.ff[min(k - h, last)], self.ff[min(j - h, last)]
-            return ff_k + self.feedback ** (k - j) * (self.u - ff_j)
+        if self.covers(k):
+            return self.ff[k - h] + self.feedback ** (k - j) * (self.u - self.ff[j - h])
+        # beyond the horizon: the last command (the watchdog's count has begun)
         return self.u
 
 
-def extrapolate(ref, tau):
+def extrapolate(ref, tau, *, jerk_time=math.inf):
     """
     Return the reference ``ref`` carried ``tau`` [s] ahead with its jerk held (Taylor).
 
-    ``tau`` may be an array of leads (shape (L,)) and the fields of ``ref`` arrays of a
-    batch (shape (N,)); the result's fields then have shape (L,) or (L, N).
+    The jerk is held for ``jerk_time`` [s] at most, then zero (a shaped reference's jerk
+    lasts only while its acceleration ramps: held for long, it would carry the
+    acceleration far beyond any limit). ``tau`` may be an array of leads (shape (L,)) and
+    the fields of ``ref`` arrays of a batch (shape (N,)); the result's fields then have
+    shape (L,) or (L, N).
     """
     tau = np.asarray(tau, dtype=float)
     r, rd, rdd, j = (np.asarray(v, dtype=float) for v in (ref.r, ref.rd, ref.rdd, ref.rddd))
     if r.ndim and tau.ndim:
         tau = tau[:, None]
-    return Reference(r=r + tau * rd + tau ** 2 / 2.0 * rdd + tau ** 3 / 6.0 * j,
-                     rd=rd + tau * rdd + tau ** 2 / 2.0 * j,
-                     rdd=rdd + tau * j, rddd=j + 0.0 * tau)
+    tj = np.minimum(tau, jerk_time)
+    rest = tau - tj
+    return Reference(
+        r=r + tau * rd + tau ** 2 / 2.0 * rdd
+        + j * (tj ** 3 / 6.0 + tj ** 2 / 2.0 * rest + tj * rest ** 2 / 2.0),
+        rd=rd + tau * rdd + j * (tj ** 2 / 2.0 + tj * rest),
+        rdd=rdd + tj * j, rddd=np.where(rest > 0.0, 0.0, j + 0.0 * tau))
 
 
 class CommandHorizon:
@@ -351,10 +356,13 @@ class CommandHorizon:
         Periods between predictions.
     batch : int, optional
         Columns of a batch (the prediction then has shape (steps + 1, batch)).
+    jerk_time : float
+        The reference's jerk is held this long [s] in the extrapolation (:func:`extrapolate`).
 
     """
 
-    def __init__(self, config, plant_params, *, dt, steps=50, every=5, batch=None):
+    def __init__(self, config, plant_params, *, dt, steps=50, every=5, batch=None,
+                 jerk_time=0.01):
         from .controllers import make_controller
         from .controllers.model import ModelTerms
         if not 1 <= int(steps) <= 1000:
@@ -371,6 +379,7 @@ class CommandHorizon:
         self.controller = make_controller(config, plant_params, dt=dt,
                                           batch=(self.steps + 1) * (batch or 1))
         self.lead = np.arange(self.steps + 1) * self.dt
+        self.jerk_time = float(jerk_time)
         self.reset()
 
     def reset(self):
@@ -384,7 +393,7 @@ class CommandHorizon:
     def feedforward(self, t, ref):
         """Return the feed-forward predicted for ``t + i dt``, i = 0 .. steps (one row each)."""
         from .plant import Measurement
-        fut = extrapolate(ref, self.lead)
+        fut = extrapolate(ref, self.lead, jerk_time=self.jerk_time)
         shape = fut.r.shape
         fut = Reference(*(np.ravel(v) for v in (fut.r, fut.rd, fut.rdd, fut.rddd)))
         m = self.model
