@@ -2,7 +2,8 @@
 Real-time mode at 1 kHz: deadline misses and command latency against a bare ping-pong.
 
 ``python benchmarks/realtime.py [--json] [--duration S] [--rounds N] [--priority P]
-[--executor single|events|both] [--controller KIND] [--set NODE:PARAM=VALUE]``
+[--executor single|events|both] [--controller KIND] [--set NODE:PARAM=VALUE]
+[--frequency HZ] [--amplitude-deg A] [--hog N] [--setpoints]``
 
 Per round, for each executor kind:
 
@@ -25,13 +26,28 @@ Each key is the median over ``--rounds`` (default 3) rounds; ``rounds`` lists th
 of every round. ``--executor both`` runs the SingleThreadedExecutor, then
 rclpy.experimental.EventsExecutor, in every node and in the ping-pong.
 
-JSON keys (per executor under its name when both are run, else top level):
+Tracking (issue 14): every round also fits the recorded angle against the recorded
+reference at ``--frequency`` (``amplitude_error_pct``, ``phase_error_deg``, settled after
+0.5 s) and gives ``lockstep_amplitude_error_pct``/``lockstep_phase_error_deg``: the same
+experiment in lockstep, i.e. the offline closed loop it equals within 1e-9 rad
+(docs/interface.md), and ``offline_amplitude_error_pct``/``offline_phase_error_deg``: the
+offline loop with the timing model fitted to this round's recorded latencies
+(:func:`ehservo_ros.core.timing.fit_latencies` of
+:func:`ehservo_ros.analysis.bagdata.command_latencies`; ``timing_fit`` lists it).
+``trips`` counts rounds with a plant or controller fault. ``--hog N`` runs N busy processes
+(``while True: pass``) during the stack runs. ``--setpoints`` runs the README's by-hand
+sequence instead of the sine (profile setpoint; 0.5, -0.3, 0 rad, ``--duration`` / 3
+apart): ``setpoint_errors_mrad`` is the angle minus the target just before the next one.
+
+JSON: the top level is the nodes' default executor (``events``); with ``--executor both``
+the other one is beside it under ``single``. Keys per executor:
 ``deadline_miss_pct`` (target < 1), ``latency_p50_us``, ``latency_p99_us``,
 ``pingpong_p99_us`` (target latency_p99_us <= 1.5 * pingpong_p99_us; ``p99_ratio`` is that
 quotient), ``pingpong_p50_us``, ``pingpong_b2b_p50_us``, ``pingpong_b2b_p99_us``,
 ``state_age_p50_us``/``p99_us`` (joint state on arrival at the controller: the first half of
 the round trip), ``controller_compute_mean_us``, ``period_jitter_us``, ``steps``,
-``plant_faults``; top level also ``priority``, ``recorder``, ``controller``.
+``plant_faults``, ``controller_faults``, ``trips``, the tracking keys above; top level also
+``priority``, ``recorder``, ``controller``, ``executor``, ``hog``.
 """
 
 import argparse
@@ -39,8 +55,11 @@ import json
 import math
 import os
 from pathlib import Path
+import subprocess
 import sys
 import tempfile
+import threading
+import time
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -57,10 +76,31 @@ import yaml  # noqa: E402
 
 
 STEP = 0.001
+DEFAULT_EXECUTOR = 'events'
+SETPOINTS = (0.5, -0.3, 0.0)
 
 
-def stack(duration, executor, out, controller, priority=0, sets=()):
-    """Run the stack in real time; return the run summary."""
+def _send_setpoints(bag_dir, duration, stop):
+    """Wait for the recording to start, then send the setpoints ``duration / 3`` apart."""
+    from ehservo_ros.cli.setpoint import publish_setpoint
+    deadline = time.monotonic() + 120
+    while not stop.is_set() and not any(Path(bag_dir).parent.glob('**/*.mcap')) and \
+            time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.0)
+    sent = []
+    for target in SETPOINTS:
+        if stop.is_set():
+            break
+        publish_setpoint(target)
+        sent.append(time.time_ns())
+        stop.wait(duration / 3.0)
+    return sent
+
+
+def stack(duration, executor, out, controller, priority=0, sets=(), *, frequency=13.0,
+          amplitude_deg=1.0, setpoints=False):
+    """Run the stack in real time; return the run summary (with ``setpoint_times_ns``)."""
     overrides = {n: {'node.executor': executor}
                  for n in ('plant_node', 'controller_node', 'command_node', 'recorder_node')}
     del overrides['recorder_node']['node.executor']
@@ -72,14 +112,30 @@ def stack(duration, executor, out, controller, priority=0, sets=()):
         name, _, value = item.partition('=')
         node, _, key = name.partition(':')
         overrides[node][key] = yaml.safe_load(value)
-    exp = Experiment({'name': f'bench_realtime_{executor}', 'mode': 'realtime',
-                      'duration': duration, 'step': STEP, 'controller': controller,
-                      'profile': 'sine',
-                      'signal': {'amplitude': math.radians(1.0), 'frequency': 13.0},
-                      'record': True, 'timeout': 60 + 5 * duration, 'overrides': overrides})
-    code, summary = run_experiment(exp, out, log=lambda *a: None)
+    spec = {'name': f'bench_realtime_{executor}', 'mode': 'realtime',
+            'duration': duration + (3.0 if setpoints else 0.0), 'step': STEP,
+            'controller': controller, 'record': True, 'timeout': 60 + 5 * duration,
+            'overrides': overrides}
+    if setpoints:
+        spec['profile'] = 'setpoint'
+    else:
+        spec.update(profile='sine', signal={'amplitude': math.radians(amplitude_deg),
+                                            'frequency': frequency})
+    exp = Experiment(spec)
+    stop, sent = threading.Event(), []
+    sender = threading.Thread(target=lambda: sent.extend(
+        _send_setpoints(Path(out) / 'bag', duration, stop))) if setpoints else None
+    if sender is not None:
+        sender.start()
+    try:
+        code, summary = run_experiment(exp, out, log=lambda *a: None)
+    finally:
+        stop.set()
+        if sender is not None:
+            sender.join()
     if code != 0:
         raise SystemExit(f'stack run failed: {summary["failure"]} (logs in {out})')
+    summary['setpoint_times_ns'] = sent
     return summary
 
 
@@ -101,6 +157,66 @@ def controller_stats(summary):
     return out
 
 
+def tracking(summary, args):
+    """
+    Return the tracking keys of one round (module text) from its bag.
+
+    Sine: amplitude and phase error of the run, of the lockstep oracle and of the offline
+    loop with the timing model fitted to the run. Setpoints: the errors before each next
+    target.
+    """
+    from ehservo_ros.analysis.bagdata import command_latencies, read_bag
+    from ehservo_ros.core.closed_loop import simulate
+    from ehservo_ros.core.metrics import tracking_error_at
+    from ehservo_ros.core.paramspec import ParameterError
+    from ehservo_ros.core.plant_params import PlantParams
+    from ehservo_ros.core.signals import Sine
+    from ehservo_ros.core.sweep import trajectory_state
+    from ehservo_ros.core.timing import CommandHorizon, fit_latencies, TimingModel
+    if not summary.get('bag'):
+        return {}
+    data = read_bag(summary['bag'])
+    js = data.series['joint_states']
+    theta = js.fields['position']
+    if args.setpoints:
+        out = []
+        times = list(summary.get('setpoint_times_ns') or [])
+        ends = times[1:] + [int(js.t_ns[-1])]
+        for target, end in zip(SETPOINTS, ends):
+            i = int(np.searchsorted(js.t_ns, end)) - 1
+            out.append(1e3 * (float(theta[i]) - target) if i >= 0 else None)
+        return {'setpoint_errors_mrad': out}
+    ref = data.series['reference']
+    t = (js.t_ns - js.t_ns[0]) * 1e-9
+    r = np.interp(js.t_ns - js.t_ns[0], ref.t_ns - js.t_ns[0], ref.fields['r'])
+    tr = tracking_error_at(t, r, theta, args.frequency, settle_time=0.5)
+    plant = PlantParams()
+    sig = Sine(amplitude=math.radians(args.amplitude_deg), frequency=args.frequency)
+    x0 = trajectory_state(plant, sig.evaluate(0.0))
+
+    def offline(**kw):
+        res = simulate(plant, args.controller, sig, args.duration, x0=x0, **kw)
+        fit = tracking_error_at(res.t, res.r[0], res.theta[0], args.frequency,
+                                settle_time=0.5)
+        return float(fit.amplitude_error_pct), float(fit.phase_error_deg)
+    lock = offline()
+    out = {'amplitude_error_pct': float(tr.amplitude_error_pct),
+           'phase_error_deg': float(tr.phase_error_deg),
+           'lockstep_amplitude_error_pct': lock[0], 'lockstep_phase_error_deg': lock[1]}
+    try:
+        fitted = fit_latencies(command_latencies(data), STEP, seed=1)
+    except ParameterError as exc:
+        out['timing_fit'] = f'no fit: {exc}'
+        return out
+    kw = {'timing': TimingModel(fitted, STEP), 'hold': args.hold}
+    if args.hold == 'horizon':
+        kw['horizon'] = CommandHorizon(args.controller, plant, dt=STEP)
+    pred = offline(**kw)
+    out.update(offline_amplitude_error_pct=pred[0], offline_phase_error_deg=pred[1],
+               timing_fit={k: getattr(fitted, k) for k in fitted.__dataclass_fields__})
+    return out
+
+
 def measure(executor, args, tmp):
     """Return the metrics of one executor kind."""
     # the baselines before and after the stack run (the load of a shared machine drifts):
@@ -108,8 +224,16 @@ def measure(executor, args, tmp):
     # back to back at normal priority (the middleware's best case)
     paced = pingpong(args.pingpong, executor, period=STEP, priority=args.priority)
     b2b = pingpong(args.pingpong, executor)
-    summary = stack(args.duration, executor, Path(tmp) / executor, args.controller,
-                    args.priority, args.set)
+    hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+            for _ in range(args.hog)]
+    try:
+        summary = stack(args.duration, executor, Path(tmp) / executor, args.controller,
+                        args.priority, args.set, frequency=args.frequency,
+                        amplitude_deg=args.amplitude_deg, setpoints=args.setpoints)
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
     paced = np.array(paced + pingpong(args.pingpong, executor, period=STEP,
                                       priority=args.priority))
     b2b = np.array(b2b + pingpong(args.pingpong, executor))
@@ -117,6 +241,7 @@ def measure(executor, args, tmp):
     ctl = controller_stats(summary)
     steps = st.get('steps') or 0
     return {
+        **tracking(summary, args),
         'deadline_miss_pct': 100.0 * st.get('missed_deadlines', 0) / steps if steps else None,
         'latency_p50_us': st.get('latency_p50_us'),
         'latency_p99_us': st.get('latency_p99_us'),
@@ -130,6 +255,7 @@ def measure(executor, args, tmp):
         'steps': steps,
         # a loop this late can destabilise the axis: a trip ends the meaningful part
         'plant_fault': st.get('fault'),
+        'controller_fault': ctl.get('fault'),
         'controller_compute_mean_us': ctl.get('compute_mean_us'),
         'controller_compute_p99_us': ctl.get('compute_p99_us'),
         'controller_late_states': ctl.get('late_states'),
@@ -153,8 +279,13 @@ def combine(rounds):
         r['p99_ratio'] = r['latency_p99_us'] / r['pingpong_p99_us']
     out['p99_ratio'] = float(np.median([r['p99_ratio'] for r in rounds]))
     out['plant_faults'] = [r['plant_fault'] for r in rounds]
-    out['rounds'] = [{k: r[k] for k in ('deadline_miss_pct', 'latency_p99_us',
-                                        'pingpong_p99_us', 'p99_ratio')} for r in rounds]
+    out['controller_faults'] = [r['controller_fault'] for r in rounds]
+    out['trips'] = sum(1 for r in rounds if r['plant_fault'] not in (None, 'none')
+                       or r['controller_fault'] not in (None, 'none'))
+    keys = ('deadline_miss_pct', 'latency_p99_us', 'pingpong_p99_us', 'p99_ratio',
+            'plant_fault', 'controller_fault', 'amplitude_error_pct', 'phase_error_deg',
+            'offline_amplitude_error_pct', 'offline_phase_error_deg', 'setpoint_errors_mrad')
+    out['rounds'] = [{k: r[k] for k in keys if k in r} for r in rounds]
     return out
 
 
@@ -174,18 +305,31 @@ def main(argv=None):
     parser.add_argument('--set', action='append', default=[], metavar='NODE:PARAM=VALUE',
                         help='a further parameter, e.g. plant_node:node.realtime_take=poll')
     parser.add_argument('--out', help='keep the runs (logs, bags) in this folder')
+    parser.add_argument('--frequency', type=float, default=13.0, help='sine frequency [Hz]')
+    parser.add_argument('--amplitude-deg', type=float, default=1.0, help='sine amplitude [deg]')
+    parser.add_argument('--hog', type=int, default=0,
+                        help='busy processes running beside the stack')
+    parser.add_argument('--setpoints', action='store_true',
+                        help='the by-hand setpoint sequence instead of the sine')
+    parser.add_argument('--hold', choices=('last', 'horizon', 'null'), default='horizon',
+                        help="the plant's rule for a late command (offline prediction too)")
     args = parser.parse_args(argv)
+    args.set = list(args.set) + [f'plant_node:node.horizon.missing_command={args.hold}']
     kinds = ['single', 'events'] if args.executor == 'both' else [args.executor]
     with tempfile.TemporaryDirectory() as tmp:
         results = {k: combine([measure(k, args, Path(args.out or tmp) / f'round{r}')
                                for r in range(args.rounds)]) for k in kinds}
-    if len(kinds) == 1:
-        result = results[kinds[0]]
-    else:
-        result = dict(results['single'])
-        result['events'] = results['events']
+    # the top level is the nodes' default configuration; the other executor beside it
+    top = DEFAULT_EXECUTOR if DEFAULT_EXECUTOR in results else kinds[0]
+    result = dict(results[top])
+    for kind in kinds:
+        if kind != top:
+            result[kind] = results[kind]
     result.update(recorder=recorder_available(), controller=args.controller,
-                  priority=args.priority, rounds_per_executor=args.rounds)
+                  priority=args.priority, rounds_per_executor=args.rounds, executor=top,
+                  hog=args.hog, hold=args.hold,
+                  experiment='setpoints' if args.setpoints else
+                  f'sine {args.amplitude_deg:g} deg {args.frequency:g} Hz')
     if args.json:
         print(json.dumps(result))
     else:
@@ -194,8 +338,9 @@ def main(argv=None):
             for key, value in results[kind].items():
                 print(f'  {key:28s} {value:.4g}' if isinstance(value, float) else
                       f'  {key:28s} {value}')
-        print(f'recorder: {result["recorder"]}, priority: {args.priority}')
-    return 0
+        print(f'recorder: {result["recorder"]}, priority: {args.priority}, hog: {args.hog}')
+    # a run that tripped says so (every round's faults are listed)
+    return 1 if any(results[k]['trips'] for k in kinds) else 0
 
 
 if __name__ == '__main__':

@@ -31,6 +31,7 @@ __all__ = [
     'BagData',
     'read_bag',
     'bag_files',
+    'command_latencies',
 ]
 
 # Role -> topic name; the stack's conventions (issue 4). A topic of a known role missing under
@@ -431,3 +432,34 @@ def parse_text(text):
         return yaml.safe_load(text)
     except yaml.YAMLError:
         return None
+
+
+def command_latencies(data):
+    """
+    Return the per-step command latency [s] of a real-time bag, in step order.
+
+    The n-th valve command answers the n-th joint state (the controller answers every state
+    once and in order, docs/interface.md); its latency is its log time (when the recorder,
+    beside the plant, received it) minus the state's stamp (the plant's wall clock at
+    publication). An approximation of the plant's own measurement
+    (``latency_p50_us``/``p99_us`` of its diagnostics): the recorder is a third reader.
+    Input of :func:`ehservo_ros.core.timing.fit_latencies`.
+
+    Parameters
+    ----------
+    data : BagData
+        A bag read by :func:`read_bag` with joint states and valve commands.
+
+    Returns
+    -------
+    numpy.ndarray
+
+    """
+    try:
+        states, cmds = data.series['joint_states'], data.series['valve_command']
+    except KeyError as exc:
+        raise AnalysisError(f'{data.path}: no {exc.args[0]} recorded: no command latency') \
+            from None
+    n = min(len(states), len(cmds))
+    # float epoch seconds resolve 0.24 us: enough for a latency
+    return np.asarray(cmds.log_t[:n], dtype=float) - np.asarray(states.t[:n], dtype=float)

@@ -45,7 +45,7 @@ def add_parser(subparsers):
                    'jitter, stall_rate, stall_mean, stall_max, loss, repeat_after, seed), '
                    'e.g. --timing stall_rate=20 --timing stall_mean=0.006; none: lockstep')
     p.add_argument('--hold', choices=('last', 'horizon', 'null'), default='horizon',
-                   help='with --timing: the plant\'s rule for a missing command')
+                   help="with --timing: the plant's rule for a missing command")
     p.add_argument('--json', action='store_true', help='print JSON')
     p.set_defaults(func=run)
     return p

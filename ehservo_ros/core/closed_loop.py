@@ -20,8 +20,9 @@ before the next tick ``t_k + dt`` count for period k, in order: the answer to st
 is applied (as the real-time plant steps on it, exactly as in lockstep), an older one is
 held, and when the answer to k has not come the plant's :class:`~ehservo_ros.core.timing.
 MissingCommandRule` decides; the plant's command watchdog (``cmd_timeout_steps``) nulls the
-valve after that many periods without any command (or predicted one). A state the controller got too late is
-answered with its previous command (``repeat``), without an update. The same events for
+valve after that many periods without any command (or predicted one). A state the
+controller got too late is answered without an update (``repeat``): with its previous
+command, or with what the rule predicts when the controller sends horizons. The same events for
 every column of a batch. ``u`` then records the command applied, ``u_sent`` what the
 controller sent. Without ``timing`` the loop is the lockstep oracle, unchanged.
 """

@@ -46,7 +46,7 @@ class HorizonParams:
                        high=1000)
     topic: str = param('/valve_command_horizon', 'horizon topic '
                        '(trajectory_msgs/JointTrajectory, effort [V])')
-    feedback: float = param(0.5, 'decay per missing period of the last command\'s feedback',
+    feedback: float = param(0.5, "decay per missing period of the last command's feedback",
                             '-', low=0.0, high=1.0)
     missing_command: str = param('horizon', 'plant, real time: the command over a period '
                                  'whose answer is late (horizon: predicted feed-forward plus '
