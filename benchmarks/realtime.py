@@ -205,10 +205,10 @@ def tracking(summary, args):
            'lockstep_amplitude_error_pct': lock[0], 'lockstep_phase_error_deg': lock[1]}
     try:
         fitted = fit_latencies(command_latencies(data), STEP, seed=1)
+        kw = {'timing': TimingModel(fitted, STEP), 'hold': args.hold}
     except ParameterError as exc:
         out['timing_fit'] = f'no fit: {exc}'
         return out
-    kw = {'timing': TimingModel(fitted, STEP), 'hold': args.hold}
     if args.hold == 'horizon':
         kw['horizon'] = CommandHorizon(args.controller, plant, dt=STEP)
     pred = offline(**kw)

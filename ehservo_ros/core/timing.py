@@ -211,11 +211,13 @@ def fit_latencies(latency, dt, *, seed=0, repeat_after=1.5e-3, lost=0):
         # of the run arrived (minus its on-time hop back)
         durations.append(max(lat[b - 1] + (b - 1 - a) * dt - 0.5 * median, dt))
     total = lat.size * dt
+    # a loop seconds behind is beyond any stall model: clipped at the parameters' range
+    durations = np.minimum(durations, 10.0)
     return TimingParams(
-        latency=median, jitter=max(sigma, 0.0),
-        stall_rate=len(durations) / total,
-        stall_mean=float(np.mean(durations)) if durations else 5.0e-3,
-        stall_max=float(max(durations)) if durations else 0.05,
+        latency=median, jitter=min(max(sigma, 0.0), 10.0),
+        stall_rate=min(len(durations) / total, 1e4),
+        stall_mean=float(np.mean(durations)) if len(durations) else 5.0e-3,
+        stall_max=float(np.max(durations)) if len(durations) else 0.05,
         loss=min(1.0, n_lost / lat.size), repeat_after=repeat_after, seed=int(seed))
 
 
