@@ -34,7 +34,7 @@ def peer():
 
 
 def _first_setpoint(value):
-    """The user's helper, as a separate process (later ones from the peer: faster)."""
+    """Send the first setpoint with the user's helper, a separate process (later: the peer)."""
     proc = subprocess.run([sys.executable, '-m', 'ehservo_ros.cli', 'setpoint', str(value)],
                           env=child_env({'PYTHONPATH': str(ROOT)}), capture_output=True,
                           text=True, timeout=60)
@@ -82,3 +82,15 @@ def test_setpoints_reached_at_normal_priority_with_hog_and_injected_delays(peer,
     assert int(ctl['injected_delays']) > 10, ctl
     assert int(plant['missed_deadlines']) > 50, plant
     assert int(plant['horizons_received']) > 100, plant
+
+
+def test_horizon_message_round_trip_and_invalid_ones():
+    from ehservo_ros.nodes.horizon import decode_horizon, DelayInjector, encode_horizon
+    msg = encode_horizon(1_234_567_890_123, [0.5, -0.25, 1.0], 1_000_000)
+    assert [p.time_from_start.nanosec for p in msg.points] == [0, 1_000_000, 2_000_000]
+    assert decode_horizon(msg) == (1_234_567_890_123, [0.5, -0.25, 1.0])
+    msg.points[1].effort = [float('nan')]
+    assert decode_horizon(msg)[1] is None
+    assert decode_horizon(encode_horizon(5, [1.0], 1000, joint='other'))[1] is None
+    idle = DelayInjector()
+    assert not idle.maybe_stall() and idle.count == 0

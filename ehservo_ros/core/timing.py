@@ -60,6 +60,9 @@ class TimingParams:
     stall_max: float = param(0.05, 'longest stall (the exponential is clipped here)', 's',
                              low=0.0, high=10.0)
     loss: float = param(0.0, 'probability that a command is lost', '-', low=0.0, high=1.0)
+    state_share: float = param(0.5, 'share of the latency outside stalls that the state '
+                               'takes to reach the controller (its age there; the rest is '
+                               'the command back)', '-', low=0.0, high=1.0)
     repeat_after: float = param(1.5e-3, 'a state that reaches the controller this late is '
                                 'answered with its previous command (controller_node: 1.5 '
                                 'periods); 0 never', 's', low=0.0, high=10.0)
@@ -123,9 +126,9 @@ class TimingModel:
         n = int(n_steps)
         t = np.arange(n) * dt
         base = p.latency * np.exp(p.jitter * rng.standard_normal(n))
-        # the command hop back is half the round trip; the state's age at the controller
-        # is the rest (used by the backlog rule below)
-        state_age = 0.5 * base
+        # the state's age at the controller is its share of the round trip (used by the
+        # backlog rule below); the rest is the command's way back
+        state_age = p.state_share * base
         arrival = t + base
         if p.stall_rate > 0.0 and p.stall_mean > 0.0 and n:
             count = rng.poisson(p.stall_rate * (n * dt + p.stall_max))
@@ -159,7 +162,7 @@ def _merge(starts, ends):
     return starts[new], ends[last]
 
 
-def fit_latencies(latency, dt, *, seed=0, repeat_after=1.5e-3, lost=0):
+def fit_latencies(latency, dt, *, seed=0, repeat_after=1.5e-3, lost=0, state_age=None):
     """
     Fit :class:`TimingParams` to measured per-step command latencies.
 
@@ -183,6 +186,9 @@ def fit_latencies(latency, dt, *, seed=0, repeat_after=1.5e-3, lost=0):
     lost : int
         Commands lost (e.g. ``commands_lost`` of the plant's diagnostics) if ``latency``
         does not show them.
+    state_age : float, optional
+        Median age of the states at the controller [s] (its ``latency_p50_us``): with the
+        median latency it gives ``state_share`` (default 0.5).
 
     Returns
     -------
@@ -213,8 +219,11 @@ def fit_latencies(latency, dt, *, seed=0, repeat_after=1.5e-3, lost=0):
     total = lat.size * dt
     # a loop seconds behind is beyond any stall model: clipped at the parameters' range
     durations = np.minimum(durations, 10.0)
+    all_median = float(np.median(lat[finite])) if finite.any() else median
+    share = 0.5 if state_age is None or not all_median > 0 else \
+        min(max(state_age / all_median, 0.0), 1.0)
     return TimingParams(
-        latency=median, jitter=min(max(sigma, 0.0), 10.0),
+        state_share=share, latency=median, jitter=min(max(sigma, 0.0), 10.0),
         stall_rate=min(len(durations) / total, 1e4),
         stall_mean=float(np.mean(durations)) if len(durations) else 5.0e-3,
         stall_max=float(np.max(durations)) if len(durations) else 0.05,

@@ -25,10 +25,10 @@ from dataclasses import dataclass
 import math
 import time
 
-from builtin_interfaces.msg import Duration
 from ehservo_ros.core.paramspec import param
 from ehservo_ros.core.timing import CommandHorizon, HOLD_RULES, MissingCommandRule
 from ehservo_ros.nodes.common import ns_from_stamp, stamp_from_ns
+from ehservo_ros.nodes.refmsg import _duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 __all__ = ['HorizonParams', 'ControllerHorizon', 'PlantHorizon', 'DelayInjector',
@@ -59,13 +59,9 @@ def encode_horizon(stamp_ns, ff, dt_ns, *, joint='axis', msg=None):
     msg = JointTrajectory() if msg is None else msg
     msg.header.stamp = stamp_from_ns(stamp_ns)
     msg.joint_names = [joint]
-    points = []
-    for i, value in enumerate(ff):
-        ns = i * int(dt_ns)
-        points.append(JointTrajectoryPoint(
-            effort=[float(value)],
-            time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
-    msg.points = points
+    msg.points = [JointTrajectoryPoint(effort=[float(value)],
+                                       time_from_start=_duration(i * int(dt_ns)))
+                  for i, value in enumerate(ff)]
     return msg
 
 
@@ -125,7 +121,7 @@ class ControllerHorizon:
                                             every=min(self.params.every, self.params.steps))
 
     def backlog(self):
-        """Return the answer to an old state of a backlog (the rule over the own commands)."""
+        """Answer an old state of a backlog: the late-command rule over the own commands."""
         self.index += 1
         return float(self.rule.missing(self.index))
 
