@@ -182,7 +182,8 @@ def test_state_share_sets_the_backlog_and_is_fitted():
     ev = TimingModel(tp, DT).events(5000)
     # the state is 1.8 ms old at the controller: most are answered by the backlog rule
     assert ev.repeat.mean() > 0.5
-    assert TimingModel(TimingParams(latency=2e-3, jitter=0.2), DT).events(5000).repeat.mean() < 0.05
+    half = TimingModel(TimingParams(latency=2e-3, jitter=0.2), DT).events(5000)
+    assert half.repeat.mean() < 0.05
     fit = fit_latencies(TimingModel(TimingParams(latency=4e-4, jitter=0.2), DT).events(
         5000).arrival, DT, state_age=3e-4)
     assert fit.state_share == pytest.approx(0.75, rel=0.05)
