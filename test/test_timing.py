@@ -187,3 +187,21 @@ def test_state_share_sets_the_backlog_and_is_fitted():
     fit = fit_latencies(TimingModel(TimingParams(latency=4e-4, jitter=0.2), DT).events(
         5000).arrival, DT, state_age=3e-4)
     assert fit.state_share == pytest.approx(0.75, rel=0.05)
+
+
+def test_sweep_cli_takes_timing_and_refuses_a_bad_value():
+    import contextlib
+    import io
+    import json
+    from ehservo_ros.cli import main
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main(['sweep', '--controller', 'smc_plus', '--f-min', '5', '--f-max', '5',
+                     '--timing', 'stall_rate=50', '--timing', 'stall_mean=0.01',
+                     '--hold', 'last', '--json'])
+    assert code == 0
+    assert json.loads(buf.getvalue())['bandwidth_hz'] == 0.0   # the old rule fails at 5 Hz
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main(['sweep', '--f-min', '5', '--f-max', '5', '--timing', 'jitter=-1'])
+    assert code == 2 and 'jitter' in buf.getvalue()
