@@ -1,7 +1,7 @@
 """
 Late commands, offline: which rule for a missing command keeps the loop stable.
 
-``python benchmarks/late_commands.py [--json] [--seed N] [--controller KIND]``
+``python benchmarks/late_commands.py [--json] [--seed N] [--controller KIND] [--every N]``
 
 Runs the offline closed loop (:func:`ehservo_ros.core.closed_loop.simulate`) with the
 timing model of :mod:`ehservo_ros.core.timing` for four timing cases (a persistent latency
@@ -77,7 +77,7 @@ def sine_run(plant, ctl, timing=None, *, frequency=5.0, duration=3.0, **kw):
             None if fault is None else fault.kind)
 
 
-def designs(plant, kind):
+def designs(plant, kind, every=5):
     """Return ``{name: (controller config, simulate keywords factory)}``."""
     cfg = config_for(kind)
     soft = config_for(kind, None, **{f'{kind}.c1': 10000.0, f'{kind}.c2': 200.0,
@@ -85,7 +85,7 @@ def designs(plant, kind):
 
     def horizon(fb):
         return lambda: {'hold': 'horizon', 'feedback': fb,
-                        'horizon': CommandHorizon(cfg, plant, dt=DT)}
+                        'horizon': CommandHorizon(cfg, plant, dt=DT, every=every)}
     out = {'last': (cfg, lambda: {'hold': 'last'}),
            'null': (cfg, lambda: {'hold': 'null'})}
     for fb in (0.0, 0.5, 0.8, 1.0):
@@ -100,10 +100,12 @@ def main(argv=None):
     parser.add_argument('--json', action='store_true', help='print JSON only')
     parser.add_argument('--seed', type=int, default=1, help='seed of the timing model')
     parser.add_argument('--controller', default='smc_plus', help='controller kind')
+    parser.add_argument('--every', type=int, default=5,
+                        help='periods between two horizons (node.horizon.every)')
     args = parser.parse_args(argv)
     plant = PlantParams()
-    out = {'controller': args.controller, 'seed': args.seed, 'cases': {}}
-    table = designs(plant, args.controller)
+    out = {'controller': args.controller, 'seed': args.seed, 'every': args.every, 'cases': {}}
+    table = designs(plant, args.controller, args.every)
     lock = {name: sine_run(plant, cfg) for name, (cfg, _) in
             (('nominal', table['last']), ('soft', table['soft_last']))}
     out['lockstep_sine'] = {k: {'amplitude_error_pct': v[0], 'phase_error_deg': v[1]}
