@@ -34,7 +34,7 @@ import dataclasses
 from dataclasses import dataclass, field
 import math
 from pathlib import Path
-from typing import Any, Optional, Tuple, Union
+from typing import Any, Dict, Optional, Tuple, Union
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -73,8 +73,8 @@ __all__ = [
 PARAM_NAMES = ('k1', 'k2', 'k3', 'k4', 'k5', 'k6')
 # the GA before issue 16 part 6 (linear genes, 1 / J roulette, one elite, rates down to
 # 0.01 / q_hi): ga+lsq also starts from its runs (see identify)
-LINEAR_GA = {'rate_coding': 'linear', 'amplitude_coding': 'linear', 'fitness': 'inverse',
-             'elite': 1, 'rate_floor': 0.01}
+LINEAR_GA: Dict[str, Any] = {'rate_coding': 'linear', 'amplitude_coding': 'linear',
+                             'fitness': 'inverse', 'elite': 1, 'rate_floor': 0.01}
 METHODS = ('ga', 'lsq', 'ga+lsq')
 # The seed's identified model (Table 1); FrictionParams() defaults to it.
 PAPER_TABLE1 = FrictionParams()

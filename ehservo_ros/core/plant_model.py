@@ -162,8 +162,9 @@ def plant_jacobian(t: float, x: np.ndarray, u: float, params: Any) -> np.ndarray
 REFERENCE_ATOL = (1e-13, 1e-12, 1e-3, 1e-13, 1e-10)
 
 
-def stiff_reference(params, commands, *, dt, x0=None, rtol=1e-10, atol=REFERENCE_ATOL,
-                    max_step=1e-4):
+def stiff_reference(params: Any, commands: Any, *, dt: float, x0: Any = None,
+                    rtol: float = 1e-10, atol: Any = REFERENCE_ATOL,
+                    max_step: float = 1e-4) -> Any:
     """
     Integrate :func:`plant_rhs` with a tight stiff solver, one held command per period.
 

@@ -64,7 +64,7 @@ class SafetyParams:
                 f'be >= {prefix}max_speed = {self.max_speed!r}')
 
 
-def pressure_limit(params, hydraulics=None):
+def pressure_limit(params: Any, hydraulics: Any = None) -> float:
     """
     Return the over-pressure trip level [Pa] of ``params`` for a plant's ``hydraulics``.
 

@@ -29,6 +29,7 @@ seed's phase errors are read as negative).
 
 from dataclasses import dataclass, field
 import math
+from typing import Any, Dict
 
 import numpy as np
 
@@ -78,7 +79,7 @@ VALVE_LAG_MAX = 5.0e-3
 _INNER_STEP = 1.0e-4
 
 
-def seed_plant(b, valve_lag, period, *, base=None):
+def seed_plant(b: float, valve_lag: float, period: float, *, base: Any = None) -> Any:
     """
     Return the seed plant's :class:`PlantParams` for the three calibrated unknowns.
 
@@ -115,7 +116,7 @@ def seed_plant(b, valve_lag, period, *, base=None):
     })
 
 
-def seed_residuals(rows, family):
+def seed_residuals(rows: Any, family: Any) -> Any:
     """
     Return ``(amplitude residuals, phase residuals)`` of sweep rows against Table 4.
 
@@ -216,8 +217,9 @@ def _fit_period(period, *, config, x0, base, max_nfev):
                           phase_residuals=tuple(map(float, ph)), evaluations=len(cache))
 
 
-def calibrate_seed(*, periods=PERIODS, config=None, b0=1.38e3, valve_lag0=2.0e-4,
-                   base=None, max_nfev=40, validate=('smc_paper',), readings=True):
+def calibrate_seed(*, periods: Any = PERIODS, config: Any = None, b0: float = 1.38e3,
+                   valve_lag0: float = 2.0e-4, base: Any = None, max_nfev: int = 40,
+                   validate: Any = ('smc_paper',), readings: bool = True) -> Any:
     """
     Identify the seed plant's ``b``, valve lag and period from the seed's Table 4 PID row.
 
@@ -259,7 +261,7 @@ def calibrate_seed(*, periods=PERIODS, config=None, b0=1.38e3, valve_lag0=2.0e-4
 
 
 # readings of the seed's SMC (sec. 7 of shared/reference-plant.md), as smc_paper overrides
-SMC_READINGS = {
+SMC_READINGS: Dict[str, Dict[str, Any]] = {
     "as printed (x1, sgn, alpha 1.1, ff at r')": {},
     'e in the variable-speed term': {'smc_paper.switching_state': 'error'},
     'friction ff at the measured speed': {'friction_ff.speed_source': 'measured'},
@@ -271,7 +273,7 @@ SMC_READINGS = {
 }
 
 
-def smc_readings(plant, config=None, readings=None):
+def smc_readings(plant: Any, config: Any = None, readings: Any = None) -> Any:
     """
     Run ``smc_paper`` under every reading of :data:`SMC_READINGS` on ``plant``.
 
@@ -325,7 +327,8 @@ def _smc_loop(freqs, lag, delay, reach, ratio, wh2, two_xi_wh, c1=80.0, c2=60.0)
     return p * (n + s ** 3) / (1.0 + p * (n - wh2 * s - two_xi_wh * s * s))
 
 
-def linear_smc_bound(*, free_gain=False, wh2=5852.0, two_xi_wh=30.0):
+def linear_smc_bound(*, free_gain: bool = False, wh2: float = 5852.0,
+                     two_xi_wh: float = 30.0) -> Any:
     """
     Fit the seed's SMC row with the most favourable linear reading of its loop.
 
@@ -357,7 +360,7 @@ def linear_smc_bound(*, free_gain=False, wh2=5852.0, two_xi_wh=30.0):
     lo, hi = [0.0, 0.0, 0.0, 0.01], [1e-2, 1e-2, 1e4, 100.0]
     if not free_gain:
         x0, lo, hi = x0[:3], lo[:3], hi[:3]
-    best = None
+    best: Any = None
     # a few deterministic starts: the fit is not convex in the delay
     for delay0 in (0.0, 1e-4, 1e-3, 3e-3):
         start = list(x0)

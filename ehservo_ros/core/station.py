@@ -195,7 +195,7 @@ class PlantStation:
 
     def late(self) -> None:
         """
-        The answer to the state of step ``k`` has not come by the next tick: apply the rule.
+        Apply the rule: the answer to the state of step ``k`` has not come by the next tick.
 
         ``'last'`` keeps the held command (the old rule, nothing changes). Otherwise the
         rule's command is held over this period; while a horizon predicts the period it

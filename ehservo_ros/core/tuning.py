@@ -20,6 +20,7 @@ reproducible. Ties in bandwidth keep the first candidate (smallest gains).
 
 from dataclasses import dataclass
 import math
+from typing import Any, Tuple
 
 import numpy as np
 
@@ -69,7 +70,8 @@ def _loop(zs, g, kp, ki, kd, dt):
     return (kp + ki * dt * zs / (zs - 1.0)) * g[:, 0] + kd * g[:, 1]
 
 
-def pid_loop(plant_params, kp, ki, kd, dt, frequencies_hz):
+def pid_loop(plant_params: Any, kp: float, ki: float, kd: float, dt: float,
+             frequencies_hz: Any) -> Any:
     """
     Return the open-loop ``L`` and closed-loop ``T`` responses at ``frequencies_hz``.
 
@@ -108,7 +110,8 @@ def _margin_grid(dt, points=3000):
     return np.geomspace(0.01, 0.4995 / dt, points)
 
 
-def loop_margins(plant_params, kp, ki, kd, dt, *, points=3000, _response=None):
+def loop_margins(plant_params: Any, kp: float, ki: float, kd: float, dt: float, *,
+                 points: int = 3000, _response: Any = None) -> Any:
     """
     Return the :class:`LoopMargins` of the PID loop (0.01 Hz to Nyquist).
 
@@ -167,10 +170,11 @@ class TunedPid:
                 'candidates': self.candidates, 'feasible': self.feasible}
 
 
-def tune_pid(plant_params, *, dt=None, min_gm_db=6.0, min_pm_deg=45.0,
-             ki_ratios=(0.3, 1.0, 3.0, 10.0),
-             kp_range=(1e-2, 1e4), kd_range=(1e-4, 1e2), points=41, f_max_hz=40.0,
-             f_step_hz=0.1):
+def tune_pid(plant_params: Any, *, dt: Any = None, min_gm_db: float = 6.0,
+             min_pm_deg: float = 45.0, ki_ratios: Any = (0.3, 1.0, 3.0, 10.0),
+             kp_range: Tuple[float, float] = (1e-2, 1e4),
+             kd_range: Tuple[float, float] = (1e-4, 1e2), points: int = 41,
+             f_max_hz: float = 40.0, f_step_hz: float = 0.1) -> Any:
     """
     Return the gains of the rule of the module text, the linear bandwidth and margins.
 
