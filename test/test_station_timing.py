@@ -97,10 +97,15 @@ def test_reset_fault_forgets_the_horizon():
 
 
 def test_state_answer_thresholds():
-    assert state_answer(0.0005, 1e-3, 0.02) == 'fresh'
-    assert state_answer(0.002, 1e-3, 0.02) == 'late'
-    # issue 15: the controller commands null on stale states
-    assert state_answer(0.021, 1e-3, 0.02) == 'stale'
+    kw = {'stale_timeout': 0.02, 'cmd_timeout_steps': 20}
+    assert state_answer(0.0005, 1e-3, **kw) == 'fresh'
+    assert state_answer(0.002, 1e-3, **kw) == 'late'
+    # issue 15: the controller commands null on stale states, those the plant gave up on
+    assert state_answer(0.021, 1e-3, **kw) == 'stale'
+    # with horizons the plant holds on until the horizon's end plus the watchdog
+    assert state_answer(0.021, 1e-3, horizon_steps=50, **kw) == 'late'
+    assert state_answer(0.071, 1e-3, horizon_steps=50, **kw) == 'stale'
+    assert state_answer(0.015, 1e-3, stale_timeout=0.01, cmd_timeout_steps=5) == 'stale'
 
 
 def test_sender_answers_a_backlog_as_the_plant_applies_it():

@@ -481,18 +481,22 @@ class HorizonParams:
                                  choices=HOLD_RULES)
 
 
-def state_answer(age: float, dt: float, stale_timeout: float, *,
-                 late_after: float = LATE_AFTER) -> str:
+def state_answer(age: float, dt: float, *, stale_timeout: float, cmd_timeout_steps: int,
+                 horizon_steps: int = 0, late_after: float = LATE_AFTER) -> str:
     """
     Return how the controller answers a joint state that reached it ``age`` [s] old.
 
-    ``'stale'`` beyond ``stale_timeout``: a null command (the plant's watchdog has nulled
-    the valve meanwhile; issue 15: the controller commands null on stale states);
-    ``'late'`` beyond ``late_after`` periods: a state of a backlog after a stall, answered
-    at once without a control update, by the late-command rule (:class:`HorizonSender`);
-    else ``'fresh'``: a control update.
+    ``'stale'``: a null command. A state is stale once the plant has nulled the valve for
+    want of commands: its watchdog (``cmd_timeout_steps``) counts from the end of the last
+    horizon (``horizon_steps`` periods; 0 without horizons), so after ``horizon_steps +
+    cmd_timeout_steps`` periods, and never before ``stale_timeout`` (issue 15: the
+    controller commands null on stale states, e.g. the backlog after a lost link).
+    ``'late'`` beyond ``late_after`` periods: a state of a backlog after a short stall,
+    answered at once without a control update by the late-command rule
+    (:class:`HorizonSender`), i.e. with what the plant applies meanwhile. Else ``'fresh'``:
+    a control update.
     """
-    if age > stale_timeout:
+    if age > max(stale_timeout, (horizon_steps + cmd_timeout_steps) * dt):
         return 'stale'
     if age > late_after * dt:
         return 'late'

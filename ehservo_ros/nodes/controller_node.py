@@ -15,10 +15,11 @@ runtime change rebuilds the controller (its internal state restarts) or is refus
 * ``realtime``: with ``node.trigger: state`` (default) a command is computed on every joint
   state from the newest reference; with ``node.trigger: timer`` at a fixed wall-clock rate
   from the newest joint state and reference. An input older than ``node.stale_timeout``
-  gives a null command and counts as a stale input (a joint state by its stamp: the states
-  that waited behind a stall or a lost link are answered with null). A joint state late by
-  more than 1.5 periods but not stale (a backlog after a short stall) is answered at once by
-  the late-command rule (:class:`~ehservo_ros.core.timing.HorizonSender`: what the plant
+  gives a null command and counts as a stale input; a joint state is judged by its stamp and
+  is stale once the plant has nulled the valve (its watchdog after the last horizon's end,
+  :func:`~ehservo_ros.core.timing.state_answer`): the states that waited behind a long stall
+  or a lost link are answered with null. A joint state late by more than 1.5 periods but not
+  stale (a backlog after a short stall) is answered at once by the late-command rule (:class:`~ehservo_ros.core.timing.HorizonSender`: what the plant
   applies meanwhile); every ``node.horizon.every``-th command is followed by the horizon of
   predicted feed-forward on ``node.horizon.topic`` (issue 14, docs/realtime.md).
 
@@ -230,7 +231,10 @@ class ControllerNode(LoopNode):
             age = (self.get_clock().now().nanoseconds - stamp) * 1e-9
             # the first half of the plant's round trip (the stamp is the plant's wall clock)
             self.stats.latency(age)
-            answer = state_answer(age, self.dt, cfg.stale_timeout)
+            answer = state_answer(
+                age, self.dt, stale_timeout=cfg.stale_timeout,
+                cmd_timeout_steps=self.safety.value.cmd_timeout_steps,
+                horizon_steps=cfg.horizon.steps if self.sender.predictor else 0)
             if answer == 'stale':
                 # behind a stall or a lost link: the plant's watchdog has nulled the valve,
                 # and so does the answer (one per state keeps the plant's pairing)
