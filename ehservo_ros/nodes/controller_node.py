@@ -20,8 +20,9 @@ runtime change rebuilds the controller (its internal state restarts) or is refus
   :func:`~ehservo_ros.core.timing.state_answer`): the states that waited behind a long stall
   or a lost link are answered with null. A joint state late by more than 1.5 periods but not
   stale (a backlog after a short stall) is answered at once by the late-command rule
-  (:class:`~ehservo_ros.core.timing.HorizonSender`: what the plant applies meanwhile); every ``node.horizon.every``-th command is followed by the horizon of
-  predicted feed-forward on ``node.horizon.topic`` (issue 14, docs/realtime.md).
+  (:class:`~ehservo_ros.core.timing.HorizonSender`: what the plant applies meanwhile);
+  every ``node.horizon.every``-th command is followed by the horizon of predicted
+  feed-forward on ``node.horizon.topic`` (issue 14, docs/realtime.md).
 
 A position-only reference (positions only) is completed by
 :class:`~ehservo_ros.nodes.refmsg.PositionOnlyEstimator`.
