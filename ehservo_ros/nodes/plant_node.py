@@ -142,6 +142,8 @@ class PlantNode(LoopNode):
         self._ready_since = None
         # real time: the plant has already stepped with the answer to the newest state
         self.advanced = False
+        # real time: stop_time reached and reported (the last state published)
+        self.stop_reported = False
         if cfg.mode == 'lockstep':
             self.lockstep = LockstepProtocol(
                 self.station, cfg.lockstep, publish=self._publish_step, graph=self._gate_rows,
@@ -383,7 +385,7 @@ class PlantNode(LoopNode):
         return now - self._ready_since >= cfg.lockstep.start_delay
 
     def _realtime_tick(self):
-        if self.finished:
+        if self.stop_reported:
             return
         if self.t_first_step is None and not self._realtime_ready():
             return
@@ -405,6 +407,8 @@ class PlantNode(LoopNode):
         self.station.published(stamp_ns)
         self._publish_state(stamp_ns)
         if self.finished:
+            # also when the last step was taken on the answer, in the command callback
+            self.stop_reported = True
             self._on_done(0)
 
 
