@@ -200,21 +200,22 @@ def check_backlog_nulled(bag, fault):
     Check that the states that waited during the fault are answered with null commands.
 
     They arrive at the controller in a burst once the link is back (reliable, keep-last
-    1000), all older than ``node.stale_timeout``.
+    1000), older than the plant's give-up time (``core.timing.state_answer``: the watchdog
+    after the last horizon), and the answers reach the plant's side in a burst too: the 0.3
+    s from the first command logged after the fault (after a partition the link's return is
+    rediscovered first: 0 commands were logged in the 0.3 s after the link came back in one
+    run).
     """
     cmd = bag.series['valve_command']
     ctl = diags(bag, 'controller_node')[-1][2]
-    after = cmd.fields['data'][(cmd.log_t >= fault.end) & (cmd.log_t < fault.end + 0.3)]
+    later = cmd.log_t[cmd.log_t >= fault.end]
+    start = later[0] if len(later) else fault.end
+    after = cmd.fields['data'][(cmd.log_t >= start) & (cmd.log_t < start + 0.3)]
     numbers = (f"late_states={ctl['late_states']}, stale_inputs={ctl['stale_inputs']}, "
-               f'{int((after != 0.0).sum())} of {len(after)} commands in the 0.3 s after the '
-               'fault not null')
+               f'{int((after != 0.0).sum())} of {len(after)} commands in the 0.3 s from '
+               f'{start - fault.end:.3f} s after the fault not null')
     assert int(ctl['stale_inputs']) > 0, numbers
     assert (after == 0.0).sum() >= 10, numbers
-
-
-ISSUE14 = pytest.mark.xfail(
-    strict=True, reason='issue 14 (late-command rule, another branch): controller_node '
-    'answers a late joint state with its last command (late_states), not with null')
 
 
 def summary_out(summary):
@@ -272,7 +273,6 @@ def test_fault_nulls_the_valve_and_both_sides_resume(faulted):
     check_survived(code, summary, fault, min_gap=min_gap)
 
 
-@ISSUE14
 def test_fault_backlog_is_answered_with_null(faulted):
     code, summary, fault, _ = faulted
     assert code == 0, summary['failure']
