@@ -13,8 +13,21 @@ step is fixed and explicit (:meth:`ClosedLoop.step`)::
 Recorded per step: ``t_k``, ``x(t_k)``, ``y_k``, ``r_k``, ``u_k`` (so ``u_k`` acts on the
 interval after ``t_k``). A batch runs N plants as the columns of one array, one signal and
 one controller state per column.
+
+Real-time timing faults (``timing=``, :mod:`ehservo_ros.core.timing`): the command computed
+for state k arrives ``arrival[k]`` after ``t_k``. Only the commands that have arrived
+before the next tick ``t_k + dt`` count for period k, in order: the answer to state k itself
+is applied (as the real-time plant steps on it, exactly as in lockstep), an older one is
+held, and when the answer to k has not come the plant's :class:`~ehservo_ros.core.timing.
+MissingCommandRule` decides; the plant's command watchdog (``cmd_timeout_steps``) nulls the
+valve after that many periods without any command (or predicted one). A state the
+controller got too late is answered without an update (``repeat``): with its previous
+command, or with what the rule predicts when the controller sends horizons. The same events for
+every column of a batch. ``u`` then records the command applied, ``u_sent`` what the
+controller sent. Without ``timing`` the loop is the lockstep oracle, unchanged.
 """
 
+import collections
 from dataclasses import dataclass
 from typing import Any, Optional
 
@@ -25,6 +38,8 @@ from .controllers.config import ControllerConfig
 from .paramspec import ParameterError, update
 from .plant import PlantSimulator
 from .reference import Reference
+from .safety import CommandWatchdog
+from .timing import MissingCommandRule, TimingModel
 
 __all__ = ['reference_at', 'StepRecord', 'ClosedLoop', 'ClosedLoopResult', 'simulate']
 
@@ -55,6 +70,7 @@ class StepRecord:
     meas: Any
     ref: Reference
     u: Any
+    sent: Any = None
 
 
 @dataclass(frozen=True)
@@ -76,6 +92,11 @@ class ClosedLoopResult:
         Valve command [V] held over ``[t_k, t_k+1)``.
     dt : float
         Control period [s].
+    u_sent : numpy.ndarray, shape (N, K), optional
+        With timing faults: the command the controller sent for state k (``u`` is the one
+        applied).
+    events : TimingEvents, optional
+        With timing faults: the arrival events of the run.
 
     """
 
@@ -90,6 +111,8 @@ class ClosedLoopResult:
     rddd: np.ndarray
     u: np.ndarray
     dt: float
+    u_sent: Optional[np.ndarray] = None
+    events: Any = None
 
     @property
     def theta(self) -> np.ndarray:
@@ -123,11 +146,27 @@ class ClosedLoop:
         Number of plants; defaults to ``len(signal)`` for a sequence, else scalar.
     x0 : array_like, optional
         Initial plant state (default rest).
+    timing : TimingModel or TimingEvents, optional
+        Real-time timing faults (module text); None: lockstep.
+    steps : int, optional
+        Steps to draw the events of a :class:`TimingModel` for (default 10 min of steps).
+    hold : str
+        The plant's rule for a missing command (:class:`MissingCommandRule`).
+    horizon : CommandHorizon, optional
+        The controller's predicted feed-forward: ``horizon.predict(k, t, ref)`` after each
+        update returns it for periods k, k + 1, ... or None (the rule ``hold='horizon'``
+        applies it).
+    feedback : float
+        The rule's decay of the held feedback per period (:class:`MissingCommandRule`).
+    cmd_timeout_steps : int
+        The plant's command watchdog (``safety.cmd_timeout_steps``).
 
     """
 
     def __init__(self, plant_params: Any, controller: Any, signal: Any, *,
-                 batch: Optional[int] = None, x0: Optional[np.ndarray] = None):
+                 batch: Optional[int] = None, x0: Optional[np.ndarray] = None,
+                 timing: Any = None, steps: Optional[int] = None, hold: str = 'last',
+                 horizon: Any = None, feedback: float = 0.5, cmd_timeout_steps: int = 20):
         if batch is None and isinstance(signal, (list, tuple)):
             batch = len(signal)
         self.dt = plant_params.integrator.step
@@ -138,6 +177,14 @@ class ClosedLoop:
         self.controller = controller
         self.signal = signal
         self.x0 = x0
+        if isinstance(timing, TimingModel):
+            timing = timing.events(int(round(600.0 / self.dt)) if steps is None else steps)
+        self.events = timing
+        self.rule = MissingCommandRule(hold, feedback)
+        # the controller's own copy: what it answers a backlog of old states with
+        self._sent = MissingCommandRule('horizon' if horizon is not None else 'last', feedback)
+        self.horizon = horizon
+        self.watchdog = CommandWatchdog(cmd_timeout_steps)
         self.reset()
 
     def reset(self) -> None:
@@ -145,6 +192,51 @@ class ClosedLoop:
         self.k = 0
         self.plant.reset(self.x0, 0.0)
         self.controller.reset()
+        self.rule.reset()
+        self._sent.reset()
+        self.watchdog = CommandWatchdog(self.watchdog.timeout_steps)
+        self._in_flight: collections.deque = collections.deque()
+        if self.horizon is not None and hasattr(self.horizon, 'reset'):
+            self.horizon.reset()
+
+    def _send(self, k, t, meas, ref):
+        """Return the command (and horizon) the controller sends for state k."""
+        if k >= self.events.arrival.size:
+            raise ParameterError(f'the timing events cover {self.events.arrival.size} steps: '
+                                 f'step {k} is beyond them (pass steps=)')
+        if self.events.repeat[k] and self._sent.k is not None:
+            # the backlog rule: the controller answers with what the plant would apply
+            return self._sent.missing(k), None
+        u = self.controller.update(t, meas, ref)
+        self._sent.command(k, u)
+        hz = None if self.horizon is None else self.horizon.predict(k, t, ref)
+        if hz is not None:
+            self._sent.set_horizon(k, hz)
+        return u, hz
+
+    def _applied(self, k, t, u, hz):
+        """Deliver what has arrived by the next tick; return the command over period k."""
+        ev = self.events
+        if np.isfinite(ev.arrival[k]):
+            self._in_flight.append((k, t + ev.arrival[k], u, hz))
+        applied = None
+        deadline = t + self.dt
+        while self._in_flight and self._in_flight[0][1] < deadline:
+            j, _, uj, hj = self._in_flight.popleft()
+            self.watchdog.feed()
+            # the horizon goes out right after its command and arrives with it
+            if hj is not None:
+                self.rule.set_horizon(j, hj)
+            if j == k:
+                applied = self.rule.fresh(j, uj)
+            else:
+                self.rule.command(j, uj)
+        if applied is None:
+            if self.rule.covers(k):
+                self.watchdog.feed()
+            applied = self.rule.missing(k)
+        self.watchdog.tick()
+        return 0.0 * np.asarray(applied) if self.watchdog.expired else applied
 
     def step(self) -> 'StepRecord':
         """Run one control step and return its :class:`StepRecord`."""
@@ -152,15 +244,23 @@ class ClosedLoop:
         x = self.plant.x
         meas = self.plant.measure()
         ref = reference_at(self.signal, t)
-        u = self.controller.update(t, meas, ref)
+        if self.events is None:
+            u = self.controller.update(t, meas, ref)
+            self.plant.step(u)
+            self.k += 1
+            return StepRecord(k=self.k - 1, t=t, x=x, meas=meas, ref=ref, u=u)
+        sent, hz = self._send(self.k, t, meas, ref)
+        u = self._applied(self.k, t, sent, hz)
         self.plant.step(u)
         self.k += 1
-        return StepRecord(k=self.k - 1, t=t, x=x, meas=meas, ref=ref, u=u)
+        return StepRecord(k=self.k - 1, t=t, x=x, meas=meas, ref=ref, u=u, sent=sent)
 
 
 def simulate(plant_params: Any, controller: Any, signal: Any, duration: float, *,
              dt: Optional[float] = None, batch: Optional[int] = None,
-             x0: Optional[np.ndarray] = None) -> 'ClosedLoopResult':
+             x0: Optional[np.ndarray] = None, timing: Any = None, hold: str = 'last',
+             horizon: Any = None, feedback: float = 0.5,
+             cmd_timeout_steps: int = 20) -> 'ClosedLoopResult':
     """
     Run the closed loop for ``duration`` [s] and return a :class:`ClosedLoopResult`.
 
@@ -180,6 +280,8 @@ def simulate(plant_params: Any, controller: Any, signal: Any, duration: float, *
         Number of plants (see :class:`ClosedLoop`).
     x0 : array_like, optional
         Initial plant state.
+    timing, hold, horizon, feedback, cmd_timeout_steps
+        Real-time timing faults, see :class:`ClosedLoop` (default: none, lockstep).
 
     """
     if dt is not None:
@@ -189,11 +291,15 @@ def simulate(plant_params: Any, controller: Any, signal: Any, duration: float, *
         raise ParameterError(f"parameter 'duration' = {duration!r} is out of range: "
                              'allowed 0 < value')
     n_steps = int(round(duration / dt))
-    loop = ClosedLoop(plant_params, controller, signal, batch=batch, x0=x0)
+    loop = ClosedLoop(plant_params, controller, signal, batch=batch, x0=x0, timing=timing,
+                      steps=n_steps, hold=hold, horizon=horizon, feedback=feedback,
+                      cmd_timeout_steps=cmd_timeout_steps)
     n = 1 if loop.batch is None else loop.batch
     xs = np.empty((n, 5, n_steps))
-    chans = {name: np.empty((n, n_steps)) for name in
-             ('angle', 'speed', 'torque', 'r', 'rd', 'rdd', 'rddd', 'u')}
+    names = ['angle', 'speed', 'torque', 'r', 'rd', 'rdd', 'rddd', 'u']
+    if timing is not None:
+        names.append('u_sent')
+    chans = {name: np.empty((n, n_steps)) for name in names}
     for k in range(n_steps):
         rec = loop.step()
         xs[:, :, k] = np.asarray(rec.x).reshape(5, n).T
@@ -205,4 +311,7 @@ def simulate(plant_params: Any, controller: Any, signal: Any, duration: float, *
         chans['rdd'][:, k] = rec.ref.rdd
         chans['rddd'][:, k] = rec.ref.rddd
         chans['u'][:, k] = rec.u
-    return ClosedLoopResult(t=np.arange(n_steps) * dt, x=xs, dt=dt, **chans)
+        if timing is not None:
+            chans['u_sent'][:, k] = rec.sent
+    return ClosedLoopResult(t=np.arange(n_steps) * dt, x=xs, dt=dt, events=loop.events,
+                            **chans)

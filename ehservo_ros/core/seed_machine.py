@@ -29,7 +29,7 @@ seed's phase errors are read as negative).
 
 from dataclasses import dataclass, field
 import math
-from typing import Any, Optional, Sequence, Tuple
+from typing import Any, Dict
 
 import numpy as np
 
@@ -79,8 +79,7 @@ VALVE_LAG_MAX = 5.0e-3
 _INNER_STEP = 1.0e-4
 
 
-def seed_plant(b: float, valve_lag: float, period: float, *,
-               base: Optional[PlantParams] = None) -> PlantParams:
+def seed_plant(b: float, valve_lag: float, period: float, *, base: Any = None) -> Any:
     """
     Return the seed plant's :class:`PlantParams` for the three calibrated unknowns.
 
@@ -117,7 +116,7 @@ def seed_plant(b: float, valve_lag: float, period: float, *,
     })
 
 
-def seed_residuals(rows: Sequence[Any], family: str) -> Tuple[np.ndarray, np.ndarray]:
+def seed_residuals(rows: Any, family: Any) -> Any:
     """
     Return ``(amplitude residuals, phase residuals)`` of sweep rows against Table 4.
 
@@ -218,11 +217,9 @@ def _fit_period(period, *, config, x0, base, max_nfev):
                           phase_residuals=tuple(map(float, ph)), evaluations=len(cache))
 
 
-def calibrate_seed(*, periods: Sequence[float] = PERIODS, config: Any = None,
-                   b0: float = 1.38e3, valve_lag0: float = 2.0e-4,
-                   base: Optional[PlantParams] = None, max_nfev: int = 40,
-                   validate: Sequence[str] = ('smc_paper',),
-                   readings: bool = True) -> 'Calibration':
+def calibrate_seed(*, periods: Any = PERIODS, config: Any = None, b0: float = 1.38e3,
+                   valve_lag0: float = 2.0e-4, base: Any = None, max_nfev: int = 40,
+                   validate: Any = ('smc_paper',), readings: bool = True) -> Any:
     """
     Identify the seed plant's ``b``, valve lag and period from the seed's Table 4 PID row.
 
@@ -264,7 +261,7 @@ def calibrate_seed(*, periods: Sequence[float] = PERIODS, config: Any = None,
 
 
 # readings of the seed's SMC (sec. 7 of shared/reference-plant.md), as smc_paper overrides
-SMC_READINGS = {
+SMC_READINGS: Dict[str, Dict[str, Any]] = {
     "as printed (x1, sgn, alpha 1.1, ff at r')": {},
     'e in the variable-speed term': {'smc_paper.switching_state': 'error'},
     'friction ff at the measured speed': {'friction_ff.speed_source': 'measured'},
@@ -276,7 +273,7 @@ SMC_READINGS = {
 }
 
 
-def smc_readings(plant: PlantParams, config: Any = None, readings: Any = None) -> Any:
+def smc_readings(plant: Any, config: Any = None, readings: Any = None) -> Any:
     """
     Run ``smc_paper`` under every reading of :data:`SMC_READINGS` on ``plant``.
 
@@ -289,8 +286,7 @@ def smc_readings(plant: PlantParams, config: Any = None, readings: Any = None) -
     """
     from .sweep import config_for
     out = {}
-    chosen: Any = SMC_READINGS if readings is None else readings
-    for name, overrides in chosen.items():
+    for name, overrides in (SMC_READINGS if readings is None else readings).items():
         rows = tuple(_sweep(plant, [config_for('smc_paper', config, **overrides)])
                      ['smc_paper'])
         amp, ph = seed_residuals(rows, 'SMC')
@@ -332,7 +328,7 @@ def _smc_loop(freqs, lag, delay, reach, ratio, wh2, two_xi_wh, c1=80.0, c2=60.0)
 
 
 def linear_smc_bound(*, free_gain: bool = False, wh2: float = 5852.0,
-                     two_xi_wh: float = 30.0) -> 'LinearBound':
+                     two_xi_wh: float = 30.0) -> Any:
     """
     Fit the seed's SMC row with the most favourable linear reading of its loop.
 

@@ -19,19 +19,25 @@ The step/command interface, in the order a caller uses it:
    checks: the watchdog counts the step, the trips are checked on the new state, and a
    non-finite or diverging state restarts the plant from rest at the same time.
 
-A rule about which command may answer a step (e.g. a deadline for late commands) belongs
-between 1 and 2; it needs no change of :meth:`advance`.
+A rule about which command may answer a step belongs between 1 and 2; it needs no change of
+:meth:`advance`. The late-command rule of real time (issue 14,
+:class:`~ehservo_ros.core.timing.MissingCommandRule`, docs/realtime.md) is one: the caller
+numbers the states it publishes (:meth:`published`), says which state each accepted command
+answers (:meth:`answered`), passes on the controller's horizons (:meth:`set_horizon`), and
+at a tick where the answer to the newest state has not come calls :meth:`late` before
+:meth:`advance`. Lockstep never calls them: its steps are unchanged.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Callable, Optional
+from typing import Callable, Dict, Optional, Sequence
 
 from ehservo_ros.core.plant import Measurement, PlantSimulator
 from ehservo_ros.core.plant_model import OMEGA, P_L, THETA, XV
 from ehservo_ros.core.plant_params import PlantParams
 from ehservo_ros.core.safety import CommandWatchdog, Fault, SafetyParams, TripMonitor
+from ehservo_ros.core.timing import MissingCommandRule
 from ehservo_ros.core.validation import check_command, InputCounters, Verdict
 
 __all__ = ['Log', 'PlantStation', 'quiet', 'stop_step']
@@ -62,6 +68,11 @@ class PlantStation:
         Watchdog time-out and trip limits.
     log : callable, optional
         ``log(level, text)`` for the watchdog and trip messages.
+    missing_command : {'last', 'horizon', 'null'}
+        Real time: the command over a period whose answer is late
+        (:class:`~ehservo_ros.core.timing.MissingCommandRule`).
+    feedback : float
+        The rule's decay of the held feedback per late period.
 
     Attributes
     ----------
@@ -75,10 +86,20 @@ class PlantStation:
     trips : TripMonitor
     inputs : InputCounters
         Every command taken, counted by verdict reason.
+    rule : MissingCommandRule
+        Real time: the late-command rule over the answered commands and the horizons.
+    late_periods : int
+        Periods stepped with the rule's command (:meth:`late`, ``hold`` not ``'last'``).
+    horizons_received, horizons_rejected : int
+        Horizons taken by :meth:`set_horizon`, and refused (for a state not published).
 
     """
 
-    def __init__(self, params: PlantParams, safety: SafetyParams, *, log: Log = quiet):
+    # states remembered for matching a horizon's stamp (2 s at 1 kHz)
+    STAMPS_KEPT = 2000
+
+    def __init__(self, params: PlantParams, safety: SafetyParams, *, log: Log = quiet,
+                 missing_command: str = 'last', feedback: float = 0.5):
         self.params = params
         self.safety = safety
         self.log = log
@@ -90,6 +111,12 @@ class PlantStation:
         # the over-pressure trip follows the plant's relief setting (docs/safety.md)
         self.trips = TripMonitor(safety, hydraulics=params.hydraulics)
         self.inputs = InputCounters()
+        self.rule = MissingCommandRule(missing_command, feedback)
+        self.late_periods = 0
+        self.horizons_received = 0
+        self.horizons_rejected = 0
+        # stamp [ns] of a published state -> its step (the horizons name their state by it)
+        self._steps_of: Dict[int, int] = {}
 
     # -- parameters ------------------------------------------------------------------------
     def set_params(self, params: PlantParams) -> None:
@@ -129,9 +156,57 @@ class PlantStation:
         """Clear a latched trip; the held command is null until a new one; return the fault."""
         fault = self.trips.fault
         self.trips.reset()
-        # never resume with a command from before the trip
+        # never resume with a command from before the trip (nor a horizon predicted then)
         self.u = 0.0
+        self.rule.reset()
         return fault
+
+    # -- late commands (real time) -----------------------------------------------------------
+    def published(self, stamp_ns: int) -> None:
+        """Record that the state of the current step ``k`` went out stamped ``stamp_ns``."""
+        self._steps_of[int(stamp_ns)] = self.k
+        if len(self._steps_of) > self.STAMPS_KEPT:
+            for old in list(self._steps_of)[:self.STAMPS_KEPT // 2]:
+                del self._steps_of[old]
+
+    def answered(self, waiting: int, u: float) -> None:
+        """
+        Take the accepted command ``u`` as the answer to a published state.
+
+        ``waiting`` states are still unanswered after it; they are the newest, consecutive,
+        so ``u`` answers the state of step ``k - waiting``.
+        """
+        self.rule.command(self.k - int(waiting), u)
+
+    def set_horizon(self, stamp_ns: int, ff: Optional[Sequence[float]]) -> bool:
+        """
+        Take a horizon ``ff`` [V] predicted after the state stamped ``stamp_ns``.
+
+        Returns whether it was taken: refused (and counted) when ``ff`` is None (an invalid
+        message) or names no state this station published recently.
+        """
+        k = self._steps_of.get(int(stamp_ns))
+        if ff is None or k is None:
+            self.horizons_rejected += 1
+            return False
+        self.rule.set_horizon(k, ff)
+        self.horizons_received += 1
+        return True
+
+    def late(self) -> None:
+        """
+        Apply the rule: the answer to the state of step ``k`` has not come by the next tick.
+
+        ``'last'`` keeps the held command (the old rule, nothing changes). Otherwise the
+        rule's command is held over this period; while a horizon predicts the period it
+        counts as a command, so the watchdog counts from the horizon's end.
+        """
+        if self.rule.hold == 'last':
+            return
+        if self.rule.covers(self.k):
+            self.watchdog.feed()
+        self.u = float(self.rule.missing(self.k))
+        self.late_periods += 1
 
     def expire(self) -> None:
         """Null the valve now: the commands are known to be gone (lockstep coasting)."""
@@ -182,6 +257,9 @@ class PlantStation:
             'watchdog_expired': self.watchdog.expired,
             'watchdog_expirations': self.watchdog.expirations,
             'steps_since_command': self.watchdog.steps_since_command,
+            'late_periods': self.late_periods,
+            'horizons_received': self.horizons_received,
+            'horizons_rejected': self.horizons_rejected,
         }
         return out
 

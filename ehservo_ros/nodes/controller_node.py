@@ -15,7 +15,14 @@ runtime change rebuilds the controller (its internal state restarts) or is refus
 * ``realtime``: with ``node.trigger: state`` (default) a command is computed on every joint
   state from the newest reference; with ``node.trigger: timer`` at a fixed wall-clock rate
   from the newest joint state and reference. An input older than ``node.stale_timeout``
-  gives a null command and counts as a stale input.
+  gives a null command and counts as a stale input; a joint state is judged by its stamp and
+  is stale once the plant has nulled the valve (its watchdog after the last horizon's end,
+  :func:`~ehservo_ros.core.timing.state_answer`): the states that waited behind a long stall
+  or a lost link are answered with null. A joint state late by more than 1.5 periods but not
+  stale (a backlog after a short stall) is answered at once by the late-command rule
+  (:class:`~ehservo_ros.core.timing.HorizonSender`: what the plant applies meanwhile);
+  every ``node.horizon.every``-th command is followed by the horizon of predicted
+  feed-forward on ``node.horizon.topic`` (issue 14, docs/realtime.md).
 
 A position-only reference (positions only) is completed by
 :class:`~ehservo_ros.nodes.refmsg.PositionOnlyEstimator`.
@@ -28,12 +35,15 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from ehservo_ros.core.controllers import ControllerConfig, make_controller
-from ehservo_ros.core.paramspec import param, ParameterError
+from ehservo_ros.core.paramspec import nested, param, ParameterError
 from ehservo_ros.core.plant import Measurement
 from ehservo_ros.core.plant_params import load_plant_params
 from ehservo_ros.core.safety import SafetyParams, TripMonitor
+from ehservo_ros.core.timing import CommandHorizon, HorizonParams, HorizonSender, state_answer
 from ehservo_ros.core.validation import check_joint_sample, check_reference, Verdict
-from ehservo_ros.nodes.common import data_qos, LoopNodeParams, MODES, ns_from_stamp, run_node
+from ehservo_ros.nodes.common import (data_qos, LoopNodeParams, MODES, ns_from_stamp, run_node,
+                                      step_ns)
+from ehservo_ros.nodes.horizon import DelayInjector, encode_horizon
 from ehservo_ros.nodes.loopnode import LoopNode
 from ehservo_ros.nodes.paramsupport import ParamBinding
 from ehservo_ros.nodes.refmsg import decode_reference, PositionOnlyEstimator
@@ -69,6 +79,12 @@ class ControllerNodeParams(LoopNodeParams):
         'references return', 's', low=0.0, high=3600.0, low_open=True)
     estimator_window: int = param(8, 'samples of the position-only derivative estimator',
                                   '-', low=4, high=1000)
+    # issue 14: late commands in real time (core/timing.py)
+    horizon: HorizonParams = nested(HorizonParams, 'real time: the command horizon')
+    inject_delay: float = param(0.0, 'tests: stall the real-time loop this long every '
+                                'inject_delay_every (0: never)', 's', low=0.0, high=10.0)
+    inject_delay_every: float = param(0.0, 'tests: spacing of the injected stalls', 's',
+                                      low=0.0, high=3600.0)
 
 
 class ControllerNode(LoopNode):
@@ -77,7 +93,8 @@ class ControllerNode(LoopNode):
     def __init__(self, **kwargs):
         super().__init__('controller_node', ControllerNodeParams,
                          read_only=('mode', 'trigger', 'plant_file', 'joint_name',
-                                    'state_topic', 'reference_topic', 'command_topic'),
+                                    'state_topic', 'reference_topic', 'command_topic',
+                                    'horizon.', 'inject_delay'),
                          **kwargs)
         cfg = self.cfg
         self.model = load_plant_params(cfg.plant_file or None, 'plant_node',
@@ -118,12 +135,28 @@ class ControllerNode(LoopNode):
         self.create_subscription(JointTrajectory, cfg.reference_topic, self._on_reference,
                                  data_qos(cfg.qos_depth, transient_local=True))
         self.cmd = Float64()
+        # issue 14: the controller's side of the late-command rule, its horizons, and stalls
+        # injected for tests (real time only)
+        self.sender = HorizonSender(self._predictor(self.config.value), cfg.horizon.feedback)
+        self.horizon_pub = None
+        if cfg.mode == 'realtime':
+            self.horizon_pub = self.create_publisher(JointTrajectory, cfg.horizon.topic, qos)
+        self.horizon_msg = JointTrajectory()
+        self.injector = DelayInjector(cfg.inject_delay, cfg.inject_delay_every)
         if cfg.mode == 'realtime' and cfg.trigger == 'timer':
             self.create_timer(self.dt, self._on_timer, clock=self.steady)
         if cfg.mode == 'lockstep':
             self.create_timer(0.05, self._lockstep_stale_watch, clock=self.steady)
         self.get_logger().info(f'controller_node: {self.config.value.kind}, {cfg.mode}, '
                                f'period {self.dt * 1e3:g} ms')
+
+    def _predictor(self, config):
+        """Return the horizon's predictor for ``config`` (None: no horizons, lockstep)."""
+        hz = self.cfg.horizon
+        if self.cfg.mode != 'realtime' or hz.steps == 0:
+            return None
+        return CommandHorizon(config, self.model, dt=self.dt, steps=hz.steps,
+                              every=min(hz.every, hz.steps))
 
     def _config_check(self, new, old):
         """Refuse a configuration the controller cannot be built with."""
@@ -137,6 +170,8 @@ class ControllerNode(LoopNode):
         controller = make_controller(new, self.model, dt=self.dt)
         controller.reset()
         self.controller = controller
+        # the horizon runs the new control law
+        self.sender = HorizonSender(self._predictor(new), self.cfg.horizon.feedback)
         self.get_logger().info(f'controller rebuilt: {new.kind}')
 
     # -- inputs ------------------------------------------------------------------------------
@@ -193,17 +228,34 @@ class ControllerNode(LoopNode):
             return
         self.latest_state = (stamp, meas, time.monotonic())
         if cfg.trigger == 'state':
-            age = self.get_clock().now().nanoseconds - stamp
+            self.injector.maybe_stall()
+            age = (self.get_clock().now().nanoseconds - stamp) * 1e-9
             # the first half of the plant's round trip (the stamp is the plant's wall clock)
-            self.stats.latency(age * 1e-9)
-            if age > 1.5 * self.dt * 1e9 and self.last_command is not None:
-                # a backlog after a hiccup: answer the old state at once with the last
-                # command (one per state keeps the plant's pairing) instead of computing
+            self.stats.latency(age)
+            answer = state_answer(
+                age, self.dt, stale_timeout=cfg.stale_timeout,
+                cmd_timeout_steps=self.safety.value.cmd_timeout_steps,
+                horizon_steps=cfg.horizon.steps if self.sender.predictor else 0)
+            if answer == 'stale':
+                # behind a stall or a lost link: the plant's watchdog has nulled the valve,
+                # and so does the answer (one per state keeps the plant's pairing)
+                self.stats.stale_inputs += 1
+                self._stale_start('joint_state')
+                self.sender.command(0.0)
+                self._answer(0.0)
+                return
+            if answer == 'late' and self.last_command is not None and self.stale is None:
+                # a backlog after a hiccup: answer the old state at once, without computing,
+                # with what the plant applies meanwhile (the late-command rule)
                 self.late_states += 1
-                self.cmd.data = self.last_command
-                self._send()
+                self._answer(self.sender.late())
                 return
             self._realtime_command()
+
+    def _answer(self, u):
+        """Real time: send ``u`` as the answer to a state, without a control update."""
+        self.cmd.data = u
+        self._send()
 
     def _send(self):
         """Publish ``self.cmd``; in lockstep not before the plant's reader has matched."""
@@ -239,6 +291,7 @@ class ControllerNode(LoopNode):
         self.get_logger().info(f'{self.stale} back: controller restarted')
         self.stale = None
         self.controller.reset()
+        self.sender.reset()
 
     def _null_answer(self):
         """Lockstep: answer the pending joint state with a null command (stale reference)."""
@@ -277,6 +330,7 @@ class ControllerNode(LoopNode):
         fault = self.trips.fault
         self.trips.reset()
         self.controller.reset()
+        self.sender.reset()
         return f'cleared {fault.kind}' if fault else 'no fault latched'
 
     def _command(self, t, meas, ref):
@@ -320,12 +374,20 @@ class ControllerNode(LoopNode):
             self.stats.stale_inputs += 1
             if self.latest_ref is not None:
                 self._stale_start('joint_state' if now - arrived > timeout else 'reference')
-            self.cmd.data = 0.0
-            self._send()
+            self.sender.command(0.0)
+            self._answer(0.0)
             return
         if self.stale is not None:
             self._stale_over()
         self._command(stamp * 1e-9, meas, self.latest_ref)
+        self.sender.command(self.last_command)
+        if self.trips.fault is None:
+            ff = self.sender.predict(stamp * 1e-9, self.latest_ref)
+            if ff is not None:
+                self.horizon_pub.publish(encode_horizon(
+                    stamp, ff, step_ns(self.dt), joint=self.cfg.joint_name,
+                    msg=self.horizon_msg))
+                self.count(self.cfg.horizon.topic)
 
     def _on_timer(self):
         self._realtime_command()
@@ -337,6 +399,7 @@ class ControllerNode(LoopNode):
             s.extra[f'reference_{key}'] = value
         s.extra['pending_references'] = len(self.refs)
         s.extra['late_states'] = self.late_states
+        s.extra['injected_delays'] = self.injector.count
         s.message, self.error = self.error, ''
         if self.pending is not None and time.monotonic() - self.pending_since > 1.0:
             s.message = (f'lockstep: joint state t = {self.pending[0] * 1e-9:.6f} s waits for '

@@ -16,7 +16,9 @@ Two modes (``node.mode``):
   step 0 it waits until ``node.wait_subscribers`` subscriptions listen on the state topic and a
   publisher is on the command topic, so nothing is lost at start-up.
 * ``realtime``: a wall-clock timer at ``1 / integrator.step`` steps the plant with the last
-  command held; a command that has not arrived by the next tick is a missed deadline.
+  command held; a command that has not arrived by the next tick is a missed deadline, and the
+  late-command rule of the station (``node.horizon.missing_command``, over the horizons the
+  controller sends on ``node.horizon.topic``; docs/realtime.md) decides the command over it.
 
 Parameters: every field of ``PlantParams`` (config/plant.yaml) and of :class:`PlantNodeParams`
 under ``node.``.
@@ -33,8 +35,10 @@ from ehservo_ros.core.paramspec import nested, param
 from ehservo_ros.core.plant_params import PlantParams
 from ehservo_ros.core.safety import SafetyParams
 from ehservo_ros.core.station import PlantStation, stop_step
+from ehservo_ros.core.timing import HorizonParams
 from ehservo_ros.nodes.common import (data_qos, LoopNodeParams, MODES, run_node, stamp_from_ns,
                                       step_ns)
+from ehservo_ros.nodes.horizon import decode_horizon
 from ehservo_ros.nodes.loopnode import LoopNode
 from ehservo_ros.nodes.loopstats import AnswerTracker
 from ehservo_ros.nodes.paramsupport import ParamBinding
@@ -43,6 +47,7 @@ import rclpy.duration
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64
+from trajectory_msgs.msg import JointTrajectory
 
 __all__ = ['LockstepParams', 'PlantNodeParams', 'PlantNode', 'main']
 
@@ -74,6 +79,8 @@ class PlantNodeParams(LoopNodeParams):
     recorder_ready_topic: str = param('/recorder_node/ready', 'readiness of the recorder '
                                       '(std_msgs/Bool, transient local)')
     lockstep: LockstepParams = nested(LockstepParams, 'lockstep start-up gate')
+    # issue 14: the command over a late period (core/station.py, core/timing.py)
+    horizon: HorizonParams = nested(HorizonParams, 'real time: the command horizon')
 
 
 class PlantNode(LoopNode):
@@ -82,7 +89,8 @@ class PlantNode(LoopNode):
     def __init__(self, **kwargs):
         super().__init__('plant_node', PlantNodeParams,
                          read_only=('mode', 'joint_name', 'command_topic', 'state_topic',
-                                    'wait_recorder', 'recorder_ready_topic', 'lockstep.'),
+                                    'wait_recorder', 'recorder_ready_topic', 'lockstep.',
+                                    'horizon.'),
                          period=lambda cfg: 0.0, **kwargs)
         self.plant_params = ParamBinding(self, PlantParams, read_only=('integrator.',),
                                          on_change=lambda new, old: self.station.set_params(new))
@@ -92,7 +100,10 @@ class PlantNode(LoopNode):
         cfg = self.cfg
         # (level, message kind) -> monotonic time it was last logged (_log)
         self._throttled = {}
-        self.station = PlantStation(self.plant_params.value, self.safety.value, log=self._log)
+        # lockstep never has a late command: the rule is real time's only
+        rule = cfg.horizon.missing_command if cfg.mode == 'realtime' else 'last'
+        self.station = PlantStation(self.plant_params.value, self.safety.value, log=self._log,
+                                    missing_command=rule, feedback=cfg.horizon.feedback)
         self.dt = self.station.dt
         self.dt_ns = step_ns(self.dt)
         if cfg.mode == 'realtime':
@@ -121,6 +132,9 @@ class PlantNode(LoopNode):
             else (lambda msg: on_command(msg, None))
         self.cmd_sub = (self._take_node or self).create_subscription(
             Float64, cfg.command_topic, callback, qos)
+        if cfg.mode == 'realtime':
+            # issue 14: the controller's horizons, for the late-command rule
+            self.create_subscription(JointTrajectory, cfg.horizon.topic, self._on_horizon, qos)
         self.state_msg = JointState()
         self.state_msg.name = [cfg.joint_name]
         self.coast_timer = None
@@ -128,7 +142,7 @@ class PlantNode(LoopNode):
         self._ready_since = None
         # real time: the plant has already stepped with the answer to the newest state
         self.advanced = False
-        # stop_time reached and reported (the last step may come from the command callback)
+        # real time: stop_time reached and reported (the last state published)
         self.stop_reported = False
         if cfg.mode == 'lockstep':
             self.lockstep = LockstepProtocol(
@@ -337,6 +351,8 @@ class PlantNode(LoopNode):
         if latency is None:
             return
         self.stats.latency(latency)
+        if verdict.accepted:
+            self.station.answered(len(self.unanswered.waiting), verdict.value)
         if not self.unanswered.pending and self.t_first_step is not None \
                 and not self.finished and not self.advanced:
             # the answer to the newest state: step now, publish at the tick; the tick
@@ -345,6 +361,12 @@ class PlantNode(LoopNode):
             self.station.advance()
             self.advanced = True
             self.stats.computed(start)
+
+    def _on_horizon(self, msg):
+        stamp, ff = decode_horizon(msg, self.cfg.joint_name)
+        if not self.station.set_horizon(stamp, ff):
+            self._log('warning', 'command horizon rejected ('
+                      + ('invalid' if ff is None else 'for an unknown state') + ')', throttle=1.0)
 
     def _realtime_ready(self):
         """Whether the first real-time step may go (the graph is complete and has settled)."""
@@ -372,17 +394,20 @@ class PlantNode(LoopNode):
             self._drain()
         if self.t_first_step is None:
             self.t_first_step = now
-        elif not self.advanced and not self.finished:
-            # the command for the previous state is late: step with the last one (a miss)
+        elif not self.advanced:
+            # the command for the previous state is late: a miss; the station's rule decides
             self.stats.missed_deadlines += 1
+            self.station.late()
             self.station.advance()
             self.stats.computed(now)
         self.advanced = False
         # the times before publishing: the answer can come back before publish() returns
         self.unanswered.published(time.perf_counter(), time.time_ns())
-        self._publish_state(self.get_clock().now().nanoseconds)
+        stamp_ns = self.get_clock().now().nanoseconds
+        self.station.published(stamp_ns)
+        self._publish_state(stamp_ns)
         if self.finished:
-            # the state at stop_time is out; once, whichever callback took the last step
+            # also when the last step was taken on the answer, in the command callback
             self.stop_reported = True
             self._on_done(0)
 
