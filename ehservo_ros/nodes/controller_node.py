@@ -76,7 +76,7 @@ class ControllerNodeParams(LoopNodeParams):
     lockstep_ref_timeout: float = param(
         1.0, 'lockstep: a joint state whose reference has not come for this wall time is '
         'answered with a null command (stale reference), and so is every later one until '
-        'references return', 's', low=0.0, high=3600.0, low_open=True)
+        'references return (before the first reference, it waits)', 's', low=0.0, high=3600.0, low_open=True)
     estimator_window: int = param(8, 'samples of the position-only derivative estimator',
                                   '-', low=4, high=1000)
     # issue 14: late commands in real time (core/timing.py)
@@ -303,9 +303,18 @@ class ControllerNode(LoopNode):
 
     def _lockstep_stale_watch(self):
         timeout = self.node_params.value.lockstep_ref_timeout
-        if self.pending is not None and time.monotonic() - self.pending_since > timeout:
-            self._stale_start('reference')
-            self._null_answer()
+        if self.pending is None or time.monotonic() - self.pending_since <= timeout:
+            return
+        if self.last_ref_ns is None:
+            # no reference yet: its publisher is not discovered yet (seen once in 45 suite
+            # runs: a whole run of null commands). Answering null would run the plant through
+            # the experiment unsteered; waiting lets the plant resend until it comes.
+            self.get_logger().warning('lockstep: no reference yet on '
+                                      f'{self.node_params.value.reference_topic}, waiting '
+                                      'for the command node', throttle_duration_sec=5.0)
+            return
+        self._stale_start('reference')
+        self._null_answer()
 
     # -- lockstep ----------------------------------------------------------------------------
     def _try_lockstep(self):
