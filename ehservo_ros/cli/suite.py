@@ -107,7 +107,7 @@ def _failure(run_dir):
 
 
 def run_suite(args):
-    """Run the suite; return the exit code (non-zero if any run or analysis failed)."""
+    """Run the suite; return the exit code (non-zero if any run failed, tripped or is invalid)."""
     from ..analysis import analyze_bag, format_reproduction, format_summary, write_report
     try:
         # (run folder, experiment file, machine), the seed's machine first
@@ -194,8 +194,11 @@ def run_suite(args):
     if failed:
         print('ehservo suite: FAILED: ' + '; '.join(f'{n} ({reasons[n]})' for n in failed)
               + f' (logs in {out}/<experiment>/)', file=sys.stderr)
-        return 1
-    return 0
+    if invalid:
+        # a tripped or stopped run is a result that did not happen: the suite says so
+        print('ehservo suite: INVALID: ' + '; '.join(f'{n} ({s})' for n, s in
+                                                      sorted(invalid.items())), file=sys.stderr)
+    return 1 if failed or invalid else 0
 
 
 def add_parser(subparsers):
