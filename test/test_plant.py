@@ -241,3 +241,19 @@ def test_sensor_delay_in_steps():
         assert seen[k].speed == truth[j][1]
         assert seen[k].torque == pytest.approx(5e-5 * truth[j][2], rel=1e-15)
     assert seen[30].speed != truth[30][1]
+
+
+def test_null_command_after_random_moves_steps_on():
+    # a spool decaying onto a kink level at a null command once made the crossing search
+    # divide by zero (0/0 in the regula falsi), killing a real-time plant after a partition
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        sim = PlantSimulator(PlantParams())
+        u = 0.0
+        for _ in range(rng.integers(20, 400)):
+            if rng.random() < 0.05:
+                u = rng.uniform(-10, 10)
+            sim.step(u)
+        for _ in range(1500):
+            sim.step(0.0)
+        assert np.all(np.isfinite(sim.x))

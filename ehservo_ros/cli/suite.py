@@ -196,8 +196,8 @@ def run_suite(args):
               + f' (logs in {out}/<experiment>/)', file=sys.stderr)
     if invalid:
         # a tripped or stopped run is a result that did not happen: the suite says so
-        print('ehservo suite: INVALID: ' + '; '.join(f'{n} ({s})' for n, s in
-                                                      sorted(invalid.items())), file=sys.stderr)
+        names = '; '.join(f'{n} ({why})' for n, why in sorted(invalid.items()))
+        print(f'ehservo suite: INVALID: {names}', file=sys.stderr)
     return 1 if failed or invalid else 0
 
 

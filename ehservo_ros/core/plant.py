@@ -356,7 +356,10 @@ class _Core:
         for _ in range(100):
             if hi - lo <= 1e-13 * hi:
                 break
-            mid = (lo * fhi - hi * flo) / (fhi - flo)
+            # equal ends (a spool resting exactly on the level, e.g. at null with a null
+            # command) would divide by zero: bisect then
+            den = fhi - flo
+            mid = (lo * fhi - hi * flo) / den if den != 0.0 else 0.5 * (lo + hi)
             if not lo < mid < hi:
                 mid = 0.5 * (lo + hi)
             ft = valve_transition(mid, self.w, self.z)

@@ -76,7 +76,8 @@ class ControllerNodeParams(LoopNodeParams):
     lockstep_ref_timeout: float = param(
         1.0, 'lockstep: a joint state whose reference has not come for this wall time is '
         'answered with a null command (stale reference), and so is every later one until '
-        'references return (before the first reference, it waits)', 's', low=0.0, high=3600.0, low_open=True)
+        'references return (before the first reference, it waits)',
+        's', low=0.0, high=3600.0, low_open=True)
     estimator_window: int = param(8, 'samples of the position-only derivative estimator',
                                   '-', low=4, high=1000)
     # issue 14: late commands in real time (core/timing.py)
