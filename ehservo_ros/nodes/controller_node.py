@@ -76,7 +76,7 @@ class ControllerNodeParams(LoopNodeParams):
     lockstep_ref_timeout: float = param(
         1.0, 'lockstep: a joint state whose reference has not come for this wall time is '
         'answered with a null command (stale reference), and so is every later one until '
-        'references return (before the first reference, it waits)',
+        'references return (while no reference publisher is matched, it waits)',
         's', low=0.0, high=3600.0, low_open=True)
     estimator_window: int = param(8, 'samples of the position-only derivative estimator',
                                   '-', low=4, high=1000)
@@ -133,8 +133,9 @@ class ControllerNode(LoopNode):
         self.cmd_pub = self.create_publisher(Float64, cfg.command_topic,
                                              data_qos(cfg.qos_depth, transient_local=True))
         self.create_subscription(JointState, cfg.state_topic, self._on_state, qos)
-        self.create_subscription(JointTrajectory, cfg.reference_topic, self._on_reference,
-                                 data_qos(cfg.qos_depth, transient_local=True))
+        self.ref_sub = self.create_subscription(
+            JointTrajectory, cfg.reference_topic, self._on_reference,
+            data_qos(cfg.qos_depth, transient_local=True))
         self.cmd = Float64()
         # issue 14: the controller's side of the late-command rule, its horizons, and stalls
         # injected for tests (real time only)
@@ -306,12 +307,14 @@ class ControllerNode(LoopNode):
         timeout = self.node_params.value.lockstep_ref_timeout
         if self.pending is None or time.monotonic() - self.pending_since <= timeout:
             return
-        if self.last_ref_ns is None:
-            # no reference yet: its publisher is not discovered yet (seen once in 45 suite
-            # runs: a whole run of null commands). Answering null would run the plant through
-            # the experiment unsteered; waiting lets the plant resend until it comes.
-            self.get_logger().warning('lockstep: no reference yet on '
-                                      f'{self.node_params.value.reference_topic}, waiting '
+        if self.last_ref_ns is None and self.ref_sub.get_publisher_count() == 0:
+            # no reference publisher matched yet (seen once in 45 suite runs: a whole run of
+            # null commands, every topic complete). Answering null would run the plant through
+            # the experiment unsteered; waiting lets the plant resend until it is matched (a
+            # matched one's transient history then arrives). A matched publisher that sends
+            # nothing for this step (a restart) still goes stale as before.
+            self.get_logger().warning('lockstep: no reference publisher on '
+                                      f'{self.node_params.value.reference_topic} yet, waiting '
                                       'for the command node', throttle_duration_sec=5.0)
             return
         self._stale_start('reference')
