@@ -8,6 +8,7 @@ returning an exit code.
 
 import argparse
 import importlib
+import signal
 
 from ..rosenv import ensure_loopback
 
@@ -42,5 +43,9 @@ def build_parser():
 def main(argv=None):
     """Run ``ehservo`` with ``argv`` (default: the process arguments); return the exit code."""
     ensure_loopback()
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        # a shell without job control starts background jobs with SIGINT ignored: the
+        # runner would then ignore Ctrl-C and the stop it sends its nodes (stop_all)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     args = build_parser().parse_args(argv)
     return int(args.func(args) or 0)

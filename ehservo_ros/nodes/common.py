@@ -10,6 +10,7 @@ import contextlib
 from dataclasses import dataclass
 import os
 from pathlib import Path
+import signal
 import sys
 import time
 
@@ -179,6 +180,10 @@ def run_node(name, factory, args=None):
     the exit code of a run that ended by itself.
     """
     ensure_loopback()
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        # started as a background job of a shell without job control: take SIGINT again,
+        # the runner's stop (stop_all) and Ctrl-C go by it
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     rclpy.init(args=args)
     node = None
     code = 0
