@@ -1,7 +1,8 @@
 """
 Late commands, offline: which rule for a missing command keeps the loop stable.
 
-``python benchmarks/late_commands.py [--json] [--seed N] [--controller KIND] [--every N]``
+``python benchmarks/late_commands.py [--json] [--seed N] [--controller KIND] [--every N]
+[--knot N] [--design NAME]``
 
 Runs the offline closed loop (:func:`ehservo_ros.core.closed_loop.simulate`) with the
 timing model of :mod:`ehservo_ros.core.timing` for four timing cases (a persistent latency
@@ -11,8 +12,9 @@ beyond the period, as at normal priority with a busy core; stalls of 6 ms at 20/
 * ``last``: the plant holds the last command (the rule before issue 14);
 * ``null``: the valve to null on a missing command;
 * ``horizon_fbX``: the controller's predicted feed-forward
-  (:class:`~ehservo_ros.core.timing.CommandHorizon`, 50 periods, every 5th) plus the
-  last command's feedback decaying by X per period;
+  (:class:`~ehservo_ros.core.timing.CommandHorizon`, 50 periods, every 5th, a point
+  every ``--knot`` periods as the nodes send it, default theirs) plus the last command's
+  feedback decaying by X per period;
 * ``soft_last``: the last command held, with the SMC's gains reduced (c1 10000, c2 200,
   k1 100) -- a real-time-mode gain reduction.
 
@@ -36,8 +38,8 @@ from ehservo_ros.core.metrics import tracking_error_at  # noqa: E402
 from ehservo_ros.core.plant_params import PlantParams  # noqa: E402
 from ehservo_ros.core.signals import ShapedSetpoints, Sine  # noqa: E402
 from ehservo_ros.core.sweep import config_for  # noqa: E402
-from ehservo_ros.core.timing import (CommandHorizon, first_trip, TimingModel,  # noqa: E402
-                                     TimingParams)
+from ehservo_ros.core.timing import (CommandHorizon, first_trip, HorizonParams,  # noqa: E402
+                                     TimingModel, TimingParams)
 import numpy as np  # noqa: E402
 
 DT = 1e-3
@@ -77,7 +79,7 @@ def sine_run(plant, ctl, timing=None, *, frequency=5.0, duration=3.0, **kw):
             None if fault is None else fault.kind)
 
 
-def designs(plant, kind, every=5):
+def designs(plant, kind, every=5, knot=HorizonParams().knot):
     """Return ``{name: (controller config, simulate keywords factory)}``."""
     cfg = config_for(kind)
     soft = config_for(kind, None, **{f'{kind}.c1': 10000.0, f'{kind}.c2': 200.0,
@@ -85,7 +87,8 @@ def designs(plant, kind, every=5):
 
     def horizon(fb):
         return lambda: {'hold': 'horizon', 'feedback': fb,
-                        'horizon': CommandHorizon(cfg, plant, dt=DT, every=every)}
+                        'horizon': CommandHorizon(cfg, plant, dt=DT, every=every, knot=knot,
+                                                  tolerance=HorizonParams().tolerance)}
     out = {'last': (cfg, lambda: {'hold': 'last'}),
            'null': (cfg, lambda: {'hold': 'null'})}
     for fb in (0.0, 0.5, 0.8, 1.0):
@@ -102,10 +105,15 @@ def main(argv=None):
     parser.add_argument('--controller', default='smc_plus', help='controller kind')
     parser.add_argument('--every', type=int, default=5,
                         help='periods between two horizons (node.horizon.every)')
+    parser.add_argument('--knot', type=int, default=HorizonParams().knot,
+                        help='periods between two points of a horizon (node.horizon.knot)')
+    parser.add_argument('--design', action='append', default=None,
+                        help='run only this design (repeatable; the lockstep runs always)')
     args = parser.parse_args(argv)
     plant = PlantParams()
-    out = {'controller': args.controller, 'seed': args.seed, 'every': args.every, 'cases': {}}
-    table = designs(plant, args.controller, args.every)
+    out = {'controller': args.controller, 'seed': args.seed, 'every': args.every,
+           'knot': args.knot, 'cases': {}}
+    table = designs(plant, args.controller, args.every, args.knot)
     lock = {name: sine_run(plant, cfg) for name, (cfg, _) in
             (('nominal', table['last']), ('soft', table['soft_last']))}
     out['lockstep_sine'] = {k: {'amplitude_error_pct': v[0], 'phase_error_deg': v[1]}
@@ -115,6 +123,8 @@ def main(argv=None):
         tp = TimingParams(seed=args.seed, **kw)
         rows = {}
         for name, (cfg, make_kw) in table.items():
+            if args.design and name not in args.design:
+                continue
             ref = lock['soft' if name.startswith('soft') else 'nominal']
             row = setpoint_run(plant, cfg, TimingModel(tp, DT), **make_kw())
             a, p, trip = sine_run(plant, cfg, TimingModel(tp, DT), **make_kw())
@@ -126,7 +136,7 @@ def main(argv=None):
         print(json.dumps(out))
         return 0
     for case, rows in out['cases'].items():
-        print(f'[{case}] misses {rows["last"]["miss_pct"]:.1f} %')
+        print(f'[{case}] misses {next(iter(rows.values()))["miss_pct"]:.1f} %')
         for name, r in rows.items():
             ends = ' '.join(f'{e:+.3f}' for e in r['end_error_mrad'])
             print(f'  {name:14s} trip={str(r["trip"]):28s} p_max={r["max_pressure_mpa"]:6.2f} '

@@ -93,9 +93,19 @@ def test_horizon_message_round_trip_and_invalid_ones():
     from ehservo_ros.nodes.horizon import decode_horizon, DelayInjector, encode_horizon
     msg = encode_horizon(1_234_567_890_123, [0.5, -0.25, 1.0], 1_000_000)
     assert [p.time_from_start.nanosec for p in msg.points] == [0, 1_000_000, 2_000_000]
-    assert decode_horizon(msg) == (1_234_567_890_123, [0.5, -0.25, 1.0])
+    assert decode_horizon(msg, 1_000_000) == (1_234_567_890_123, [0.5, -0.25, 1.0])
     msg.points[1].effort = [float('nan')]
-    assert decode_horizon(msg)[1] is None
-    assert decode_horizon(encode_horizon(5, [1.0], 1000, joint='other'))[1] is None
+    assert decode_horizon(msg, 1_000_000)[1] is None
+    assert decode_horizon(encode_horizon(5, [1.0], 1000, joint='other'), 1000)[1] is None
+    # knots: the points at periods 0, 2, 4 and 5 only; the plant interpolates between them
+    ff = [0.0, 0.5, 1.0, 3.0, 5.0, -1.0]
+    sparse = encode_horizon(7, ff, 1000, knots=[0, 2, 4, 5])
+    assert [p.time_from_start.nanosec for p in sparse.points] == [0, 2000, 4000, 5000]
+    assert decode_horizon(sparse, 1000) == (7, ff)
+    # a point between two periods, times not increasing, or a first point after 0
+    for times in ([0, 1500, 4000, 5000], [0, 4000, 2000, 5000], [1000, 2000, 4000, 5000]):
+        for p, ns in zip(sparse.points, times):
+            p.time_from_start.nanosec = ns
+        assert decode_horizon(sparse, 1000)[1] is None, times
     idle = DelayInjector()
     assert not idle.maybe_stall() and idle.count == 0

@@ -157,6 +157,49 @@ def test_shaped_setpoints_follow_the_shaper():
         ShapedSetpoints([0.5, 0.1], [1.0, 0.5], 2.0)
 
 
+def test_horizon_knots_and_their_linear_expansion():
+    from ehservo_ros.core.timing import expand_horizon, horizon_knots
+    assert horizon_knots(50, 5).tolist() == list(range(0, 51, 5))
+    assert horizon_knots(12, 5).tolist() == [0, 5, 10, 12]
+    assert horizon_knots(3, 1).tolist() == [0, 1, 2, 3]
+    assert horizon_knots(20, 5, breaks=[13]).tolist() == [0, 5, 10, 12, 13, 15, 20]
+    with pytest.raises(ParameterError, match='knot'):
+        horizon_knots(10, 0)
+    ff = expand_horizon([0, 5, 10, 12], [1.0, 2.0, 0.0, 1.0])
+    assert ff.tolist() == pytest.approx([1.0, 1.2, 1.4, 1.6, 1.8, 2.0, 1.6, 1.2, 0.8, 0.4,
+                                         0.0, 0.5, 1.0])
+    two = expand_horizon([0, 2], np.array([[0.0, 1.0], [2.0, 3.0]]))
+    assert two.tolist() == [[0.0, 1.0], [1.0, 2.0], [2.0, 3.0]]
+
+
+def test_sparse_horizon_is_within_its_tolerance_and_exact_at_its_knots():
+    """Knots every 5 periods, more where the line misses (the reversal's spike) by 1 mV."""
+    from ehservo_ros.core.timing import refine_knots
+    pp = PlantParams()
+    sig = Sine(amplitude=math.radians(1.0), frequency=5.0)
+    full = CommandHorizon('smc_plus', pp, dt=DT, steps=50, every=5)
+    sparse = CommandHorizon('smc_plus', pp, dt=DT, steps=50, every=5, knot=5)
+    # the jerk of the extrapolated reference ends after 10 ms: both sides are knots
+    assert sparse.base_knots.tolist() == [0, 5, 10, 11] + list(range(15, 51, 5))
+    points = []
+    for t in np.arange(0.6, 0.8, 0.005):  # a speed reversal at 0.748 s
+        ref = sig.evaluate(t)
+        a, b = full.feedforward(t, ref), sparse.feedforward(t, ref)
+        assert a.shape == b.shape == (51,)
+        assert np.array_equal(a[sparse.knots], b[sparse.knots])
+        assert np.max(np.abs(a - b)) <= 0.001, t
+        points.append(len(sparse.knots))
+    assert min(points) == 12 and max(points) > 12 and np.median(points) < 20, points
+    # a batch gives each column its own knots, the same as one by one
+    ref = sig.evaluate(0.73)
+    col = sparse.feedforward(0.73, ref)
+    batch = CommandHorizon('smc_plus', pp, dt=DT, steps=50, every=5, knot=5, batch=2)
+    two = batch.feedforward(0.73, Reference(*(np.array([v, v]) for v in
+                                              (ref.r, ref.rd, ref.rdd, ref.rddd))))
+    assert np.array_equal(two[:, 0], col) and np.array_equal(two[:, 1], col)
+    assert refine_knots(np.zeros(11), [0, 10], 0.0).tolist() == [0, 10]
+
+
 def test_batch_horizon_equals_the_scalar_one_per_column():
     pp = PlantParams()
     batch = CommandHorizon('smc_plus', pp, dt=DT, steps=8, every=1, batch=3)

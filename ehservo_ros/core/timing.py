@@ -30,7 +30,7 @@ command where no horizon was sent (``hold: last``, the old rule).
 
 from dataclasses import dataclass
 import math
-from typing import Any, Optional
+from typing import Any, Optional, Sequence
 
 import numpy as np
 
@@ -39,7 +39,8 @@ from .reference import Reference
 
 __all__ = ['TimingParams', 'TimingModel', 'TimingEvents', 'fit_latencies',
            'MissingCommandRule', 'CommandHorizon', 'HorizonParams', 'HorizonSender',
-           'state_answer', 'extrapolate', 'first_trip', 'HOLD_RULES', 'LATE_AFTER', 'Z99']
+           'state_answer', 'extrapolate', 'horizon_knots', 'refine_knots',
+           'expand_horizon', 'first_trip', 'HOLD_RULES', 'LATE_AFTER', 'Z99']
 
 # the standard normal's 99th percentile: p99 = median * exp(Z99 * sigma) for a log-normal
 Z99 = 2.3263478740408408
@@ -322,6 +323,59 @@ class MissingCommandRule:
         return self.u
 
 
+def horizon_knots(steps: int, knot: int = 1, breaks: Sequence[int] = ()) -> np.ndarray:
+    """
+    Return the periods ``0, knot, 2 knot, ..., steps`` a horizon carries (``steps`` always).
+
+    ``breaks`` are further periods (inside the horizon) where the prediction jumps, with the
+    period before each: a line across a jump would smear it over a whole knot interval.
+    The horizon message holds the prediction at its knots only; the plant interpolates
+    linearly between them (:func:`expand_horizon`), as any trajectory consumer does between
+    two points. Building and reading message points is most of a horizon's cost in Python
+    (docs/realtime.md), so a sparse horizon costs a fraction of a full one.
+    """
+    steps, knot = int(steps), int(knot)
+    if steps < 0 or knot < 1:
+        raise ParameterError(f'horizon knots: steps = {steps!r} >= 0 and knot = {knot!r} >= 1 '
+                             'required')
+    index = set(range(0, steps + 1, knot)) | {steps}
+    index |= {b for i in breaks for b in (int(i) - 1, int(i)) if 0 <= b <= steps}
+    return np.array(sorted(index))
+
+
+def refine_knots(ff: Any, knots: Any, tolerance: float) -> np.ndarray:
+    """
+    Return ``knots`` with the periods added where the line between them misses ``ff``.
+
+    A period whose linear interpolation is more than ``tolerance`` [V] off becomes a knot,
+    until none is: the one-period spike of the friction feed-forward at a speed reversal is
+    kept exactly, neither lost nor smeared over a knot interval.
+    """
+    ff = np.asarray(ff, dtype=float)
+    index = np.asarray(knots)
+    while True:
+        bad = np.abs(expand_horizon(index, ff[index]) - ff) > tolerance
+        if not bad.any():
+            return index
+        index = np.union1d(index, np.flatnonzero(bad))
+
+
+def expand_horizon(index: Any, values: Any) -> np.ndarray:
+    """
+    Return the horizon for every period ``0 .. index[-1]`` from its knots (linear).
+
+    ``values`` has one row per knot (shape (K,) or (K, N)); the result one row per period.
+    At a knot the value is the knot's own, exactly, so the controller's copy of the rule and
+    the plant's agree bit for bit.
+    """
+    index = np.asarray(index, dtype=float)
+    values = np.asarray(values, dtype=float)
+    periods = np.arange(int(index[-1]) + 1, dtype=float)
+    if values.ndim == 1:
+        return np.interp(periods, index, values)
+    return np.stack([np.interp(periods, index, column) for column in values.T], axis=1)
+
+
 def extrapolate(ref: Reference, tau: Any, *, jerk_time: float = math.inf) -> Reference:
     """
     Return the reference ``ref`` carried ``tau`` [s] ahead with its jerk held (Taylor).
@@ -369,6 +423,10 @@ class CommandHorizon:
         Periods predicted beyond the current one.
     every : int
         Periods between predictions.
+    knot, tolerance : int, float
+        Periods between two points of the horizon message, and the largest error [V] of the
+        line between them (:func:`refine_knots` adds points where it would be exceeded; knot
+        1: every period).
     batch : int, optional
         Columns of a batch (the prediction then has shape (steps + 1, batch)).
     jerk_time : float
@@ -376,8 +434,8 @@ class CommandHorizon:
 
     """
 
-    def __init__(self, config, plant_params, *, dt, steps=50, every=5, batch=None,
-                 jerk_time=0.01):
+    def __init__(self, config, plant_params, *, dt, steps=50, every=5, knot=1, tolerance=0.001,
+                 batch=None, jerk_time=0.01):
         from .controllers import make_controller
         from .controllers.model import ModelTerms
         if not 1 <= int(steps) <= 1000:
@@ -395,6 +453,12 @@ class CommandHorizon:
                                           batch=(self.steps + 1) * (batch or 1))
         self.lead = np.arange(self.steps + 1) * self.dt
         self.jerk_time = float(jerk_time)
+        self.tolerance = float(tolerance)
+        # the extrapolated jerk ends after jerk_time: the prediction jumps there
+        self.base_knots = horizon_knots(self.steps, knot,
+                                        breaks=np.flatnonzero(self.lead > self.jerk_time)[:1])
+        # the knots of the last scalar prediction (what the message carries)
+        self.knots = np.arange(self.steps + 1)
         self.reset()
 
     def reset(self):
@@ -406,7 +470,12 @@ class CommandHorizon:
         return self.last_k is None or k - self.last_k >= self.every or k < self.last_k
 
     def feedforward(self, t, ref):
-        """Return the feed-forward predicted for ``t + i dt``, i = 0 .. steps (one row each)."""
+        """
+        Return the feed-forward predicted for ``t + i dt``, i = 0 .. steps (one row each).
+
+        With ``knot`` > 1 the result is linear between knots (:func:`refine_knots`; those of
+        the last scalar call in :attr:`knots`): what the plant makes of the message.
+        """
         from .plant import Measurement
         fut = extrapolate(ref, self.lead, jerk_time=self.jerk_time)
         shape = fut.r.shape
@@ -418,7 +487,14 @@ class CommandHorizon:
             t + (self.lead[:, None] if len(shape) == 2 else self.lead), shape))
         u = self.controller.update(times, Measurement(angle=fut.r, speed=fut.rd,
                                                       torque=torque), fut)
-        return np.asarray(u, dtype=float).reshape(shape)
+        u = np.asarray(u, dtype=float).reshape(shape)
+        if len(self.base_knots) == self.steps + 1:
+            return u
+        if u.ndim == 1:
+            self.knots = refine_knots(u, self.base_knots, self.tolerance)
+            return expand_horizon(self.knots, u[self.knots])
+        return np.stack([expand_horizon(k, c[k]) for c in u.T
+                         for k in [refine_knots(c, self.base_knots, self.tolerance)]], axis=1)
 
     def predict(self, k, t, ref):
         """Return the prediction after state ``k`` at ``t`` when one is due, else None."""
@@ -471,6 +547,12 @@ class HorizonParams:
                        low=0, high=1000)
     every: int = param(5, 'real time: periods between two horizons', 'steps', low=1,
                        high=1000)
+    knot: int = param(5, 'real time: periods between two points of a horizon (the plant '
+                      'interpolates linearly between them; 1: every period)', 'steps', low=1,
+                      high=1000)
+    tolerance: float = param(0.001, 'real time: largest error of the line between two points '
+                             'of a horizon (more points where it would be exceeded)', 'V',
+                             low=0.0, high=10.0)
     topic: str = param('/valve_command_horizon', 'horizon topic '
                        '(trajectory_msgs/JointTrajectory, effort [V])')
     feedback: float = param(0.5, "decay per missing period of the last command's feedback",

@@ -158,7 +158,8 @@ class ControllerNode(LoopNode):
         if self.cfg.mode != 'realtime' or hz.steps == 0:
             return None
         return CommandHorizon(config, self.model, dt=self.dt, steps=hz.steps,
-                              every=min(hz.every, hz.steps))
+                              every=min(hz.every, hz.steps), knot=hz.knot,
+                              tolerance=hz.tolerance)
 
     def _config_check(self, new, old):
         """Refuse a configuration the controller cannot be built with."""
@@ -398,8 +399,8 @@ class ControllerNode(LoopNode):
             ff = self.sender.predict(stamp * 1e-9, self.latest_ref)
             if ff is not None:
                 self.horizon_pub.publish(encode_horizon(
-                    stamp, ff, step_ns(self.dt), joint=self.cfg.joint_name,
-                    msg=self.horizon_msg))
+                    stamp, ff, step_ns(self.dt), knots=self.sender.predictor.knots,
+                    joint=self.cfg.joint_name, msg=self.horizon_msg))
                 self.count(self.cfg.horizon.topic)
 
     def _on_timer(self):

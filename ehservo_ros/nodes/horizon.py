@@ -11,7 +11,8 @@ module only carries it over ROS:
   CommandHorizon`) as a ``trajectory_msgs/JointTrajectory`` on ``horizon.topic``
   (convention: docs/interface.md, "Command horizon"): ``header.stamp`` = the stamp of the
   joint state it follows, ``joint_names = [joint]``, ``points[i].time_from_start = i * dt``
-  and ``points[i].effort = [ff_i]`` [V], i = 0 .. steps;
+  and ``points[i].effort = [ff_i]`` [V], i = 0 .. steps; with ``horizon.knot`` > 1 only
+  every ``knot``-th period (and the last) has a point, the plant interpolating linearly;
 * the plant, when the answer to its newest state has not come by the next tick, applies
   the predicted feed-forward plus the last command's feedback decaying by
   ``horizon.feedback`` per period (``node.horizon.missing_command: horizon``; ``last`` is the
@@ -24,7 +25,7 @@ module only carries it over ROS:
 import math
 import time
 
-from ehservo_ros.core.timing import HorizonParams
+from ehservo_ros.core.timing import expand_horizon, HorizonParams
 from ehservo_ros.nodes.common import ns_from_stamp, stamp_from_ns
 from ehservo_ros.nodes.refmsg import _duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -32,28 +33,47 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 __all__ = ['HorizonParams', 'DelayInjector', 'encode_horizon', 'decode_horizon']
 
 
-def encode_horizon(stamp_ns, ff, dt_ns, *, joint='axis', msg=None):
-    """Return the horizon message of ``ff[i]`` for ``stamp + i dt`` (the convention above)."""
+def encode_horizon(stamp_ns, ff, dt_ns, *, knots=None, joint='axis', msg=None):
+    """
+    Return the horizon message of ``ff[i]`` for ``stamp + i dt`` (the convention above).
+
+    ``knots`` (periods, :func:`~ehservo_ros.core.timing.horizon_knots`) sends those points
+    only; default every period.
+    """
     msg = JointTrajectory() if msg is None else msg
     msg.header.stamp = stamp_from_ns(stamp_ns)
     msg.joint_names = [joint]
-    msg.points = [JointTrajectoryPoint(effort=[float(value)],
-                                       time_from_start=_duration(i * int(dt_ns)))
-                  for i, value in enumerate(ff)]
+    index = range(len(ff)) if knots is None else knots
+    msg.points = [JointTrajectoryPoint(effort=[float(ff[i])],
+                                       time_from_start=_duration(int(i) * int(dt_ns)))
+                  for i in index]
     return msg
 
 
-def decode_horizon(msg, joint='axis'):
-    """Return ``(stamp_ns, ff)`` of a horizon message, or ``(stamp_ns, None)`` if invalid."""
+def decode_horizon(msg, dt_ns, joint='axis'):
+    """
+    Return ``(stamp_ns, ff)`` of a horizon message, or ``(stamp_ns, None)`` if invalid.
+
+    ``ff`` has one value per period ``0 .. last point``, linear between the points
+    (:func:`~ehservo_ros.core.timing.expand_horizon`). Invalid: another joint, no point, a
+    point without exactly one finite effort, a first point not at 0, times not increasing or
+    not whole periods of ``dt_ns``.
+    """
     stamp = ns_from_stamp(msg.header.stamp)
     if list(msg.joint_names) != [joint] or not msg.points:
         return stamp, None
-    ff = []
+    index, values = [], []
     for p in msg.points:
         if len(p.effort) != 1 or not math.isfinite(p.effort[0]):
             return stamp, None
-        ff.append(float(p.effort[0]))
-    return stamp, ff
+        period, rest = divmod(ns_from_stamp(p.time_from_start), int(dt_ns))
+        if rest or (index and period <= index[-1]) or (not index and period != 0):
+            return stamp, None
+        index.append(period)
+        values.append(float(p.effort[0]))
+    if len(index) == index[-1] + 1:
+        return stamp, values
+    return stamp, expand_horizon(index, values).tolist()
 
 
 class DelayInjector:

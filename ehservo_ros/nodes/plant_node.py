@@ -363,7 +363,7 @@ class PlantNode(LoopNode):
             self.stats.computed(start)
 
     def _on_horizon(self, msg):
-        stamp, ff = decode_horizon(msg, self.cfg.joint_name)
+        stamp, ff = decode_horizon(msg, self.dt_ns, self.cfg.joint_name)
         if not self.station.set_horizon(stamp, ff):
             self._log('warning', 'command horizon rejected ('
                       + ('invalid' if ff is None else 'for an unknown state') + ')', throttle=1.0)
