@@ -46,7 +46,9 @@ the other one is beside it under ``single``. Keys per executor:
 quotient), ``pingpong_p50_us``, ``pingpong_b2b_p50_us``, ``pingpong_b2b_p99_us``,
 ``state_age_p50_us``/``p99_us`` (joint state on arrival at the controller: the first half of
 the round trip), ``controller_compute_mean_us``, ``period_jitter_us``, ``steps``,
-``plant_faults``, ``controller_faults``, ``trips``, the tracking keys above; top level also
+``plant_faults``, ``controller_faults``, ``trips``, the tracking keys above,
+``cpu_pct`` (per loop node, % of one core, from its own process clock over its life: every
+thread, whatever the machine's load) and ``loop_cpu_pct`` (their sum); top level also
 ``priority``, ``recorder``, ``controller``, ``executor``, ``hog``.
 """
 
@@ -172,7 +174,8 @@ def tracking(summary, args):
     from ehservo_ros.core.plant_params import PlantParams
     from ehservo_ros.core.signals import Sine
     from ehservo_ros.core.sweep import trajectory_state
-    from ehservo_ros.core.timing import CommandHorizon, fit_latencies, TimingModel
+    from ehservo_ros.core.timing import (CommandHorizon, fit_latencies, HorizonParams,
+                                         TimingModel)
     if not summary.get('bag'):
         return {}
     data = read_bag(summary['bag'])
@@ -210,7 +213,9 @@ def tracking(summary, args):
         out['timing_fit'] = f'no fit: {exc}'
         return out
     if args.hold == 'horizon':
-        kw['horizon'] = CommandHorizon(args.controller, plant, dt=STEP)
+        hz = HorizonParams()  # the nodes' defaults: the horizon as the plant receives it
+        kw['horizon'] = CommandHorizon(args.controller, plant, dt=STEP, steps=hz.steps,
+                                       every=hz.every, knot=hz.knot, tolerance=hz.tolerance)
     pred = offline(**kw)
     out.update(offline_amplitude_error_pct=pred[0], offline_phase_error_deg=pred[1],
                timing_fit={k: getattr(fitted, k) for k in fitted.__dataclass_fields__})
@@ -240,7 +245,13 @@ def measure(executor, args, tmp):
     st = summary['plant_stats'] or {}
     ctl = controller_stats(summary)
     steps = st.get('steps') or 0
+    from ehservo_ros.cli.run import read_stats
+    # CPU per node [% of a core] from its own clock (every thread), independent of the load
+    cpu = {node: (read_stats(Path(tmp) / executor, node) or {}).get('cpu_pct')
+           for node in ('plant_node', 'controller_node', 'command_node')}
     return {
+        'cpu_pct': cpu,
+        'loop_cpu_pct': sum(v for v in cpu.values() if v is not None),
         **tracking(summary, args),
         'deadline_miss_pct': 100.0 * st.get('missed_deadlines', 0) / steps if steps else None,
         'latency_p50_us': st.get('latency_p50_us'),
@@ -282,9 +293,10 @@ def combine(rounds):
     out['controller_faults'] = [r['controller_fault'] for r in rounds]
     out['trips'] = sum(1 for r in rounds if r['plant_fault'] not in (None, 'none')
                        or r['controller_fault'] not in (None, 'none'))
-    keys = ('deadline_miss_pct', 'latency_p99_us', 'pingpong_p99_us', 'p99_ratio',
-            'plant_fault', 'controller_fault', 'amplitude_error_pct', 'phase_error_deg',
-            'offline_amplitude_error_pct', 'offline_phase_error_deg', 'setpoint_errors_mrad')
+    keys = ('deadline_miss_pct', 'loop_cpu_pct', 'latency_p99_us', 'pingpong_p99_us',
+            'p99_ratio', 'plant_fault', 'controller_fault', 'amplitude_error_pct',
+            'phase_error_deg', 'offline_amplitude_error_pct', 'offline_phase_error_deg',
+            'setpoint_errors_mrad')
     out['rounds'] = [{k: r[k] for k in keys if k in r} for r in rounds]
     return out
 

@@ -12,6 +12,7 @@ attribute is set in ``__init__``; a subclass adds its own and fills the hooks
 
 import json
 from pathlib import Path
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from ehservo_ros.core.validation import InputCounters
@@ -75,6 +76,8 @@ class LoopNode(Node):
         self.published = {}
         self.done = Future()
         self.exit_code = 0
+        # the CPU the node takes from here on (every thread: DDS's too), for the statistics
+        self._cpu0 = (time.process_time(), time.monotonic())
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
                                               data_qos(cfg.qos_depth))
         self.create_service(Trigger, '~/reset_fault', self._on_reset_fault)
@@ -116,7 +119,9 @@ class LoopNode(Node):
     def final_stats(self):
         """Return the statistics written to ``node.stats_file`` (with ``published``)."""
         self.stats.extra.update(self.input_counts())
-        return {**self.stats.summary(), 'published': dict(self.published)}
+        cpu, wall = (time.process_time() - self._cpu0[0], time.monotonic() - self._cpu0[1])
+        return {**self.stats.summary(), 'published': dict(self.published), 'cpu_s': cpu,
+                'cpu_pct': 100.0 * cpu / wall if wall > 0 else None}
 
     def write_stats(self):
         """Write :meth:`final_stats` to ``node.stats_file`` (nothing when it is '')."""
