@@ -20,8 +20,10 @@ from ehservo_ros.core.paramspec import param, ParameterError
 from ehservo_ros.nodes.rtsched import apply_scheduling, PRIORITY_MAX
 from ehservo_ros.rosenv import ensure_loopback
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 __all__ = [
     'EXECUTORS',
@@ -35,6 +37,7 @@ __all__ = [
     'make_executor',
     'spin_until_done',
     'run_node',
+    'flush_publishers',
 ]
 
 # wall time for a shutdown under way to show in the context [s] (see spin_until_done)
@@ -140,15 +143,45 @@ def spin_until_done(node, kind='single', *, priority=0):
 
 def _spin(node, executor, kind):
     done = getattr(node, 'done', None)
-    if kind == 'events':
-        # rclpy 7.1.6 (PyPI): EventsExecutor.spin() and spin_until_future_complete()
-        # dispatch nothing here; spin_once() does (measured in benchmarks/realtime.py)
-        while node.context.ok() and (done is None or not done.done()):
-            executor.spin_once(timeout_sec=0.1)
-    elif done is None:
-        executor.spin()
-    else:
-        executor.spin_until_future_complete(done)
+    # rclpy 7.1.6 (PyPI): EventsExecutor.spin() and spin_until_future_complete() dispatch
+    # nothing here; spin_once() does (measured in benchmarks/realtime.py). For both kinds the
+    # wait is bounded, so that a stop signal (run_node's handler) is taken within 0.1 s
+    while node.context.ok() and (done is None or not done.done()) and _STOP['signal'] is None:
+        executor.spin_once(timeout_sec=0.1)
+
+
+# the stop signal run_node's handler took (None: none yet)
+_STOP = {'signal': None}
+
+
+def _stop_signal(signum, frame):
+    """
+    SIGINT/SIGTERM: note it; the spin loop ends within 0.1 s, the context still up.
+
+    Never raise here: the handler runs between two bytecodes of whatever callback is running,
+    and the events executor turns an exception out of a callback into a fatal error.
+    """
+    _STOP['signal'] = signum
+
+
+def flush_publishers(node, timeout=1.0):
+    """
+    Wait until every reliable reader has acknowledged what ``node`` published (``timeout``).
+
+    A stop must not drop the messages still in flight: the run's completeness check counts
+    every message a node says it published against the bag (issue 13).
+    """
+    deadline = time.monotonic() + timeout
+    for pub in list(node.publishers):
+        left = deadline - time.monotonic()
+        if left <= 0.0:
+            return False
+        try:
+            if not pub.wait_for_all_acked(Duration(seconds=left)):
+                return False
+        except RuntimeError:  # a context shut down meanwhile: nothing to wait for
+            return False
+    return True
 
 
 @contextlib.contextmanager
@@ -180,11 +213,12 @@ def run_node(name, factory, args=None):
     the exit code of a run that ended by itself.
     """
     ensure_loopback()
-    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
-        # started as a background job of a shell without job control: take SIGINT again,
-        # the runner's stop (stop_all) and Ctrl-C go by it
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    rclpy.init(args=args)
+    # Our own SIGINT/SIGTERM handlers (also when started with SIGINT ignored, as a background
+    # job of a shell without job control: the runner's stop and Ctrl-C go by it): rclpy's
+    # would shut the context down at once, dropping what is still in flight to the recorder
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    _STOP['signal'] = None
+    previous = {sig: signal.signal(sig, _stop_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     code = 0
     try:
@@ -198,10 +232,17 @@ def run_node(name, factory, args=None):
         print(f'{name}: parameter error: {exc}', file=sys.stderr)
         code = 2
     finally:
+        # nothing may interrupt the flush and the statistics
+        for sig in previous:
+            signal.signal(sig, signal.SIG_IGN)
         if node is not None:
+            if node.context.ok():
+                flush_publishers(node)
             if hasattr(node, 'write_stats'):
                 # the counts of what it published, for the run's completeness check
                 node.write_stats()
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code
