@@ -22,16 +22,23 @@ from .bagdata import metadata_texts, parse_text
 from ..core.metrics import sine_fit
 from ..core.paramspec import from_mapping, ParameterError
 from ..core.plant_params import PlantParams
-from ..core.signals import _smooth, make_signal, SIGNALS
+from ..core.experiment import SETPOINT
+from ..core.signals import _smooth, make_signal, ShapedSetpoints, ShaperParams, SIGNALS
 
 __all__ = [
     'CONTROLLER_KINDS',
     'Experiment',
     'detect_experiment',
     'classify_reference',
+    'setpoint_moves',
+    'SETPOINT_TOLERANCE',
 ]
 
 CONTROLLER_KINDS = ('pid_ff', 'pid_tuned', 'pid', 'smc_paper', 'smc_plus')
+
+#: a setpoint reference is accepted when the core shaper regenerates it within this fraction
+#: of its travel (largest absolute difference); lockstep bags match to rounding (~1e-15)
+SETPOINT_TOLERANCE = 1e-6
 
 _NOT_PARAMS = {'profile', 'controller', 'kind', 'mode', 'duration', 'rate', 'name',
                'controller_kind', 'params', 'parameters'}
@@ -465,6 +472,223 @@ def _speed_stairs(t, r, span):
     return params
 
 
+def _rest_runs(r):
+    """
+    Return ``[(a, b)]``: index ranges (b exclusive, at least 2 samples) where ``r`` repeats.
+
+    The shaper at rest returns its position unchanged and lands exactly on the target, so a
+    rest is a run of equal samples (to 4 ulp: a bag keeps the float64 it was given).
+    """
+    tol = 4.0 * float(np.spacing(np.max(np.abs(r))))
+    same = np.concatenate([[0], (np.abs(np.diff(r)) <= tol).astype(np.int8), [0]])
+    edges = np.flatnonzero(np.diff(same))
+    return [(int(a), int(b) + 1) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def _shaped(targets, times, n, limits, initial):
+    """Return the first ``n`` samples of the core shaper's reference (``ShapedSetpoints``)."""
+    sig = ShapedSetpoints(targets, times, (n - 1) * limits.dt, params=limits, initial=initial)
+    return sig.evaluate(np.arange(n) * limits.dt).r
+
+
+def _last_target(seg, limits, initial, tol):
+    """
+    Return ``(target, seen)`` of a move still under way at the end of the record.
+
+    The shaper brakes later for a farther target, so the first sample where its reference
+    leaves ``seg`` says whether a trial target is too near (below ``seg`` for an upward move)
+    or too far: bisection. ``seen`` is False when the record ends before any braking, and
+    then ``target`` is only the nearest value consistent with it.
+    """
+    up = seg[-1] >= initial
+    sign = 1.0 if up else -1.0
+    near = float(np.max(seg) if up else np.min(seg))
+    travel = abs(near - initial) + limits.max_speed ** 2 / limits.max_accel \
+        + limits.max_speed * limits.max_accel / limits.max_jerk
+
+    def side(target):
+        dev = sign * (_shaped([target], [0.0], seg.size, limits, initial) - seg)
+        bad = np.flatnonzero(np.abs(dev) > tol)
+        return 0.0 if bad.size == 0 else float(np.sign(dev[bad[0]]))
+
+    far = near + sign * 2.0 * travel
+    for _ in range(20):
+        if side(far) >= 0.0:
+            break
+        far += sign * 2.0 * travel
+    else:
+        return far, False
+    lo, hi = near, far
+    if side(lo) >= 0.0:
+        return lo, side(lo) == 0.0 and side(lo + sign * travel) != 0.0
+    for _ in range(45):
+        mid = 0.5 * (lo + hi)
+        if side(mid) < 0.0:
+            lo = mid
+        else:
+            hi = mid
+    # braking was seen if a farther target no longer fits
+    return hi, side(hi + sign * max(1e-6 * travel, 1e3 * tol)) != 0.0
+
+
+def _shortest_decimal(value, rel):
+    """Return the decimal with the fewest significant digits within ``rel`` of ``value``."""
+    for digits in range(1, 17):
+        x = float(f'{value:.{digits - 1}e}')
+        if abs(x - value) <= rel * abs(value):
+            return x
+    return value
+
+
+def _limit_candidates(peak, reached, default, rel):
+    """
+    Return trial values of one shaper limit, the preferred first.
+
+    A reached limit is known to ``rel`` of its value; a configured limit is a short decimal
+    (YAML), so the shortest decimal within ``rel`` comes first: the shaper's discrete
+    decisions (bisection, landing) make a 1e-10 error in a limit visible in its reference.
+    """
+    if reached:
+        return list(dict.fromkeys([_shortest_decimal(peak, rel), peak]))
+    # never reached: any value above the peak that does not bind fits; the shipped one first
+    return ([default] if default >= peak else []) + [1.5 * peak]
+
+
+def setpoint_moves(t, r, *, limits=None, initial=None):
+    """
+    Recover a ``profile: setpoint`` reference: shaped moves between constant targets.
+
+    The reference must be sampled once per shaper step (the command node steps its
+    :class:`~ehservo_ros.core.signals.SetpointShaper` once per published reference; a lockstep
+    bag matches it to the joint states by stamp). Rests are runs of equal samples; a move
+    starts at the first sample that leaves a rest (the target was set at or before it) and
+    its target is the next rest (a move still under way at the end: the target by
+    bisection on the shaper). The limits come from the samples: jerk from the first step of
+    a move from rest (``6 |r_1 - r_0| / dt^3``), acceleration and speed from plateaus of the
+    second and first differences; a limit no move reaches is not identifiable, so the
+    shipped one (``ShaperParams``) is tried first, else 1.5 times the peak. The core's
+    :class:`~ehservo_ros.core.signals.ShapedSetpoints` must then regenerate ``r`` within
+    :data:`SETPOINT_TOLERANCE` of the travel.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample times [s] from the first reference (uniform).
+    r : numpy.ndarray
+        Reference angle [rad].
+    limits : ShaperParams, optional
+        Known limits and period (a stored configuration); estimated when None.
+    initial : float, optional
+        Angle the shaper started from; reconstructed when None.
+
+    Returns
+    -------
+    dict or None
+        ``targets``, ``times`` (the step at which each move starts), ``initial``,
+        ``max_speed``, ``max_accel``, ``max_jerk``, ``dt``, ``reached`` (which limits a move
+        reached), ``last_target_seen`` and ``residual`` (largest difference / travel); None
+        when ``r`` is not such a reference (then ``reason`` is not returned: see notes of the
+        caller).
+
+    """
+    t = np.asarray(t, dtype=float)
+    r = np.asarray(r, dtype=float)
+    n = r.size
+    if n < 8:
+        return None
+    # the period in whole ns (bag stamps are integer ns): the shaper's decisions are
+    # discrete, a period off by 1e-15 moves a landing by one step
+    dt = round(float(np.median(np.diff(t))) * 1e9) / 1e9
+    if not dt > 0.0 or np.max(np.abs(np.diff(t) - dt)) > 1e-3 * dt or abs(t[0]) > 1e-3 * dt:
+        return None
+    if limits is not None:
+        dt = limits.dt
+    travel = float(np.ptp(r))
+    rests = _rest_runs(r)
+    if not rests or travel <= 0.0:
+        return None
+    # moves: (first index, value at rest before it or None, landing index or None)
+    moves = []
+    if rests[0][0] > 0:
+        moves.append((0, None, rests[0][0]))
+    for (a, b), nxt in zip(rests, rests[1:] + [None]):
+        if b < n:
+            moves.append((b, float(r[b - 1]), None if nxt is None else nxt[0]))
+    if not moves:
+        return None
+    if moves[0][1] is None:
+        if initial is None:
+            if moves[0][2] is not None and moves[0][2] < 2:
+                return None
+            # the first two steps from rest at full jerk: r_k = r_init + J (k dt)^3 / 6 (k = 1, 2)
+            initial = float(r[0] - (r[1] - r[0]) / 7.0)
+        moves[0] = (0, float(initial), moves[0][2])
+    elif initial is None:
+        initial = float(r[0])
+    for s, p0, land in moves:
+        # from rest the shaper starts at full jerk: r_k - r_rest = J (k dt)^3 / 6, k = 1, 2
+        # (cheap: a ramp gives 2, a smooth step 16 or more)
+        if (n if land is None else land) - s > 2 and \
+                not abs((r[s + 1] - p0) - 8.0 * (r[s] - p0)) <= 1e-6 * abs(r[s + 1] - p0):
+            return None
+    first_steps = [abs(float(r[s]) - p0) for s, p0, _ in moves]
+    d1 = np.abs(np.diff(r))
+    d2 = np.abs(np.diff(r, 2))
+    defaults = ShaperParams()
+    peaks, reached = {}, {}
+    for name, values, scale in (('max_speed', d1, dt), ('max_accel', d2, dt ** 2)):
+        top = float(values.max())
+        near = values >= top * (1.0 - 1e-6)
+        reached[name] = int(np.count_nonzero(near)) >= 3
+        peaks[name] = float(np.mean(values[near]) if reached[name] else top) / scale
+    peaks['max_jerk'] = 6.0 * max(first_steps) / dt ** 3
+    reached['max_jerk'] = True
+    if limits is not None:
+        trials = [limits]
+    else:
+        if min(peaks.values()) <= 0.0:
+            return None
+        # a first step is known to a few ulp of the angle it starts from
+        rel = {'max_speed': 1e-8, 'max_accel': 1e-8,
+               'max_jerk': max(1e-8, 16.0 * float(np.spacing(np.max(np.abs(r))))
+                               / max(min(first_steps), 1e-300))}
+        options = [_limit_candidates(peaks[k], reached[k], getattr(defaults, k), rel[k])
+                   for k in ('max_speed', 'max_accel', 'max_jerk')]
+        trials = []
+        for v in options[0]:
+            for a in options[1]:
+                for j in options[2]:
+                    try:
+                        trials.append(ShaperParams(max_speed=v, max_accel=a, max_jerk=j, dt=dt))
+                    except ParameterError:
+                        continue
+    tol = SETPOINT_TOLERANCE * travel
+    best = None
+    for lim in trials:
+        targets, times, seen = [], [], True
+        for s, p0, land in moves:
+            if land is not None:
+                target = float(r[land])
+            else:
+                target, seen = _last_target(r[s:], lim, p0, 1e-3 * tol)
+            targets.append(target)
+            times.append(float(s * lim.dt))
+        err = float(np.max(np.abs(_shaped(targets, times, n, lim, initial) - r)))
+        if best is None or err < best[0] - 1e-12 * travel:
+            best = (err, lim, targets, times, seen)
+        if err <= 1e-12 * travel or (not seen and err <= tol):
+            # exact, or as exact as a target that is only bounded allows
+            break
+    err, lim, targets, times, seen = best
+    if not err <= tol:
+        return None
+    return {'targets': tuple(targets), 'times': tuple(times), 'initial': float(initial),
+            'max_speed': lim.max_speed, 'max_accel': lim.max_accel,
+            'max_jerk': lim.max_jerk, 'dt': lim.dt,
+            'reached': {k: reached[k] for k in ('max_speed', 'max_accel', 'max_jerk')},
+            'last_target_seen': bool(seen), 'residual': err / travel}
+
+
 def classify_reference(t, r):
     """
     Classify a reference signal from its samples alone.
@@ -499,6 +723,11 @@ def classify_reference(t, r):
         k = int(jumps[0])
         return 'step', {'amplitude': float(r[k + 1] - r[k]), 'time': float(t[k + 1]),
                         'offset': float(r[k])}, 'one jump in the reference'
+    moves = setpoint_moves(t, r)
+    if moves is not None:
+        return SETPOINT, moves, 'shaped moves between rests (targets at the rests, limits ' \
+            'from the first steps and difference plateaus), regenerated by the core ' \
+            f'setpoint shaper within {SETPOINT_TOLERANCE:g} of the travel'
     # ramp: a line after the reference starts moving
     first = int(moving[0]) if moving.size else 0
     tt, rr = t[first:], r[first:]

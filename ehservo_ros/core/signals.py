@@ -684,7 +684,8 @@ class ShapedSetpoints:
             out[:, k] = (ref.r, ref.rd, ref.rdd, ref.rddd)
         self._ref = out
 
-    def evaluate(self, t):
+    def evaluate(self, t: TimeLike) -> Reference:
         """Return the :class:`Reference` of the step at ``t`` [s] (held after the end)."""
-        k = min(max(int(round(float(t) / self.dt)), 0), self._ref.shape[1] - 1)
-        return Reference(*(float(v) for v in self._ref[:, k]))
+        t = _time(t)
+        k = np.clip(np.rint(t / self.dt).astype(np.int64), 0, self._ref.shape[1] - 1)
+        return _out(t, *self._ref[:, k])
