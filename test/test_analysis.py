@@ -608,3 +608,106 @@ def test_tripped_and_stopped_runs_are_marked_with_empty_metrics(tmp_path):
     assert rmse_row.split('|')[3].strip() == '-'
     # a tripped run does not count as passing in the bandwidth
     assert double_ten_bandwidths([a_trip])[('pid', 1.0)][0] == 0.0
+
+
+# -- the command node's setpoint profile (issue 13 part 4) ------------------------------------
+
+SETPOINT_CASES = [
+    # targets, times, duration, limits, initial
+    ((0.5, -0.3, 0.0), (0.1, 2.0, 4.0), 5.0, {}, 0.0),
+    # the target arrived before the first reference: the move starts at the first sample
+    ((0.3,), (0.0,), 1.0, {}, 0.1),
+    ((0.02, 0.5), (0.05, 0.5), 1.2, {'max_speed': 2.0, 'max_accel': 50.0, 'max_jerk': 3000.0},
+     0.0),
+    # a short move that reaches neither the speed nor the acceleration limit
+    ((0.01, -0.01, 0.2), (0.2, 0.8, 1.0), 2.0, {'max_speed': 0.5}, -0.2),
+]
+
+
+def _shaped_reference(targets, times, duration, limits, initial):
+    from ehservo_ros.core.signals import ShapedSetpoints, ShaperParams
+    sig = ShapedSetpoints(targets, times, duration, params=ShaperParams(**limits),
+                          initial=initial)
+    # relative times as the analysis makes them: integer ns stamps, then seconds
+    t = (np.arange(int(round(duration / 1e-3)) + 1) * 1_000_000) * 1e-9
+    return sig, t, sig.evaluate(t).r
+
+
+@pytest.mark.parametrize('targets, times, duration, limits, initial', SETPOINT_CASES)
+def test_classify_reference_setpoint_moves(targets, times, duration, limits, initial):
+    """Shaped moves of the core's shaper: targets, move times, limits and start recovered."""
+    from ehservo_ros.core.signals import ShapedSetpoints, ShaperParams
+    _, t, r = _shaped_reference(targets, times, duration, limits, initial)
+    prof, p, how = classify_reference(t, r)
+    assert prof == 'setpoint' and 'shaped moves' in how
+    assert p['targets'] == targets
+    np.testing.assert_allclose(p['times'], times, rtol=0, atol=1e-12)
+    expected = ShaperParams(**limits)
+    for key in ('max_speed', 'max_accel', 'max_jerk', 'dt'):
+        assert p[key] == getattr(expected, key), key
+    assert p['initial'] == pytest.approx(initial, abs=1e-12)
+    assert p['last_target_seen'] is True and p['residual'] == 0.0
+    again = ShapedSetpoints(p['targets'], p['times'], duration,
+                            params=ShaperParams(**{k: p[k] for k in (
+                                'max_speed', 'max_accel', 'max_jerk', 'dt')}),
+                            initial=p['initial']).evaluate(t).r
+    assert np.array_equal(again, r)
+
+
+def test_classify_reference_setpoint_move_under_way_at_the_end():
+    """A move cut by the end of the record: its target by bisection once braking shows."""
+    _, t, r = _shaped_reference((0.5,), (0.1,), 0.62, {}, 0.0)   # braking from ~0.57 s
+    prof, p, _ = classify_reference(t, r)
+    assert prof == 'setpoint' and p['last_target_seen'] is True
+    assert p['targets'][0] == pytest.approx(0.5, abs=1e-9)
+    _, t, r = _shaped_reference((0.5,), (0.1,), 0.4, {}, 0.0)    # still cruising
+    prof, p, _ = classify_reference(t, r)
+    assert prof == 'setpoint' and p['last_target_seen'] is False
+    # only a bound: the nearest target consistent with the record
+    assert r[-1] < p['targets'][0] < 0.5
+
+
+def test_classify_reference_not_a_setpoint_stays_unknown():
+    """Rests joined by smooth (not jerk-limited) moves, and a retarget under way, are not."""
+    t = np.arange(3001) / 1000.0
+    r = np.zeros_like(t)
+    for t0, dy in ((0.2, 0.3), (1.2, -0.5), (2.2, 0.1)):
+        s = np.clip((t - t0) / 0.4, 0.0, 1.0)
+        r = r + dy * 0.5 * (1.0 - np.cos(math.pi * s))
+    prof, _, how = classify_reference(t, r)
+    assert prof == 'unknown', how
+    # the core shaper, but a new target set while a move is under way (the reference never
+    # rests at the first): not recovered, and not mistaken for something else
+    _, t, r = _shaped_reference((0.01, -0.01, 0.2), (0.2, 0.6, 1.0), 2.0, {'max_speed': 0.5},
+                                -0.2)
+    assert classify_reference(t, r)[0] == 'unknown'
+
+
+def test_setpoint_bag_from_topics_like_its_configuration(tmp_path):
+    """A closed-loop setpoint run bagged with and without its configuration: one table row."""
+    from ehservo_ros.analysis import format_setpoints
+    from ehservo_ros.analysis.synth import closed_loop_run
+    targets, times, limits = (0.2, -0.1), (0.05, 0.8), {'max_speed': 0.6, 'max_jerk': 900.0}
+    sig, _, _ = _shaped_reference(targets, times, 1.6, limits, 0.0)
+    run = closed_loop_run('smc_plus', 'setpoint', {}, duration=1.6, signal=sig)
+    command = {'command_node': {'ros__parameters': {
+        'profile': 'setpoint', 'setpoint': {**limits, 'initial': 0.0},
+        'node': {'step': 0.001}}}}
+    stored = analyze_bag(write_bag(tmp_path / 'cfg_smc_plus', run, controller='smc_plus',
+                                   extra_config=command))
+    bare = analyze_bag(write_bag(tmp_path / 'bare_smc_plus', run, config=False,
+                                 diagnostics=False))
+    assert stored.sources['profile'].startswith('configuration')
+    assert 'moves from the reference topic' in stored.sources['profile']
+    assert bare.sources['profile'].startswith('topics (shaped moves')
+    assert stored.profile == bare.profile == 'setpoint'
+    for key in ('targets', 'times', 'max_speed', 'max_accel', 'max_jerk', 'dt', 'initial'):
+        assert stored.params[key] == bare.params[key], key
+    assert bare.params['targets'] == targets
+    rows = [format_setpoints([a]).splitlines()[-1].split('|')[2:] for a in (stored, bare)]
+    assert rows[0] == rows[1]
+    m = bare.metrics
+    assert len(m['moves']) == 2 and m['max_settling_time_s'] is not None
+    assert [mv['target_rad'] for mv in m['moves']] == list(targets)
+    # the smc_plus tracks a shaped move closely: no overshoot to speak of, settled
+    assert m['max_overshoot_pct'] < 5.0 and abs(m['final_error_rad']) < 1e-3

@@ -230,6 +230,67 @@ def test_replayed_suite_bag_analyses_like_the_original(tmp_path):
         assert b.metrics[key] == pytest.approx(a.metrics[key], rel=1e-6, abs=1e-9), key
 
 
+def strip_configuration(bag, out):
+    """Copy every message of ``bag`` into a new bag at ``out``: no attachments, no metadata."""
+    with BagReader(bag) as reader, BagWriter(out) as writer:
+        for topic, msg_type in reader.topics().items():
+            writer.add_topic(topic, msg_type)
+        for m in reader:
+            writer.write(m.topic, m.data, m.log_time_ns)
+    return out
+
+
+def test_setpoint_run_analyses_like_its_configuration_from_the_topics(tmp_path):
+    """
+    Issue 13 part 4: a setpoint run (``ehservo setpoint`` during a lockstep run), its bag
+    stripped of every stored configuration (as a replay or a rig gives it): the profile, the
+    targets, the move times and the shaper's limits are recovered from ``/reference`` alone,
+    and its setpoint-table row equals the row of the bag with its configuration.
+    """
+    from ehservo_ros.analysis import analyze_bag, format_setpoints
+    from ehservo_ros.cli.run import Experiment, run_experiment
+    from ehservo_ros.cli.setpoint import publish_setpoint
+    target = 0.3
+    exp = Experiment({
+        'name': 'setpoint_smc_plus', 'mode': 'lockstep', 'duration': 2.0, 'step': 0.001,
+        'controller': 'smc_plus', 'profile': 'setpoint', 'record': True, 'timeout': 180,
+        # non-default limits, so that nothing can come from the shipped ones; the plant waits
+        # at its start gate for the setpoint publisher's discovery (up to 3.4 s measured)
+        'overrides': {'command_node': {'setpoint.max_speed': 0.8, 'setpoint.max_jerk': 800.0},
+                      'plant_node': {'node.lockstep.start_delay': 4.0}}})
+    sent = []
+    # two readers: the command node and the recorder
+    helper = threading.Thread(target=lambda: sent.append(
+        publish_setpoint(target, wait=30.0, min_readers=2)), daemon=True)
+    helper.start()
+    code, summary = run_experiment(exp, tmp_path / 'run', log=lambda *a: None)
+    helper.join(40)
+    assert code == 0, summary
+    assert sent == [2]
+    bag = tmp_path / 'run' / 'bag'
+    bare = strip_configuration(bag, tmp_path / 'setpoint_smc_plus')
+    assert not BagReader(bare).metadata_records() and not BagReader(bare).attachments()
+    a = analyze_bag(bag)
+    b = analyze_bag(bare)
+    assert a.sources['profile'].startswith('configuration')
+    assert b.sources['profile'].startswith('topics (shaped moves')
+    assert a.profile == b.profile == 'setpoint'
+    assert a.params['targets'] == b.params['targets'] == (target,)
+    assert a.params['times'] == b.params['times']
+    for key, value in (('max_speed', 0.8), ('max_accel', 20.0), ('max_jerk', 800.0),
+                       ('dt', 0.001)):
+        assert a.params[key] == b.params[key] == value, key
+    assert a.params['residual'] == b.params['residual'] == 0.0
+    # the /setpoint topic was recorded: it agrees (a cross-check, never the source)
+    assert any('recovered target(s) are among' in n for n in b.notes), b.notes
+    row_a = format_setpoints([a]).splitlines()[-1]
+    row_b = format_setpoints([b]).splitlines()[-1]
+    assert row_a == row_b
+    assert a.metrics['moves'] == b.metrics['moves']
+    assert a.metrics['max_settling_time_s'] is not None
+    assert abs(a.metrics['final_error_rad']) < 1e-3
+
+
 def test_missing_bag_is_a_clear_error(tmp_path):
     code, err = replay(tmp_path / 'nope')
     assert code == 1 and 'no such bag' in err and 'Traceback' not in err

@@ -14,7 +14,8 @@ from .analyze import analyze_bag, analyze_bags, BagAnalysis
 from .bagdata import AnalysisError, read_bag
 from .report import default_out_dir, format_summary, write_report
 from .tables import (double_ten_bandwidths, format_bandwidth, format_chirps, format_comparison,
-                     format_reproduction, format_steps, format_table4, format_table5)
+                     format_reproduction, format_setpoints, format_steps, format_table4,
+                     format_table5)
 
 __all__ = [
     'AnalysisError',
@@ -30,6 +31,7 @@ __all__ = [
     'format_chirps',
     'format_comparison',
     'format_reproduction',
+    'format_setpoints',
     'format_steps',
     'format_table4',
     'format_table5',

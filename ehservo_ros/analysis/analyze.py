@@ -19,6 +19,7 @@ from scipy import signal as sps
 from .bagdata import read_bag
 from .detect import detect_experiment
 from ..core.envelope import frequency_limit
+from ..core.experiment import SETPOINT
 from ..core.friction import friction_torque, RAD_TO_DEG
 from ..core.metrics import (creep_metrics, double_ten, ramp_metrics, step_metrics,
                             tracking_error_at)
@@ -244,7 +245,9 @@ _TRACKING_KEYS = ('amplitude_error_pct', 'phase_error_deg', 'distortion_pct', 's
                   'mse', 'mae', 'rmse', 'mape', 'max_abs_error', 'deg', 'creep',
                   'creep_reversals', 'creep_stalls', 'speed_ratio_min', 'speed_ratio_mean',
                   'speed_ratio_max', 'rise_time_s', 'overshoot_pct', 'settling_time_s',
-                  'peak_time_s', 'bandwidth_3db_hz', 'double_ten_edge_hz')
+                  'peak_time_s', 'bandwidth_3db_hz', 'double_ten_edge_hz', 'moves',
+                  'max_overshoot_pct', 'max_settling_time_s', 'rms_error_rad',
+                  'final_error_rad')
 
 
 def run_trip(data, t0_ns=None):
@@ -435,6 +438,46 @@ def _envelope(plant, amplitude):
     return _ENVELOPES[key]
 
 
+def _setpoint_metrics(t, r, theta, p):
+    """
+    Return the metrics of a setpoint run: each move as a step to its target, and the run.
+
+    A move is measured from its start to the next one's (or the end): rise 10-90 %,
+    overshoot and 2 % settling of the angle relative to the angle at the move's start
+    (``core.metrics.step_metrics``; a move that does not settle in its window has
+    ``settling_time_s`` None, and so has the run's worst). A target equal to the angle at
+    the move's start has no step metrics.
+    """
+    starts = list(p['times']) + [math.inf]
+    moves = []
+    for i, target in enumerate(p['targets']):
+        win = (t >= starts[i] - 1e-12) & (t < starts[i + 1] - 1e-12)
+        before = np.flatnonzero(t < starts[i] - 1e-12)
+        y0 = float(theta[before[-1]]) if before.size else float(theta[0])
+        move = {'target_rad': float(target), 'time_s': float(starts[i]),
+                'travel_rad': float(target) - y0, 'rise_time_s': None, 'overshoot_pct': None,
+                'settling_time_s': None}
+        if np.count_nonzero(win) >= 2 and target != y0:
+            sm = step_metrics(t[win], float(target), theta[win], initial=y0,
+                              step_time=starts[i])
+            move.update(rise_time_s=_finite(sm.rise_time), overshoot_pct=_finite(
+                sm.overshoot_pct), settling_time_s=_finite(sm.settling_time))
+        moves.append(move)
+    over = [m['overshoot_pct'] for m in moves if m['overshoot_pct'] is not None]
+    settle = [m['settling_time_s'] for m in moves]
+    err = r - theta
+    return {'moves': moves, 'targets_rad': [float(v) for v in p['targets']],
+            'move_times_s': [float(v) for v in p['times']],
+            'max_overshoot_pct': max(over) if over else None,
+            'max_settling_time_s': max(settle) if settle and None not in settle else None,
+            'rms_error_rad': float(np.sqrt(np.nanmean(err ** 2))),
+            'final_error_rad': float(err[-1])}
+
+
+def _finite(value):
+    return float(value) if value is not None and math.isfinite(value) else None
+
+
 def _profile_metrics(exp, t, r, theta, omega, series, metrics, notes, settle):
     p = exp.params
     if exp.profile == 'sine':
@@ -484,6 +527,8 @@ def _profile_metrics(exp, t, r, theta, omega, series, metrics, notes, settle):
         metrics.update(step_rad=float(r[-1] - y0), step_time_s=ts, rise_time_s=sm.rise_time,
                        overshoot_pct=sm.overshoot_pct, settling_time_s=sm.settling_time,
                        peak_time_s=sm.peak_time)
+    elif exp.profile == SETPOINT and 'targets' in p:
+        metrics.update(_setpoint_metrics(t, r, theta, p))
     elif exp.profile == 'chirp':
         f0, f1 = float(p.get('f0', 0.0)), float(p.get('f1', 0.0))
         lo, hi = min(f0, f1), max(f0, f1)

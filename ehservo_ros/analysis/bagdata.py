@@ -42,6 +42,7 @@ DEFAULT_TOPICS = {
     'reference': '/reference',
     'diagnostics': '/diagnostics',
     'friction': '/plant/friction_torque',
+    'setpoint': '/setpoint',
 }
 
 _ROLE_TYPES = {

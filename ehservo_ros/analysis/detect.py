@@ -185,6 +185,32 @@ def _set_profile(exp, profile, params, source):
     return True
 
 
+def _set_setpoint(exp, command, experiment, source):
+    """
+    Record a stored ``profile: setpoint``: the shaper's limits, period and initial angle.
+
+    The targets are on no configuration (they come on ``/setpoint``): :func:`detect_experiment`
+    recovers them from the reference with these limits.
+    """
+    values = dict(command.get(SETPOINT) or {}) if isinstance(command.get(SETPOINT), dict) \
+        else {}
+    node = command.get('node') if isinstance(command.get('node'), dict) else {}
+    step = (experiment or {}).get('step', node.get('step', ShaperParams().dt))
+    try:
+        limits = from_mapping(ShaperParams, {**{k: v for k, v in values.items()
+                                                if k in ('max_speed', 'max_accel',
+                                                         'max_jerk')}, 'dt': step},
+                              prefix='setpoint.')
+        initial = float(values.get('initial', 0.0))
+    except (ParameterError, TypeError, ValueError) as exc:
+        exp.notes.append(f'stored setpoint limits ({source}) refused: {exc}')
+        return
+    exp.profile = SETPOINT
+    exp.params = {'max_speed': limits.max_speed, 'max_accel': limits.max_accel,
+                  'max_jerk': limits.max_jerk, 'dt': limits.dt, 'initial': initial}
+    exp.sources['profile'] = f'configuration ({source})'
+
+
 def _experiment_file(roots):
     """Return ``(source, mapping)`` of the first stored ``ehservo run`` experiment file."""
     for source, root in roots:
@@ -220,7 +246,9 @@ def _from_config(data, exp):
     if experiment and isinstance(experiment.get('profile'), str):
         profile = experiment['profile']
         c_src = c_src + [e_src]
-    if isinstance(profile, str) and profile in SIGNALS:
+    if profile == SETPOINT:
+        _set_setpoint(exp, command, experiment, 'stored ' + ', '.join(c_src))
+    elif isinstance(profile, str) and profile in SIGNALS:
         params = _profile_params(command, profile) if profile == command.get('profile') \
             else {}
         if experiment and isinstance(experiment.get('signal'), dict) \
@@ -670,7 +698,7 @@ def setpoint_moves(t, r, *, limits=None, initial=None):
             if land is not None:
                 target = float(r[land])
             else:
-                target, seen = _last_target(r[s:], lim, p0, 1e-3 * tol)
+                target, seen = _last_target(r[s:], lim, p0, 1e-6 * tol)
             targets.append(target)
             times.append(float(s * lim.dt))
         err = float(np.max(np.abs(_shaped(targets, times, n, lim, initial) - r)))
@@ -811,6 +839,49 @@ def _controller_from_topics(data):
     return 'unknown', 'not found (no configuration, diagnostics or bag name)'
 
 
+def _stored_setpoint_moves(exp, t, r):
+    """Recover the moves of a stored setpoint run from its reference, with the stored limits."""
+    if r is None:
+        exp.notes.append('setpoint run without a reference topic: its moves are unknown')
+        return
+    stored = exp.params
+    limits = ShaperParams(**{k: stored[k] for k in ('max_speed', 'max_accel', 'max_jerk',
+                                                     'dt')})
+    ok = np.isfinite(r)
+    moves = setpoint_moves(np.asarray(t)[ok], np.asarray(r)[ok], limits=limits,
+                           initial=stored['initial'])
+    if moves is None:
+        exp.notes.append('the reference is not the stored setpoint shaper\'s (targets set '
+                         'while a move is under way, or other limits): its moves are unknown')
+        return
+    exp.params = moves
+    exp.sources['profile'] += '; moves from the reference topic'
+
+
+def _check_setpoint_topic(exp, data):
+    """
+    Cross-check the recovered targets with the ``/setpoint`` messages, when recorded.
+
+    Never a source: a target equal to the angle at rest makes no move, one set while a move
+    is under way may be overtaken, and one beyond the node's ``max_abs_target`` is rejected.
+    """
+    series = data.series.get('setpoint')
+    if series is None or 'data' not in series.fields:
+        return
+    sent = [float(v) for v in series.fields['data'] if math.isfinite(v)]
+    got = list(exp.params['targets'])
+    if not exp.params.get('last_target_seen', True):
+        got = got[:-1]
+    it = iter(sent)
+    if all(any(abs(g - s) <= 1e-12 * max(1.0, abs(g)) for s in it) for g in got):
+        exp.notes.append(f'{series.topic}: the {len(got)} recovered target(s) are among the '
+                         f'{len(sent)} sent, in order')
+    else:
+        exp.notes.append(f'{series.topic} disagrees with the reference: sent '
+                         f'{[round(v, 9) for v in sent]}, recovered '
+                         f'{[round(v, 9) for v in got]} (the reference is what was tracked)')
+
+
 def detect_experiment(data, t=None, r=None):
     """
     Return the :class:`Experiment` of a bag.
@@ -826,6 +897,8 @@ def detect_experiment(data, t=None, r=None):
     """
     exp = Experiment()
     _from_config(data, exp)
+    if exp.profile == SETPOINT and exp.sources['profile'].startswith('configuration'):
+        _stored_setpoint_moves(exp, t, r)
     if 'profile' not in exp.sources:
         if r is None:
             exp.sources['profile'] = 'not found (no configuration, no reference topic)'
@@ -833,6 +906,8 @@ def detect_experiment(data, t=None, r=None):
             profile, params, how = classify_reference(t, r)
             exp.profile, exp.params = profile, params
             exp.sources['profile'] = f'topics ({how})'
+    if exp.profile == SETPOINT and 'targets' in exp.params:
+        _check_setpoint_topic(exp, data)
     if 'controller' not in exp.sources:
         exp.controller, exp.sources['controller'] = _controller_from_topics(data)
     exp.sources.setdefault('plant', 'default (reference plant; no stored plant configuration)')

@@ -13,8 +13,8 @@ from pathlib import Path
 
 from .paper import PAPER
 from .plots import write_plots
-from .tables import (format_bandwidth, format_chirps, format_comparison, format_steps,
-                     format_table4, format_table5)
+from .tables import (format_bandwidth, format_chirps, format_comparison, format_setpoints,
+                     format_steps, format_table4, format_table5)
 
 __all__ = ['default_out_dir', 'write_report', 'format_summary']
 
@@ -30,11 +30,11 @@ def format_summary(analyses, compare=True):
     """
     Return the tables of ``analyses`` as markdown (empty tables left out).
 
-    Table 4, the double-ten bandwidths, Table 5, steps, chirps and, when ``compare`` and
+    Table 4, the double-ten bandwidths, Table 5, steps, setpoint runs, chirps and, when ``compare`` and
     there are two bags or more, every bag side by side.
     """
     parts = [format_table4(analyses), format_bandwidth(analyses), format_table5(analyses),
-             format_steps(analyses), format_chirps(analyses)]
+             format_steps(analyses), format_setpoints(analyses), format_chirps(analyses)]
     if compare and len(analyses) > 1:
         parts.append('Side by side\n\n' + format_comparison(analyses))
     return '\n\n'.join(p for p in parts if p)

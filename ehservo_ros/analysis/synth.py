@@ -170,9 +170,12 @@ def synthetic_run(profile, params, *, duration, rate=1000.0, gain=1.0, lag_deg=0
                         profile=profile, params=dict(params), expected=expected)
 
 
-def closed_loop_run(controller, profile, params, *, duration, plant=None):
+def closed_loop_run(controller, profile, params, *, duration, plant=None, signal=None):
     """
     Run the offline closed loop (``core/closed_loop.py``) and return it as a SyntheticRun.
+
+    ``signal`` (an object with ``evaluate``, e.g. ``core.signals.ShapedSetpoints`` for
+    ``profile='setpoint'``) replaces ``make_signal(profile, params)``.
 
     The joint states are what the controller saw (the plant's sensor model), the effort the
     measured hydraulic torque, the friction the model's torque at the true speed;
@@ -180,7 +183,7 @@ def closed_loop_run(controller, profile, params, *, duration, plant=None):
     """
     from ..core.closed_loop import simulate
     plant = plant or PlantParams()
-    sig = make_signal(profile, params)
+    sig = make_signal(profile, params) if signal is None else signal
     res = simulate(plant, controller, sig, duration)
     t = np.asarray(res.t)
     omega_true = np.asarray(res.x[0, 1])

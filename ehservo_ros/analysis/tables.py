@@ -17,6 +17,7 @@ __all__ = [
     'format_table5',
     'format_bandwidth',
     'format_steps',
+    'format_setpoints',
     'format_chirps',
     'format_comparison',
     'format_reproduction',
@@ -204,6 +205,29 @@ def format_steps(analyses):
          'settling 2 % [ms]'], rows)
 
 
+def format_setpoints(analyses):
+    """Return a table of the setpoint runs (moves to topic-driven targets)."""
+    runs = [a for a in analyses if a.profile == 'setpoint' and 'targets_rad' in a.metrics]
+    if not runs:
+        return ''
+    rows = []
+    for a in runs:
+        m = a.metrics
+        status = m.get('status', 'ok')
+        rows.append([a.name if status == 'ok' else f'{a.name} ({status})', a.controller,
+                     str(len(m['targets_rad'])),
+                     ', '.join(f'{v * 180.0 / math.pi:.4g}' for v in m['targets_rad']),
+                     _num(m.get('max_overshoot_pct'), '{:.3f}'),
+                     _num(_ms(m.get('max_settling_time_s')), '{:.1f}'),
+                     _num(None if m.get('rms_error_rad') is None
+                          else m['rms_error_rad'] * 180.0 / math.pi, '{:.4e}'),
+                     _num(None if m.get('final_error_rad') is None
+                          else m['final_error_rad'] * 180.0 / math.pi, '{:+.3e}')])
+    return 'Setpoint runs: each move as a step to its target\n\n' + _table(
+        ['bag', 'controller', 'moves', 'targets [deg]', 'worst overshoot %',
+         'worst settling 2 % [ms]', 'RMS error [deg]', 'final error [deg]'], rows)
+
+
 def format_chirps(analyses):
     """Return a table of the chirp runs (-3 dB bandwidth, double-ten edge from the Bode)."""
     chirps = [a for a in analyses if a.profile == 'chirp' and 'f1_hz' in a.metrics]
@@ -230,7 +254,9 @@ _COMPARE = (
     ('passes', None), ('saturated_pct', '{:.2f}'), ('rate_deg_s', '{:.4g}'),
     ('mse', '{:.4e}'), ('mae', '{:.4e}'), ('rmse', '{:.4e}'), ('mape', '{:.4e}'),
     ('unit', None), ('creep', None), ('rise_time_s', '{:.4f}'), ('overshoot_pct', '{:.2f}'),
-    ('settling_time_s', '{:.4f}'), ('bandwidth_3db_hz', '{:.2f}'),
+    ('settling_time_s', '{:.4f}'), ('max_overshoot_pct', '{:.3f}'),
+    ('max_settling_time_s', '{:.4f}'), ('rms_error_rad', '{:.4e}'),
+    ('bandwidth_3db_hz', '{:.2f}'),
     ('double_ten_edge_hz', '{:.2f}'), ('max_abs_error_deg', '{:.4e}'),
     ('peak_command_v', '{:.3f}'), ('command_saturation_pct', '{:.2f}'),
     ('peak_load_pressure_mpa', '{:.3f}'), ('duration_s', '{:.3f}'), ('samples', '{:d}'),

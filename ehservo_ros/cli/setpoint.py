@@ -7,12 +7,13 @@ import time
 __all__ = ['publish_setpoint', 'add_parser']
 
 
-def publish_setpoint(angle, *, topic='/setpoint', wait=5.0):
+def publish_setpoint(angle, *, topic='/setpoint', wait=5.0, min_readers=1):
     """
     Publish one ``std_msgs/Float64`` target [rad] reliably; return the number of readers.
 
-    Waits up to ``wait`` seconds for a subscriber (the command node) and for it to
-    acknowledge the message.
+    Waits up to ``wait`` seconds for ``min_readers`` subscribers (the command node; a
+    recorder of ``/setpoint`` is another) and for them to acknowledge the message; with
+    fewer by then it publishes to those there are.
     """
     from ehservo_ros.nodes.common import data_qos
     import rclpy
@@ -25,7 +26,7 @@ def publish_setpoint(angle, *, topic='/setpoint', wait=5.0):
         node = rclpy.create_node('ehservo_setpoint', context=context)
         pub = node.create_publisher(Float64, topic, data_qos())
         deadline = time.monotonic() + wait
-        while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        while pub.get_subscription_count() < min_readers and time.monotonic() < deadline:
             time.sleep(0.02)
         readers = pub.get_subscription_count()
         if readers:
