@@ -242,34 +242,44 @@ def strip_configuration(bag, out):
 
 def test_setpoint_run_analyses_like_its_configuration_from_the_topics(tmp_path):
     """
-    Issue 13 part 4: a setpoint run (``ehservo setpoint`` during a lockstep run), its bag
-    stripped of every stored configuration (as a replay or a rig gives it): the profile, the
-    targets, the move times and the shaper's limits are recovered from ``/reference`` alone,
-    and its setpoint-table row equals the row of the bag with its configuration.
+    Issue 13 part 4: a setpoint run, analysed without its stored configuration.
+
+    ``ehservo setpoint`` during a lockstep run; the bag is copied without any stored
+    configuration (as a replay or a rig gives it): the profile, the targets, the move times
+    and the shaper's limits are recovered from ``/reference`` alone, and its setpoint-table
+    row equals the row of the bag with its configuration.
     """
+    import yaml
     from ehservo_ros.analysis import analyze_bag, format_setpoints
-    from ehservo_ros.cli.run import Experiment, run_experiment
+    from ehservo_ros.cli.run import load_experiment, run_experiment
     from ehservo_ros.cli.setpoint import publish_setpoint
     target = 0.3
-    exp = Experiment({
+    # an experiment file, as `ehservo run FILE` takes it (the recorder stores the file)
+    config = tmp_path / 'setpoint_smc_plus.yaml'
+    config.write_text(yaml.safe_dump({'experiment': {
         'name': 'setpoint_smc_plus', 'mode': 'lockstep', 'duration': 2.0, 'step': 0.001,
         'controller': 'smc_plus', 'profile': 'setpoint', 'record': True, 'timeout': 180,
         # non-default limits, so that nothing can come from the shipped ones; the plant waits
         # at its start gate for the setpoint publisher's discovery (up to 3.4 s measured)
         'overrides': {'command_node': {'setpoint.max_speed': 0.8, 'setpoint.max_jerk': 800.0},
-                      'plant_node': {'node.lockstep.start_delay': 4.0}}})
+                      'plant_node': {'node.lockstep.start_delay': 4.0}}}}))
+    exp = load_experiment(config)
     sent = []
     # two readers: the command node and the recorder
     helper = threading.Thread(target=lambda: sent.append(
         publish_setpoint(target, wait=30.0, min_readers=2)), daemon=True)
     helper.start()
-    code, summary = run_experiment(exp, tmp_path / 'run', log=lambda *a: None)
+    # OUT/bag is named after OUT: the same name as the copy's, so whole rows compare
+    out = tmp_path / 'run' / 'setpoint_smc_plus'
+    code, summary = run_experiment(exp, out, log=lambda *a: None)
     helper.join(40)
     assert code == 0, summary
     assert sent == [2]
-    bag = tmp_path / 'run' / 'bag'
+    bag = out / 'bag'
     bare = strip_configuration(bag, tmp_path / 'setpoint_smc_plus')
-    assert not BagReader(bare).metadata_records() and not BagReader(bare).attachments()
+    # the writer's own rosbag2 record only (custom_data null): no configuration is left
+    assert set(BagReader(bare).metadata_records()) == {'rosbag2'}
+    assert not BagReader(bare).attachments()
     a = analyze_bag(bag)
     b = analyze_bag(bare)
     assert a.sources['profile'].startswith('configuration')

@@ -19,10 +19,10 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .bagdata import metadata_texts, parse_text
+from ..core.experiment import SETPOINT
 from ..core.metrics import sine_fit
 from ..core.paramspec import from_mapping, ParameterError
 from ..core.plant_params import PlantParams
-from ..core.experiment import SETPOINT
 from ..core.signals import _smooth, make_signal, ShapedSetpoints, ShaperParams, SIGNALS
 
 __all__ = [
@@ -39,6 +39,9 @@ CONTROLLER_KINDS = ('pid_ff', 'pid_tuned', 'pid', 'smc_paper', 'smc_plus')
 #: a setpoint reference is accepted when the core shaper regenerates it within this fraction
 #: of its travel (largest absolute difference); lockstep bags match to rounding (~1e-15)
 SETPOINT_TOLERANCE = 1e-6
+
+# the limits of the setpoint shaper (core.signals.ShaperParams), as the command node names them
+_LIMITS = ('max_speed', 'max_accel', 'max_jerk')
 
 _NOT_PARAMS = {'profile', 'controller', 'kind', 'mode', 'duration', 'rate', 'name',
                'controller_kind', 'params', 'parameters'}
@@ -185,21 +188,19 @@ def _set_profile(exp, profile, params, source):
     return True
 
 
-def _set_setpoint(exp, command, experiment, source):
+def _set_setpoint(exp, values, step, source):
     """
     Record a stored ``profile: setpoint``: the shaper's limits, period and initial angle.
 
-    The targets are on no configuration (they come on ``/setpoint``): :func:`detect_experiment`
-    recovers them from the reference with these limits.
+    ``values`` are the command node's ``setpoint.*`` parameters (missing ones: the node's
+    defaults), ``step`` its period. The targets are on no configuration (they come on
+    ``/setpoint``): :func:`detect_experiment` recovers them from the reference with these
+    limits.
     """
-    values = dict(command.get(SETPOINT) or {}) if isinstance(command.get(SETPOINT), dict) \
-        else {}
-    node = command.get('node') if isinstance(command.get('node'), dict) else {}
-    step = (experiment or {}).get('step', node.get('step', ShaperParams().dt))
+    values = values if isinstance(values, dict) else {}
     try:
         limits = from_mapping(ShaperParams, {**{k: v for k, v in values.items()
-                                                if k in ('max_speed', 'max_accel',
-                                                         'max_jerk')}, 'dt': step},
+                                                if k in _LIMITS}, 'dt': step},
                               prefix='setpoint.')
         initial = float(values.get('initial', 0.0))
     except (ParameterError, TypeError, ValueError) as exc:
@@ -247,7 +248,10 @@ def _from_config(data, exp):
         profile = experiment['profile']
         c_src = c_src + [e_src]
     if profile == SETPOINT:
-        _set_setpoint(exp, command, experiment, 'stored ' + ', '.join(c_src))
+        node = command.get('node') if isinstance(command.get('node'), dict) else {}
+        _set_setpoint(exp, command.get(SETPOINT),
+                      (experiment or {}).get('step', node.get('step', ShaperParams().dt)),
+                      'stored ' + ', '.join(c_src))
     elif isinstance(profile, str) and profile in SIGNALS:
         params = _profile_params(command, profile) if profile == command.get('profile') \
             else {}
@@ -275,7 +279,11 @@ def _from_config(data, exp):
             if 'ros__parameters' in path:
                 continue
             profile = mapping.get('profile')
-            if 'profile' not in exp.sources and isinstance(profile, str) \
+            if 'profile' not in exp.sources and profile == SETPOINT:
+                values = _profile_params(mapping, profile)
+                _set_setpoint(exp, values, mapping.get('step', values.get('dt', 1e-3)),
+                              source)
+            elif 'profile' not in exp.sources and isinstance(profile, str) \
                     and profile in SIGNALS:
                 _set_profile(exp, profile, _profile_params(mapping, profile), source)
             if 'controller' not in exp.sources:
@@ -614,9 +622,9 @@ def setpoint_moves(t, r, *, limits=None, initial=None):
     dict or None
         ``targets``, ``times`` (the step at which each move starts), ``initial``,
         ``max_speed``, ``max_accel``, ``max_jerk``, ``dt``, ``reached`` (which limits a move
-        reached), ``last_target_seen`` and ``residual`` (largest difference / travel); None
-        when ``r`` is not such a reference (then ``reason`` is not returned: see notes of the
-        caller).
+        reached), ``last_target_seen`` (False: the record ends before the last move
+        brakes, and its target is only the nearest one consistent with it) and ``residual``
+        (largest difference / travel); None when ``r`` is not such a reference.
 
     """
     t = np.asarray(t, dtype=float)
@@ -681,7 +689,7 @@ def setpoint_moves(t, r, *, limits=None, initial=None):
                'max_jerk': max(1e-8, 16.0 * float(np.spacing(np.max(np.abs(r))))
                                / max(min(first_steps), 1e-300))}
         options = [_limit_candidates(peaks[k], reached[k], getattr(defaults, k), rel[k])
-                   for k in ('max_speed', 'max_accel', 'max_jerk')]
+                   for k in _LIMITS]
         trials = []
         for v in options[0]:
             for a in options[1]:
@@ -713,7 +721,7 @@ def setpoint_moves(t, r, *, limits=None, initial=None):
     return {'targets': tuple(targets), 'times': tuple(times), 'initial': float(initial),
             'max_speed': lim.max_speed, 'max_accel': lim.max_accel,
             'max_jerk': lim.max_jerk, 'dt': lim.dt,
-            'reached': {k: reached[k] for k in ('max_speed', 'max_accel', 'max_jerk')},
+            'reached': {k: reached[k] for k in _LIMITS},
             'last_target_seen': bool(seen), 'residual': err / travel}
 
 
@@ -845,13 +853,12 @@ def _stored_setpoint_moves(exp, t, r):
         exp.notes.append('setpoint run without a reference topic: its moves are unknown')
         return
     stored = exp.params
-    limits = ShaperParams(**{k: stored[k] for k in ('max_speed', 'max_accel', 'max_jerk',
-                                                     'dt')})
+    limits = ShaperParams(**{k: stored[k] for k in _LIMITS + ('dt',)})
     ok = np.isfinite(r)
     moves = setpoint_moves(np.asarray(t)[ok], np.asarray(r)[ok], limits=limits,
                            initial=stored['initial'])
     if moves is None:
-        exp.notes.append('the reference is not the stored setpoint shaper\'s (targets set '
+        exp.notes.append("the reference is not the stored setpoint shaper's (targets set "
                          'while a move is under way, or other limits): its moves are unknown')
         return
     exp.params = moves
