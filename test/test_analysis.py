@@ -217,6 +217,8 @@ def test_classify_reference_shapes():
 
 @pytest.mark.parametrize('profile, params', [
     ('chirp', {'amplitude': 0.01, 'f0': 1.0, 'f1': 20.0, 'duration': 6.0, 'method': 'log'}),
+    ('chirp', {'amplitude': 0.01, 'f0': 1.0, 'f1': 20.0, 'duration': 6.0, 'method': 'linear',
+               'phase': 0.4, 'offset': 0.002}),
     ('multisine', {'amplitudes': (0.01, 0.005), 'frequencies': (3.0, 7.5),
                    'phases': (0.0, 1.0)}),
     ('speed_stairs', {'speeds': (0.01, 0.02, -0.01), 'dwell': 1.0, 'transition': 0.2}),
@@ -711,3 +713,22 @@ def test_setpoint_bag_from_topics_like_its_configuration(tmp_path):
     assert [mv['target_rad'] for mv in m['moves']] == list(targets)
     # the smc_plus tracks a shaped move closely: no overshoot to speak of, settled
     assert m['max_overshoot_pct'] < 5.0 and abs(m['final_error_rad']) < 1e-3
+
+
+def test_step_at_time_zero_from_topics_like_its_configuration(tmp_path):
+    """A ``Step`` at its default time 0: the reference is constant, the joint states step."""
+    from ehservo_ros.analysis.tables import format_steps
+    run = synthetic_run('step', {'amplitude': DEG}, duration=1.0, zeta=0.5, wn=60.0)
+    stored = analyze_bag(write_bag(tmp_path / 'cfg_pid', run, controller='pid'))
+    bare = analyze_bag(write_bag(tmp_path / 'bare_pid', run, controller='pid', config=False))
+    assert stored.profile == bare.profile == 'step'
+    assert 'a step at t = 0' in bare.sources['profile']
+    assert bare.params['time'] == 0.0 and bare.params['amplitude'] == pytest.approx(DEG)
+    for key in ('step_rad', 'rise_time_s', 'overshoot_pct', 'settling_time_s'):
+        assert bare.metrics[key] == stored.metrics[key], key
+    rows = [format_steps([a]).splitlines()[-1].split('|')[2:] for a in (stored, bare)]
+    assert rows[0] == rows[1]
+    # the axis already there: a constant reference stays a constant
+    run.position[:] = DEG
+    held = analyze_bag(write_bag(tmp_path / 'held_pid', run, controller='pid', config=False))
+    assert held.profile == 'constant'

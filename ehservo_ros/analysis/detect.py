@@ -708,7 +708,8 @@ def setpoint_moves(t, r, *, limits=None, initial=None):
             else:
                 target, seen = _last_target(r[s:], lim, p0, 1e-6 * tol)
             targets.append(target)
-            times.append(float(s * lim.dt))
+            # whole ns, as the stamps: 51 steps of 1 ms are 0.051 s, not 0.051000000000000004
+            times.append(s * round(lim.dt * 1e9) / 1e9)
         err = float(np.max(np.abs(_shaped(targets, times, n, lim, initial) - r)))
         if best is None or err < best[0] - 1e-12 * travel:
             best = (err, lim, targets, times, seen)
@@ -806,12 +807,21 @@ def classify_reference(t, r):
         rel = np.sqrt(np.mean((fi - np.polyval(coef, tc - t[0])) ** 2)) / np.mean(fi)
         if rel < 0.05:
             duration = float(t[-1] - t[0])
-            f0 = float(np.polyval(coef, 0.0))
-            f1 = float(np.polyval(coef, duration))
-            return 'chirp', {'amplitude': float(0.5 * span), 'f0': max(f0, 0.0),
-                             'f1': max(f1, 0.0), 'duration': duration, 'method': 'linear',
+            f0 = max(float(np.polyval(coef, 0.0)), 0.0)
+            f1 = max(float(np.polyval(coef, duration)), 0.0)
+            # refined on the core's chirp as the log sweep is (the zero crossings alone left
+            # 17 % of the amplitude in the residual of a 1-20 Hz sweep)
+            params, rms = _refit('chirp', {'method': 'linear', 'duration': duration},
+                                 ('amplitude', 'f0', 'f1', 'offset', 'phase'),
+                                 (0.5 * span, f0, f1, float(np.mean(r)), 0.0), t, r)
+            if params is not None and rms < 0.02 * params['amplitude']:
+                return 'chirp', params, 'instantaneous frequency from zero crossings, ' \
+                    'linear sweep (refined by least squares on the core signal)'
+            return 'chirp', {'amplitude': float(0.5 * span), 'f0': f0, 'f1': f1,
+                             'duration': duration, 'method': 'linear',
                              'offset': float(np.mean(r))}, \
-                'instantaneous frequency from zero crossings, linear sweep'
+                'instantaneous frequency from zero crossings, linear sweep (not refined: ' \
+                'the core chirp does not fit within 2 %)'
     if fp > 0.0 and fp * (t[-1] - t[0]) >= 2.0:
         multi = _multisine(t, r, spec, freqs)
         if multi is not None:
@@ -889,6 +899,33 @@ def _check_setpoint_topic(exp, data):
                          f'{[round(v, 9) for v in got]} (the reference is what was tracked)')
 
 
+#: a constant reference is a step at t = 0 (``Step`` with ``time`` 0, the default) when the
+#: first angle is farther from it than this [rad] and the angle then moves toward it
+STEP_AT_START_RAD = 1e-6
+
+
+def _step_at_start(data, params, how):
+    """
+    Return a constant reference as the ``step`` at t = 0 it is when the axis starts elsewhere.
+
+    The command node's ``Step`` at its default ``time`` 0 publishes its final value from
+    the first reference on: the reference alone is a constant, and only the joint states
+    show the step (the step metrics take the first angle as the start, with or without
+    the configuration). The offset, the angle before the step, is the first angle.
+    """
+    js = data.series.get('joint_states')
+    theta = js.fields.get('position') if js is not None else None
+    if theta is None or theta.size < 2 or not np.all(np.isfinite(theta[[0, -1]])):
+        return 'constant', params, how
+    value, start = params['value'], float(theta[0])
+    gap = value - start
+    if abs(gap) > STEP_AT_START_RAD and abs(value - float(theta[-1])) < 0.5 * abs(gap):
+        return 'step', {'amplitude': gap, 'time': 0.0, 'offset': start}, \
+            'reference constant from the first sample, the angle starting ' \
+            f'{abs(gap):.3g} rad away and moving to it: a step at t = 0'
+    return 'constant', params, how
+
+
 def detect_experiment(data, t=None, r=None):
     """
     Return the :class:`Experiment` of a bag.
@@ -911,6 +948,8 @@ def detect_experiment(data, t=None, r=None):
             exp.sources['profile'] = 'not found (no configuration, no reference topic)'
         else:
             profile, params, how = classify_reference(t, r)
+            if profile == 'constant':
+                profile, params, how = _step_at_start(data, params, how)
             exp.profile, exp.params = profile, params
             exp.sources['profile'] = f'topics ({how})'
     if exp.profile == SETPOINT and 'targets' in exp.params:
