@@ -30,8 +30,8 @@ def format_summary(analyses, compare=True):
     """
     Return the tables of ``analyses`` as markdown (empty tables left out).
 
-    Table 4, the double-ten bandwidths, Table 5, steps, setpoint runs, chirps and, when ``compare`` and
-    there are two bags or more, every bag side by side.
+    Table 4, the double-ten bandwidths, Table 5, steps, setpoint runs, chirps and, when
+    ``compare`` and there are two bags or more, every bag side by side.
     """
     parts = [format_table4(analyses), format_bandwidth(analyses), format_table5(analyses),
              format_steps(analyses), format_setpoints(analyses), format_chirps(analyses)]

@@ -210,19 +210,18 @@ def format_setpoints(analyses):
     runs = [a for a in analyses if a.profile == 'setpoint' and 'targets_rad' in a.metrics]
     if not runs:
         return ''
-    rows = []
-    for a in runs:
-        m = a.metrics
-        status = m.get('status', 'ok')
-        rows.append([a.name if status == 'ok' else f'{a.name} ({status})', a.controller,
-                     str(len(m['targets_rad'])),
-                     ', '.join(f'{v * 180.0 / math.pi:.4g}' for v in m['targets_rad']),
-                     _num(m.get('max_overshoot_pct'), '{:.3f}'),
-                     _num(_ms(m.get('max_settling_time_s')), '{:.1f}'),
-                     _num(None if m.get('rms_error_rad') is None
-                          else m['rms_error_rad'] * 180.0 / math.pi, '{:.4e}'),
-                     _num(None if m.get('final_error_rad') is None
-                          else m['final_error_rad'] * 180.0 / math.pi, '{:+.3e}')])
+
+    def deg(value):
+        return None if value is None else value * 180.0 / math.pi
+
+    rows = [[a.name if a.metrics.get('status', 'ok') == 'ok'
+             else f'{a.name} ({a.metrics["status"]})', a.controller,
+             str(len(a.metrics['targets_rad'])),
+             ', '.join(f'{deg(v):.4g}' for v in a.metrics['targets_rad']),
+             _num(a.metrics.get('max_overshoot_pct'), '{:.3f}'),
+             _num(_ms(a.metrics.get('max_settling_time_s')), '{:.1f}'),
+             _num(deg(a.metrics.get('rms_error_rad')), '{:.4e}'),
+             _num(deg(a.metrics.get('final_error_rad')), '{:+.3e}')] for a in runs]
     return 'Setpoint runs: each move as a step to its target\n\n' + _table(
         ['bag', 'controller', 'moves', 'targets [deg]', 'worst overshoot %',
          'worst settling 2 % [ms]', 'RMS error [deg]', 'final error [deg]'], rows)
