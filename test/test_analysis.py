@@ -732,3 +732,36 @@ def test_step_at_time_zero_from_topics_like_its_configuration(tmp_path):
     run.position[:] = DEG
     held = analyze_bag(write_bag(tmp_path / 'held_pid', run, controller='pid', config=False))
     assert held.profile == 'constant'
+
+
+def test_realtime_setpoint_bag_on_the_reference_samples(tmp_path):
+    """
+    A real-time bag: wall-clock stamps that jitter, one reference per shaper step.
+
+    The joint-state time base is not uniform, so the moves are recovered on the reference's
+    own samples (the k-th is the shaper's k-th step); the times are their stamps.
+    """
+    from ehservo_ros.analysis import format_setpoints
+    from ehservo_ros.analysis.synth import closed_loop_run
+    targets, times, limits = (0.25, 0.05), (0.1, 0.9), {'max_speed': 0.7}
+    sig, _, _ = _shaped_reference(targets, times, 1.5, limits, 0.0)
+    run = closed_loop_run('smc_plus', 'setpoint', {}, duration=1.5, signal=sig)
+    jitter = np.random.default_rng(3).integers(-150_000, 150_000, run.t_ns.size)
+    run.t_ns = 1_797_000_000_000_000_000 + np.arange(run.t_ns.size) * 1_000_000 + jitter
+    run.t = run.t_ns * 1e-9
+    command = {'command_node': {'ros__parameters': {
+        'profile': 'setpoint', 'setpoint': {**limits, 'initial': 0.0},
+        'node': {'step': 0.001, 'mode': 'realtime'}}}}
+    stored = analyze_bag(write_bag(tmp_path / 'rt_smc_plus', run, controller='smc_plus',
+                                   extra_config=command))
+    bare = analyze_bag(write_bag(tmp_path / 'rt_bare_smc_plus', run, config=False,
+                                 reference='float64'))
+    rel = (run.t_ns - run.t_ns[0]) * 1e-9
+    assert classify_reference(rel, run.r)[0] != 'setpoint'
+    assert stored.profile == bare.profile == 'setpoint'
+    assert stored.params['targets'] == bare.params['targets'] == targets
+    expected = tuple(int(run.t_ns[round(x / 1e-3)] - run.t_ns[0]) / 1e9 for x in times)
+    assert stored.params['times'] == bare.params['times'] == expected
+    assert bare.params['max_speed'] == 0.7 and bare.params['dt'] == 0.001
+    rows = [format_setpoints([a]).splitlines()[-1].split('|')[2:] for a in (stored, bare)]
+    assert rows[0] == rows[1]
