@@ -678,11 +678,26 @@ def test_classify_reference_not_a_setpoint_stays_unknown():
         r = r + dy * 0.5 * (1.0 - np.cos(math.pi * s))
     prof, _, how = classify_reference(t, r)
     assert prof == 'unknown', how
-    # the core shaper, but a new target set while a move is under way (the reference never
-    # rests at the first): not recovered, and not mistaken for something else
-    _, t, r = _shaped_reference((0.01, -0.01, 0.2), (0.2, 0.6, 1.0), 2.0, {'max_speed': 0.5},
-                                -0.2)
-    assert classify_reference(t, r)[0] == 'unknown'
+    # the shaper's, but not from rest at the start: its second step is not 8 times its first
+    _, t, r = _shaped_reference((0.3,), (0.5,), 1.5, {}, 0.0)
+    assert classify_reference(t[400:] - t[400], r[400:] + 0.002 * (t[400:] - t[400]))[0] \
+        != 'setpoint'
+
+
+def test_classify_reference_setpoint_target_replaced_under_way():
+    """``ehservo setpoint 0.3``, then ``0.1`` while the move brakes: both targets recovered."""
+    from ehservo_ros.core.signals import ShapedSetpoints, ShaperParams
+    _, t, r = _shaped_reference((0.3, 0.1), (0.1, 0.42), 1.2, {}, 0.0)
+    prof, p, _ = classify_reference(t, r)
+    assert prof == 'setpoint'
+    assert p['overtaken'] == (True, False) and p['targets'][1] == 0.1
+    # the first is known as far as the reference shows it (it was braking for it)
+    assert p['targets'][0] == pytest.approx(0.3, abs=1e-9)
+    # the replacement at the latest step that gives the same reference
+    assert 0.42 <= p['times'][1] <= 0.5
+    again = ShapedSetpoints(p['targets'], p['times'], 1.2, params=ShaperParams(),
+                            initial=0.0).evaluate(t).r
+    assert np.abs(again - r).max() <= 1e-12 * np.ptp(r)
 
 
 def test_setpoint_bag_from_topics_like_its_configuration(tmp_path):

@@ -23,7 +23,8 @@ from ..core.experiment import SETPOINT
 from ..core.metrics import sine_fit
 from ..core.paramspec import from_mapping, ParameterError
 from ..core.plant_params import PlantParams
-from ..core.signals import _smooth, make_signal, ShapedSetpoints, ShaperParams, SIGNALS
+from ..core.signals import (_smooth, make_signal, SetpointShaper, ShapedSetpoints, ShaperParams,
+                            SIGNALS)
 
 __all__ = [
     'CONTROLLER_KINDS',
@@ -571,6 +572,100 @@ def _last_target(seg, limits, initial, tol):
     return hi, side(hi + sign * max(1e-6 * travel, 1e3 * tol)) != 0.0
 
 
+def _move_events(seg, limits, initial, final, tol, *, max_events=6):
+    """
+    Return ``[(k, target)]``: the targets of one move and the steps they were set, or None.
+
+    For a move whose samples (``seg``, from its first to its landing) are not the shaper's
+    toward ``final`` alone: a target was replaced while the move was under way. The
+    shaper is followed step by step; where it leaves ``seg``, the current target is fitted
+    again to every sample since it was set (bisection: from one state the next position
+    grows with the target); if none fits, the target changed at that step (the latest
+    step it can have, which gives the same reference as any earlier one) and the new one
+    is fitted from there. ``final`` is tried first at every fit.
+    """
+    n = seg.size
+    span = max(float(np.ptp(seg)), abs(final - initial), 1e-9)
+
+    def shaper(state, target):
+        sh = SetpointShaper.from_params(limits)
+        sh.p, sh.v, sh.a = state
+        sh.set_target(target)
+        return sh
+
+    def miss(state, target, a, b):
+        sh = shaper(state, target)
+        for k in range(a, b):
+            dev = sh.step().r - seg[k]
+            if not abs(dev) <= tol:
+                return 1.0 if dev > 0.0 else -1.0
+        return 0.0
+
+    def fit(state, a, b):
+        if miss(state, final, a, b) == 0.0:
+            return final
+        lo, hi = float(np.min(seg[a:b])) - span, float(np.max(seg[a:b])) + span
+        for _ in range(30):
+            low, high = miss(state, lo, a, b), miss(state, hi, a, b)
+            if low == 0.0:
+                return lo
+            if high == 0.0:
+                return hi
+            if low < 0.0 < high:
+                break
+            lo, hi = (lo - span, hi) if low > 0.0 else (lo, hi + span)
+        else:
+            return None
+        for _ in range(64):
+            mid = 0.5 * (lo + hi)
+            side = miss(state, mid, a, b)
+            if side == 0.0:
+                return mid
+            lo, hi = (mid, hi) if side < 0.0 else (lo, mid)
+        return None
+
+    def state_at(state, target, a, b):
+        sh = shaper(state, target)
+        for _ in range(a, b):
+            sh.step()
+        return sh
+
+    events, start, k0 = [[0, final]], (initial, 0.0, 0.0), 0
+    # the current target's earlier values, each with the step where it first missed
+    history = []
+    sh = shaper(start, final)
+    k = 0
+    while k < n:
+        if abs(sh.step().r - seg[k]) <= tol:
+            k += 1
+            continue
+        target = fit(start, k0, k + 1)
+        if target is not None:
+            history.append((events[-1][1], k))
+            events[-1][1] = target
+            sh = state_at(start, target, k0, k + 1)
+            k += 1
+            continue
+        # no single target since k0: it changed, at the latest where one of its values
+        # first missed (that value's path is the one that agrees bit for bit up to there)
+        if len(events) >= max_events:
+            return None
+        for value, at in reversed(history + [(events[-1][1], k)]):
+            state = state_at(start, value, k0, at)
+            state = (state.p, state.v, state.a)
+            new = fit(state, at, k + 1)
+            if new is not None:
+                events[-1][1] = value
+                events.append([at, new])
+                start, k0, history = state, at, []
+                sh = state_at(start, new, at, k + 1)
+                break
+        else:
+            return None
+        k += 1
+    return [tuple(e) for e in events]
+
+
 def _shortest_decimal(value, rel):
     """Return the decimal with the fewest significant digits within ``rel`` of ``value``."""
     for digits in range(1, 17):
@@ -603,7 +698,9 @@ def setpoint_moves(t, r, *, limits=None, initial=None):
     bag matches it to the joint states by stamp). Rests are runs of equal samples; a move
     starts at the first sample that leaves a rest (the target was set at or before it) and
     its target is the next rest (a move still under way at the end: the target by
-    bisection on the shaper). The limits come from the samples: jerk from the first step of
+    bisection on the shaper; a move that is not the shaper's toward its rest alone had its
+    target replaced under way: :func:`_move_events`). The limits come from the samples: jerk
+    from the first step of
     a move from rest (``6 |r_1 - r_0| / dt^3``), acceleration and speed from plateaus of the
     second and first differences; a limit no move reaches is not identifiable, so the
     shipped one (``ShaperParams``) is tried first, else 1.5 times the peak. The core's
@@ -624,7 +721,10 @@ def setpoint_moves(t, r, *, limits=None, initial=None):
     Returns
     -------
     dict or None
-        ``targets``, ``times`` (the step at which each move starts), ``initial``,
+        ``targets``, ``times`` (the step at which each move starts), ``overtaken`` (per
+        target: replaced by the next while its move was under way, then only a value that
+        reproduces the reference, and its replacement's time the latest step that does),
+        ``initial``,
         ``max_speed``, ``max_accel``, ``max_jerk``, ``dt``, ``reached`` (which limits a move
         reached), ``last_target_seen`` (False: the record ends before the last move
         brakes, and its target is only the nearest one consistent with it) and ``residual``
@@ -704,26 +804,37 @@ def setpoint_moves(t, r, *, limits=None, initial=None):
                         continue
     tol = SETPOINT_TOLERANCE * travel
     best = None
-    for lim in trials:
-        targets, times, seen = [], [], True
+    # every trial with one target per move (cheap), then the preferred one with targets
+    # replaced while a move was under way
+    for lim, search in [(lim, False) for lim in trials] + [(trials[0], True)]:
+        targets, times, seen, overtaken = [], [], True, []
+        dt_ns = round(lim.dt * 1e9)
         for s, p0, land in moves:
             if land is not None:
-                target = float(r[land])
+                events = _move_events(r[s:land + 1], lim, p0, float(r[land]), 1e-6 * tol) \
+                    if search else [(0, float(r[land]))]
+                if events is None:
+                    break
             else:
                 target, seen = _last_target(r[s:], lim, p0, 1e-6 * tol)
-            targets.append(target)
-            # whole ns, as the stamps: 51 steps of 1 ms are 0.051 s, not 0.051000000000000004
-            times.append(s * round(lim.dt * 1e9) / 1e9)
-        err = float(np.max(np.abs(_shaped(targets, times, n, lim, initial) - r)))
-        if best is None or err < best[0] - 1e-12 * travel:
-            best = (err, lim, targets, times, seen)
-        if err <= 1e-12 * travel or (not seen and err <= tol):
-            # exact, or as exact as a target that is only bounded allows
-            break
-    err, lim, targets, times, seen = best
-    if not err <= tol:
+                events = [(0, target)]
+            for i, (k, target) in enumerate(events):
+                targets.append(float(target))
+                # whole ns, as the stamps: 51 steps of 1 ms are 0.051 s, not 0.051000000000000004
+                times.append((s + k) * dt_ns / 1e9)
+                overtaken.append(i < len(events) - 1)
+        else:
+            err = float(np.max(np.abs(_shaped(targets, times, n, lim, initial) - r)))
+            if best is None or err < best[0] - 1e-12 * travel:
+                best = (err, lim, targets, times, seen, overtaken)
+            if err <= 1e-12 * travel or (not seen and err <= tol):
+                # exact, or as exact as a target that is only bounded allows
+                break
+    if best is None or not best[0] <= tol:
         return None
-    return {'targets': tuple(targets), 'times': tuple(times), 'initial': float(initial),
+    err, lim, targets, times, seen, overtaken = best
+    return {'targets': tuple(targets), 'times': tuple(times), 'overtaken': tuple(overtaken),
+            'initial': float(initial),
             'max_speed': lim.max_speed, 'max_accel': lim.max_accel,
             'max_jerk': lim.max_jerk, 'dt': lim.dt,
             'reached': {k: reached[k] for k in _LIMITS},
@@ -933,6 +1044,9 @@ def _check_setpoint_topic(exp, data):
     got = list(exp.params['targets'])
     if not exp.params.get('last_target_seen', True):
         got = got[:-1]
+    # a target replaced under way is only known to reproduce the reference: not compared
+    over = exp.params.get('overtaken') or (False,) * len(got)
+    got = [g for g, o in zip(got, over) if not o]
     it = iter(sent)
     if all(any(abs(g - s) <= 1e-12 * max(1.0, abs(g)) for s in it) for g in got):
         exp.notes.append(f'{series.topic}: the {len(got)} recovered target(s) are among the '
