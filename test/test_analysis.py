@@ -217,6 +217,8 @@ def test_classify_reference_shapes():
 
 @pytest.mark.parametrize('profile, params', [
     ('chirp', {'amplitude': 0.01, 'f0': 1.0, 'f1': 20.0, 'duration': 6.0, 'method': 'log'}),
+    ('chirp', {'amplitude': 0.01, 'f0': 1.0, 'f1': 20.0, 'duration': 6.0, 'method': 'linear',
+               'phase': 0.4, 'offset': 0.002}),
     ('multisine', {'amplitudes': (0.01, 0.005), 'frequencies': (3.0, 7.5),
                    'phases': (0.0, 1.0)}),
     ('speed_stairs', {'speeds': (0.01, 0.02, -0.01), 'dwell': 1.0, 'transition': 0.2}),
@@ -608,3 +610,173 @@ def test_tripped_and_stopped_runs_are_marked_with_empty_metrics(tmp_path):
     assert rmse_row.split('|')[3].strip() == '-'
     # a tripped run does not count as passing in the bandwidth
     assert double_ten_bandwidths([a_trip])[('pid', 1.0)][0] == 0.0
+
+
+# -- the command node's setpoint profile (issue 13 part 4) ------------------------------------
+
+SETPOINT_CASES = [
+    # targets, times, duration, limits, initial
+    ((0.5, -0.3, 0.0), (0.1, 2.0, 4.0), 5.0, {}, 0.0),
+    # the target arrived before the first reference: the move starts at the first sample
+    ((0.3,), (0.0,), 1.0, {}, 0.1),
+    ((0.02, 0.5), (0.05, 0.5), 1.2, {'max_speed': 2.0, 'max_accel': 50.0, 'max_jerk': 3000.0},
+     0.0),
+    # a short move that reaches neither the speed nor the acceleration limit
+    ((0.01, -0.01, 0.2), (0.2, 0.8, 1.0), 2.0, {'max_speed': 0.5}, -0.2),
+]
+
+
+def _shaped_reference(targets, times, duration, limits, initial):
+    from ehservo_ros.core.signals import ShapedSetpoints, ShaperParams
+    sig = ShapedSetpoints(targets, times, duration, params=ShaperParams(**limits),
+                          initial=initial)
+    # relative times as the analysis makes them: integer ns stamps, then seconds
+    t = (np.arange(int(round(duration / 1e-3)) + 1) * 1_000_000) * 1e-9
+    return sig, t, sig.evaluate(t).r
+
+
+@pytest.mark.parametrize('targets, times, duration, limits, initial', SETPOINT_CASES)
+def test_classify_reference_setpoint_moves(targets, times, duration, limits, initial):
+    """Shaped moves of the core's shaper: targets, move times, limits and start recovered."""
+    from ehservo_ros.core.signals import ShapedSetpoints, ShaperParams
+    _, t, r = _shaped_reference(targets, times, duration, limits, initial)
+    prof, p, how = classify_reference(t, r)
+    assert prof == 'setpoint' and 'shaped moves' in how
+    assert p['targets'] == targets
+    np.testing.assert_allclose(p['times'], times, rtol=0, atol=1e-12)
+    expected = ShaperParams(**limits)
+    for key in ('max_speed', 'max_accel', 'max_jerk', 'dt'):
+        assert p[key] == getattr(expected, key), key
+    assert p['initial'] == pytest.approx(initial, abs=1e-12)
+    assert p['last_target_seen'] is True and p['residual'] == 0.0
+    again = ShapedSetpoints(p['targets'], p['times'], duration,
+                            params=ShaperParams(**{k: p[k] for k in (
+                                'max_speed', 'max_accel', 'max_jerk', 'dt')}),
+                            initial=p['initial']).evaluate(t).r
+    assert np.array_equal(again, r)
+
+
+def test_classify_reference_setpoint_move_under_way_at_the_end():
+    """A move cut by the end of the record: its target by bisection once braking shows."""
+    _, t, r = _shaped_reference((0.5,), (0.1,), 0.62, {}, 0.0)   # braking from ~0.57 s
+    prof, p, _ = classify_reference(t, r)
+    assert prof == 'setpoint' and p['last_target_seen'] is True
+    assert p['targets'][0] == pytest.approx(0.5, abs=1e-9)
+    _, t, r = _shaped_reference((0.5,), (0.1,), 0.4, {}, 0.0)    # still cruising
+    prof, p, _ = classify_reference(t, r)
+    assert prof == 'setpoint' and p['last_target_seen'] is False
+    # only a bound: the nearest target consistent with the record
+    assert r[-1] < p['targets'][0] < 0.5
+
+
+def test_classify_reference_not_a_setpoint_stays_unknown():
+    """Rests joined by smooth (not jerk-limited) moves, and a retarget under way, are not."""
+    t = np.arange(3001) / 1000.0
+    r = np.zeros_like(t)
+    for t0, dy in ((0.2, 0.3), (1.2, -0.5), (2.2, 0.1)):
+        s = np.clip((t - t0) / 0.4, 0.0, 1.0)
+        r = r + dy * 0.5 * (1.0 - np.cos(math.pi * s))
+    prof, _, how = classify_reference(t, r)
+    assert prof == 'unknown', how
+    # the shaper's, but not from rest at the start: its second step is not 8 times its first
+    _, t, r = _shaped_reference((0.3,), (0.5,), 1.5, {}, 0.0)
+    assert classify_reference(t[400:] - t[400], r[400:] + 0.002 * (t[400:] - t[400]))[0] \
+        != 'setpoint'
+
+
+def test_classify_reference_setpoint_target_replaced_under_way():
+    """``ehservo setpoint 0.3``, then ``0.1`` while the move brakes: both targets recovered."""
+    from ehservo_ros.core.signals import ShapedSetpoints, ShaperParams
+    _, t, r = _shaped_reference((0.3, 0.1), (0.1, 0.42), 1.2, {}, 0.0)
+    prof, p, _ = classify_reference(t, r)
+    assert prof == 'setpoint'
+    assert p['overtaken'] == (True, False) and p['targets'][1] == 0.1
+    # the first is known as far as the reference shows it (it was braking for it)
+    assert p['targets'][0] == pytest.approx(0.3, abs=1e-9)
+    # the replacement at the latest step that gives the same reference
+    assert 0.42 <= p['times'][1] <= 0.5
+    again = ShapedSetpoints(p['targets'], p['times'], 1.2, params=ShaperParams(),
+                            initial=0.0).evaluate(t).r
+    assert np.abs(again - r).max() <= 1e-12 * np.ptp(r)
+
+
+def test_setpoint_bag_from_topics_like_its_configuration(tmp_path):
+    """A closed-loop setpoint run bagged with and without its configuration: one table row."""
+    from ehservo_ros.analysis import format_setpoints
+    from ehservo_ros.analysis.synth import closed_loop_run
+    targets, times, limits = (0.2, -0.1), (0.05, 0.8), {'max_speed': 0.6, 'max_jerk': 900.0}
+    sig, _, _ = _shaped_reference(targets, times, 1.6, limits, 0.0)
+    run = closed_loop_run('smc_plus', 'setpoint', {}, duration=1.6, signal=sig)
+    command = {'command_node': {'ros__parameters': {
+        'profile': 'setpoint', 'setpoint': {**limits, 'initial': 0.0},
+        'node': {'step': 0.001}}}}
+    stored = analyze_bag(write_bag(tmp_path / 'cfg_smc_plus', run, controller='smc_plus',
+                                   extra_config=command))
+    bare = analyze_bag(write_bag(tmp_path / 'bare_smc_plus', run, config=False,
+                                 diagnostics=False))
+    assert stored.sources['profile'].startswith('configuration')
+    assert 'moves from the reference topic' in stored.sources['profile']
+    assert bare.sources['profile'].startswith('topics (shaped moves')
+    assert stored.profile == bare.profile == 'setpoint'
+    for key in ('targets', 'times', 'max_speed', 'max_accel', 'max_jerk', 'dt', 'initial'):
+        assert stored.params[key] == bare.params[key], key
+    assert bare.params['targets'] == targets
+    rows = [format_setpoints([a]).splitlines()[-1].split('|')[2:] for a in (stored, bare)]
+    assert rows[0] == rows[1]
+    m = bare.metrics
+    assert len(m['moves']) == 2 and m['max_settling_time_s'] is not None
+    assert [mv['target_rad'] for mv in m['moves']] == list(targets)
+    # the smc_plus tracks a shaped move closely: no overshoot to speak of, settled
+    assert m['max_overshoot_pct'] < 5.0 and abs(m['final_error_rad']) < 1e-3
+
+
+def test_step_at_time_zero_from_topics_like_its_configuration(tmp_path):
+    """A ``Step`` at its default time 0: the reference is constant, the joint states step."""
+    from ehservo_ros.analysis.tables import format_steps
+    run = synthetic_run('step', {'amplitude': DEG}, duration=1.0, zeta=0.5, wn=60.0)
+    stored = analyze_bag(write_bag(tmp_path / 'cfg_pid', run, controller='pid'))
+    bare = analyze_bag(write_bag(tmp_path / 'bare_pid', run, controller='pid', config=False))
+    assert stored.profile == bare.profile == 'step'
+    assert 'a step at t = 0' in bare.sources['profile']
+    assert bare.params['time'] == 0.0 and bare.params['amplitude'] == pytest.approx(DEG)
+    for key in ('step_rad', 'rise_time_s', 'overshoot_pct', 'settling_time_s'):
+        assert bare.metrics[key] == stored.metrics[key], key
+    rows = [format_steps([a]).splitlines()[-1].split('|')[2:] for a in (stored, bare)]
+    assert rows[0] == rows[1]
+    # the axis already there: a constant reference stays a constant
+    run.position[:] = DEG
+    held = analyze_bag(write_bag(tmp_path / 'held_pid', run, controller='pid', config=False))
+    assert held.profile == 'constant'
+
+
+def test_realtime_setpoint_bag_on_the_reference_samples(tmp_path):
+    """
+    A real-time bag: wall-clock stamps that jitter, one reference per shaper step.
+
+    The joint-state time base is not uniform, so the moves are recovered on the reference's
+    own samples (the k-th is the shaper's k-th step); the times are their stamps.
+    """
+    from ehservo_ros.analysis import format_setpoints
+    from ehservo_ros.analysis.synth import closed_loop_run
+    targets, times, limits = (0.25, 0.05), (0.1, 0.9), {'max_speed': 0.7}
+    sig, _, _ = _shaped_reference(targets, times, 1.5, limits, 0.0)
+    run = closed_loop_run('smc_plus', 'setpoint', {}, duration=1.5, signal=sig)
+    jitter = np.random.default_rng(3).integers(-150_000, 150_000, run.t_ns.size)
+    run.t_ns = 1_797_000_000_000_000_000 + np.arange(run.t_ns.size) * 1_000_000 + jitter
+    run.t = run.t_ns * 1e-9
+    command = {'command_node': {'ros__parameters': {
+        'profile': 'setpoint', 'setpoint': {**limits, 'initial': 0.0},
+        'node': {'step': 0.001, 'mode': 'realtime'}}}}
+    stored = analyze_bag(write_bag(tmp_path / 'rt_smc_plus', run, controller='smc_plus',
+                                   extra_config=command))
+    bare = analyze_bag(write_bag(tmp_path / 'rt_bare_smc_plus', run, config=False,
+                                 reference='float64'))
+    rel = (run.t_ns - run.t_ns[0]) * 1e-9
+    assert classify_reference(rel, run.r)[0] != 'setpoint'
+    assert stored.profile == bare.profile == 'setpoint'
+    assert stored.params['targets'] == bare.params['targets'] == targets
+    expected = tuple(int(run.t_ns[round(x / 1e-3)] - run.t_ns[0]) / 1e9 for x in times)
+    assert stored.params['times'] == bare.params['times'] == expected
+    assert bare.params['max_speed'] == 0.7 and bare.params['dt'] == 0.001
+    rows = [format_setpoints([a]).splitlines()[-1].split('|')[2:] for a in (stored, bare)]
+    assert rows[0] == rows[1]

@@ -17,6 +17,7 @@ __all__ = [
     'format_table5',
     'format_bandwidth',
     'format_steps',
+    'format_setpoints',
     'format_chirps',
     'format_comparison',
     'format_reproduction',
@@ -204,6 +205,28 @@ def format_steps(analyses):
          'settling 2 % [ms]'], rows)
 
 
+def format_setpoints(analyses):
+    """Return a table of the setpoint runs (moves to topic-driven targets)."""
+    runs = [a for a in analyses if a.profile == 'setpoint' and 'targets_rad' in a.metrics]
+    if not runs:
+        return ''
+
+    def deg(value):
+        return None if value is None else value * 180.0 / math.pi
+
+    rows = [[a.name if a.metrics.get('status', 'ok') == 'ok'
+             else f'{a.name} ({a.metrics["status"]})', a.controller,
+             str(len(a.metrics['targets_rad'])),
+             ', '.join(f'{deg(v):.4g}' for v in a.metrics['targets_rad']),
+             _num(a.metrics.get('max_overshoot_pct'), '{:.3f}'),
+             _num(_ms(a.metrics.get('max_settling_time_s')), '{:.1f}'),
+             _num(deg(a.metrics.get('rms_error_rad')), '{:.4e}'),
+             _num(deg(a.metrics.get('final_error_rad')), '{:+.3e}')] for a in runs]
+    return 'Setpoint runs: each move as a step to its target\n\n' + _table(
+        ['bag', 'controller', 'moves', 'targets [deg]', 'worst overshoot %',
+         'worst settling 2 % [ms]', 'RMS error [deg]', 'final error [deg]'], rows)
+
+
 def format_chirps(analyses):
     """Return a table of the chirp runs (-3 dB bandwidth, double-ten edge from the Bode)."""
     chirps = [a for a in analyses if a.profile == 'chirp' and 'f1_hz' in a.metrics]
@@ -230,7 +253,9 @@ _COMPARE = (
     ('passes', None), ('saturated_pct', '{:.2f}'), ('rate_deg_s', '{:.4g}'),
     ('mse', '{:.4e}'), ('mae', '{:.4e}'), ('rmse', '{:.4e}'), ('mape', '{:.4e}'),
     ('unit', None), ('creep', None), ('rise_time_s', '{:.4f}'), ('overshoot_pct', '{:.2f}'),
-    ('settling_time_s', '{:.4f}'), ('bandwidth_3db_hz', '{:.2f}'),
+    ('settling_time_s', '{:.4f}'), ('max_overshoot_pct', '{:.3f}'),
+    ('max_settling_time_s', '{:.4f}'), ('rms_error_rad', '{:.4e}'),
+    ('bandwidth_3db_hz', '{:.2f}'),
     ('double_ten_edge_hz', '{:.2f}'), ('max_abs_error_deg', '{:.4e}'),
     ('peak_command_v', '{:.3f}'), ('command_saturation_pct', '{:.2f}'),
     ('peak_load_pressure_mpa', '{:.3f}'), ('duration_s', '{:.3f}'), ('samples', '{:d}'),
