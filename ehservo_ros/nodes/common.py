@@ -27,6 +27,7 @@ from rclpy.signals import SignalHandlerOptions
 
 __all__ = [
     'EXECUTORS',
+    'SHUTDOWN_SETTLE',
     'LOOP_READ_ONLY',
     'LoopNodeParams',
     'MODES',

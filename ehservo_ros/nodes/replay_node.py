@@ -24,6 +24,7 @@ import time
 
 from ehservo_ros.bag import BagError, BagReader, message_class
 from ehservo_ros.core.paramspec import param, ParameterError
+from ehservo_ros.nodes.common import SHUTDOWN_SETTLE
 from ehservo_ros.nodes.paramsupport import ParamBinding
 from ehservo_ros.rosenv import ensure_loopback
 import rclpy
@@ -221,6 +222,15 @@ def main(args=None):
     except (ParameterError, BagError, InvalidParameterValueException) as exc:
         print(f'replay_node: {exc}', file=sys.stderr)
         code = 1
+    except RuntimeError:
+        # the signal handler shut the context down while spin() was building its wait set
+        # (RCLError, a RuntimeError; seen once in test_loop_until_stopped): a clean stop.
+        # The handles can go a moment before the context reads as shut down
+        deadline = time.monotonic() + SHUTDOWN_SETTLE
+        while node is not None and node.context.ok() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        if node is None or node.context.ok():
+            raise
     finally:
         if node is not None:
             node.stop()
