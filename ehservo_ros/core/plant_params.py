@@ -67,11 +67,11 @@ class HydraulicParams:
                                     'm^3/(s*Pa)', low=0.0, high=1e-6, low_open=True)
 
     @property
-    def relief_pressure(self):
+    def relief_pressure(self) -> float:
         """Cracking pressure p_cr [Pa] of the cross-port relief valves (0: none)."""
         return self.relief_ratio * self.supply_pressure
 
-    def check(self, prefix=''):
+    def check(self, prefix: str = '') -> None:
         """Refuse a relief that would open inside the valve's own working range."""
         if 0.0 < self.relief_ratio < 1.0:
             raise ParameterError(

@@ -145,11 +145,11 @@ class CalibrationFit:
     evaluations: int
 
     @property
-    def valve_natural_frequency(self):
+    def valve_natural_frequency(self) -> float:
         """Fitted ``w_sv`` [rad/s] (``z_sv`` = 0.7)."""
         return 2.0 * 0.7 / self.valve_lag
 
-    def as_dict(self):
+    def as_dict(self) -> Dict[str, Any]:
         """Return the JSON form."""
         return {'period_s': self.period, 'b': self.b, 'valve_lag_s': self.valve_lag,
                 'valve_natural_frequency': self.valve_natural_frequency,
@@ -170,7 +170,7 @@ class Calibration:
     readings: dict = field(default_factory=dict)
     bounds: tuple = ()
 
-    def as_dict(self):
+    def as_dict(self) -> Dict[str, Any]:
         """Return the JSON form (keys: best, fits, validation, readings, linear_bounds)."""
         return {'best': self.best.as_dict(), 'fits': [f.as_dict() for f in self.fits],
                 'validation': {k: [r.as_dict() for r in rows]

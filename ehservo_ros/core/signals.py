@@ -15,7 +15,7 @@ reference within speed, acceleration and jerk limits.
 
 from dataclasses import dataclass, fields
 import math
-from typing import Any, ClassVar, Mapping, Optional, Union
+from typing import Any, ClassVar, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
@@ -665,7 +665,8 @@ class ShapedSetpoints:
 
     name = 'setpoints'
 
-    def __init__(self, targets, times, duration, *, params=None, initial=0.0):
+    def __init__(self, targets: Sequence[float], times: Sequence[float], duration: float, *,
+                 params: Optional[ShaperParams] = None, initial: float = 0.0) -> None:
         params = ShaperParams() if params is None else validate(params)
         if len(targets) != len(times) or list(times) != sorted(times):
             raise ParameterError(f"parameter 'times' = {list(times)!r} is not allowed: one "
@@ -684,7 +685,7 @@ class ShapedSetpoints:
             out[:, k] = (ref.r, ref.rd, ref.rdd, ref.rddd)
         self._ref = out
 
-    def evaluate(self, t):
+    def evaluate(self, t: float) -> Reference:
         """Return the :class:`Reference` of the step at ``t`` [s] (held after the end)."""
         k = min(max(int(round(float(t) / self.dt)), 0), self._ref.shape[1] - 1)
         return Reference(*(float(v) for v in self._ref[:, k]))

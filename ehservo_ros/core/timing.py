@@ -30,7 +30,7 @@ command where no horizon was sent (``hold: last``, the old rule).
 
 from dataclasses import dataclass
 import math
-from typing import Any, Optional, Sequence
+from typing import Any, Iterable, Optional
 
 import numpy as np
 
@@ -94,12 +94,12 @@ class TimingEvents:
     dt: float
 
     @property
-    def late(self):
+    def late(self) -> np.ndarray:
         """Return whether the answer to state k missed its deadline ``t_k + dt``."""
         return ~(self.arrival < self.dt)
 
     @property
-    def miss_pct(self):
+    def miss_pct(self) -> float:
         """Return the missed deadlines [% of steps]."""
         return 100.0 * float(np.mean(self.late)) if self.arrival.size else math.nan
 
@@ -117,13 +117,13 @@ class TimingModel:
 
     """
 
-    def __init__(self, params, dt):
+    def __init__(self, params: TimingParams, dt: float) -> None:
         self.params = validate(params)
         if not dt > 0.0:
             raise ParameterError(f"parameter 'dt' = {dt!r} is out of range: allowed 0 < value")
         self.dt = float(dt)
 
-    def events(self, n_steps):
+    def events(self, n_steps: int) -> TimingEvents:
         """Return the :class:`TimingEvents` of ``n_steps`` steps (same seed, same events)."""
         p, dt = self.params, self.dt
         rng = np.random.default_rng(p.seed)
@@ -266,7 +266,7 @@ class MissingCommandRule:
 
     """
 
-    def __init__(self, hold='horizon', feedback=0.5):
+    def __init__(self, hold: str = 'horizon', feedback: float = 0.5) -> None:
         if hold not in HOLD_RULES:
             raise ParameterError(f"parameter 'hold' = {hold!r} is not allowed: one of "
                                  + ', '.join(repr(h) for h in HOLD_RULES))
@@ -277,23 +277,23 @@ class MissingCommandRule:
         self.feedback = float(feedback)
         self.reset()
 
-    def reset(self):
+    def reset(self) -> None:
         """Forget every command and horizon: null until the first command."""
         self.u = 0.0
-        self.k = None
-        self.horizon_k = None
-        self.ff = None
+        self.k: Optional[int] = None
+        self.horizon_k: Optional[int] = None
+        self.ff: Optional[np.ndarray] = None
 
-    def command(self, k, u):
+    def command(self, k: int, u: float) -> None:
         """Take the answer ``u`` to state ``k`` (late or not): it becomes the one held."""
         self.k, self.u = k, u
 
-    def fresh(self, k, u):
+    def fresh(self, k: int, u: float) -> float:
         """Take the answer ``u`` to state ``k`` in time for period k; return ``u``."""
         self.command(k, u)
         return u
 
-    def set_horizon(self, k, ff):
+    def set_horizon(self, k: int, ff: Any) -> None:
         """Take the feed-forward ``ff[i]`` predicted for period ``k + i``, i = 0 .. H."""
         ff = np.asarray(ff, dtype=float)
         if ff.ndim == 0 or ff.shape[0] < 1:
@@ -301,29 +301,30 @@ class MissingCommandRule:
         if self.horizon_k is None or k >= self.horizon_k:
             self.horizon_k, self.ff = k, ff
 
-    def covers(self, k):
+    def covers(self, k: int) -> bool:
         """
         Whether a horizon predicts period ``k`` (then the plant's watchdog is not counting).
 
         The command watchdog nulls the valve ``cmd_timeout_steps`` periods after the last
         command, or after the end of the horizon that came with it, whichever is later.
         """
-        h, j = self.horizon_k, self.k
-        return (self.hold == 'horizon' and h is not None and j is not None and h <= j < k
-                and k - h < self.ff.shape[0])
+        h, j, ff = self.horizon_k, self.k, self.ff
+        return (self.hold == 'horizon' and h is not None and j is not None and ff is not None
+                and h <= j < k and k - h < ff.shape[0])
 
-    def missing(self, k):
+    def missing(self, k: int) -> float:
         """Return the command to apply over period ``k``, whose answer has not come."""
         if self.hold == 'null':
             return 0.0
-        h, j = self.horizon_k, self.k
-        if self.covers(k):
-            return self.ff[k - h] + self.feedback ** (k - j) * (self.u - self.ff[j - h])
+        h, j, ff = self.horizon_k, self.k, self.ff
+        # covers(k) implies h, j and ff set; the test again tells mypy so
+        if self.covers(k) and h is not None and j is not None and ff is not None:
+            return ff[k - h] + self.feedback ** (k - j) * (self.u - ff[j - h])
         # beyond the horizon: the last command (the watchdog's count has begun)
         return self.u
 
 
-def horizon_knots(steps: int, knot: int = 1, breaks: Sequence[int] = ()) -> np.ndarray:
+def horizon_knots(steps: int, knot: int = 1, breaks: Iterable[int] = ()) -> np.ndarray:
     """
     Return the periods ``0, knot, 2 knot, ..., steps`` a horizon carries (``steps`` always).
 
@@ -434,8 +435,9 @@ class CommandHorizon:
 
     """
 
-    def __init__(self, config, plant_params, *, dt, steps=50, every=5, knot=1, tolerance=0.001,
-                 batch=None, jerk_time=0.01):
+    def __init__(self, config: Any, plant_params: Any, *, dt: float, steps: int = 50,
+                 every: int = 5, knot: int = 1, tolerance: float = 0.001,
+                 batch: Optional[int] = None, jerk_time: float = 0.01) -> None:
         from .controllers import make_controller
         from .controllers.model import ModelTerms
         if not 1 <= int(steps) <= 1000:
@@ -461,15 +463,15 @@ class CommandHorizon:
         self.knots = np.arange(self.steps + 1)
         self.reset()
 
-    def reset(self):
+    def reset(self) -> None:
         """Make the next call predict."""
-        self.last_k = None
+        self.last_k: Optional[int] = None
 
-    def due(self, k):
+    def due(self, k: int) -> bool:
         """Whether a prediction is due at state ``k``."""
         return self.last_k is None or k - self.last_k >= self.every or k < self.last_k
 
-    def feedforward(self, t, ref):
+    def feedforward(self, t: float, ref: Reference) -> np.ndarray:
         """
         Return the feed-forward predicted for ``t + i dt``, i = 0 .. steps (one row each).
 
@@ -496,7 +498,7 @@ class CommandHorizon:
         return np.stack([expand_horizon(k, c[k]) for c in u.T
                          for k in [refine_knots(c, self.base_knots, self.tolerance)]], axis=1)
 
-    def predict(self, k, t, ref):
+    def predict(self, k: int, t: float, ref: Reference) -> Optional[np.ndarray]:
         """Return the prediction after state ``k`` at ``t`` when one is due, else None."""
         if not self.due(k):
             return None

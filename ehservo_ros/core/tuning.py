@@ -20,7 +20,7 @@ reproducible. Ties in bandwidth keep the first candidate (smallest gains).
 
 from dataclasses import dataclass
 import math
-from typing import Any, Tuple
+from typing import Any, Dict, Tuple
 
 import numpy as np
 
@@ -160,7 +160,7 @@ class TunedPid:
     candidates: int
     feasible: int
 
-    def as_dict(self):
+    def as_dict(self) -> Dict[str, Any]:
         """Return the JSON form."""
         return {'kp': self.kp, 'ki': self.ki, 'kd': self.kd,
                 'linear_bandwidth_hz': self.bandwidth_hz,

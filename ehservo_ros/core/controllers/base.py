@@ -19,5 +19,5 @@ class Controller(Protocol):
     def reset(self) -> None:
         """Forget all internal state (integrators, filters, estimates)."""
 
-    def update(self, t: float, meas: Any, ref: Any) -> Any:
+    def update(self, t: Any, meas: Any, ref: Any) -> Any:
         """Return the valve command [V] for time ``t`` [s]."""

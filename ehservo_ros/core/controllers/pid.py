@@ -79,7 +79,7 @@ class PidController(ModelBasedController):
             u = u + qf / m.kq
         return u
 
-    def update(self, t: float, meas: Any, ref: Any) -> Any:
+    def update(self, t: Any, meas: Any, ref: Any) -> Any:
         """Return the valve command [V], saturated at the command limit."""
         p, dt = self.params, self.dt
         e = ref.r - meas.angle

@@ -108,7 +108,7 @@ class SlidingModeController(ModelBasedController):
                 rdd + tau * rddd + tau ** 2 / 2.0 * r4,
                 rddd + tau * r4)
 
-    def terms(self, t: float, meas: Any, ref: Any) -> 'SmcTerms':
+    def terms(self, t: Any, meas: Any, ref: Any) -> 'SmcTerms':
         """Compute one update and return every intermediate as :class:`SmcTerms`."""
         p, m, lin = self.params, self.model, self.model.lin
         x1, x2 = meas.angle, meas.speed
@@ -151,6 +151,6 @@ class SlidingModeController(ModelBasedController):
         return SmcTerms(e=e, ed=ed, edd=edd, x3=x3, s=s, reach=reach, u_ff=u_ff, u_fb=u_fb,
                         u_unsat=u_unsat, u=m.saturate(u_unsat))
 
-    def update(self, t: float, meas: Any, ref: Any) -> Any:
+    def update(self, t: Any, meas: Any, ref: Any) -> Any:
         """Return the valve command [V], saturated at the command limit."""
         return self.terms(t, meas, ref).u
