@@ -34,7 +34,6 @@ from ehservo_ros.core.validation import check_setpoint, Verdict
 from ehservo_ros.nodes.common import (data_qos, LoopNodeParams, MODES, ns_from_stamp, run_node,
                                       step_ns)
 from ehservo_ros.nodes.loopnode import LoopNode
-from ehservo_ros.nodes.paramsupport import ParamBinding
 from ehservo_ros.nodes.refmsg import encode_reference, PREVIEWS
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64
@@ -106,15 +105,17 @@ class CommandNode(LoopNode):
                                     'setpoint_topic', 'position_only'),
                          period=lambda cfg: 0.0 if cfg.mode == 'lockstep' else cfg.step,
                          **kwargs)
-        self.profile = ParamBinding(self, ProfileParams, check=self._check,
-                                    on_change=self._changed)
-        self.setpoint_params = ParamBinding(self, SetpointParams, prefix='setpoint.',
-                                            check=self._check, on_change=self._changed)
-        self.signal_params = {
-            name: ParamBinding(self, cls, prefix=f'{name}.', check=self._check,
-                               on_change=self._changed)
-            for name, cls in signal_classes().items()}
-        self.check_overrides([self.profile, self.setpoint_params, *self.signal_params.values()])
+        # the current values (frozen dataclasses), replaced when a runtime set is accepted
+        self.profile = self.bind('profile', ProfileParams, check=self._check,
+                                 on_change=self._changed)
+        self.setpoint_params = self.bind('setpoint_params', SetpointParams, prefix='setpoint.',
+                                         check=self._check, on_change=self._changed)
+        # {profile: its signal's parameters}
+        self.signal_params = {}
+        for name, cls in signal_classes().items():
+            self.bind('signal_params', cls, key=name, prefix=f'{name}.', check=self._check,
+                      on_change=self._changed)
+        self.check_overrides()
         cfg = self.cfg
         self.dt = cfg.step
         self.dt_ns = step_ns(cfg.step)
@@ -142,13 +143,13 @@ class CommandNode(LoopNode):
         else:
             self.create_timer(cfg.step, self._realtime_tick, clock=self.steady)
         self.get_logger().info(f'command_node: {cfg.mode}, profile '
-                               f'{self.profile.value.profile!r} on {cfg.reference_topic}')
+                               f'{self.profile.profile!r} on {cfg.reference_topic}')
 
     # -- reference source --------------------------------------------------------------------
     def _build(self, profile=None, setpoint=None):
         """Build the active source from the current (or given) parameters."""
-        profile = self.profile.value.profile if profile is None else profile
-        sp = self.setpoint_params.value if setpoint is None else setpoint
+        profile = self.profile.profile if profile is None else profile
+        sp = self.setpoint_params if setpoint is None else setpoint
         if profile == SETPOINT:
             shaper = core_signals.SetpointShaper(sp.max_speed, sp.max_accel, sp.max_jerk,
                                                  self.dt)
@@ -157,11 +158,11 @@ class CommandNode(LoopNode):
             if self.target is not None:
                 shaper.set_target(self.target)
             return profile, shaper
-        return profile, self.signal_params[profile].value
+        return profile, self.signal_params[profile]
 
     def _check(self, new, old):
         """Validate a runtime change by building the new source (refused if it cannot be)."""
-        active = self.profile.value.profile
+        active = self.profile.profile
         try:
             if isinstance(new, ProfileParams):
                 self._build(new.profile)
@@ -172,7 +173,7 @@ class CommandNode(LoopNode):
 
     def _changed(self, new, old):
         """Apply an accepted change: the source is rebuilt at the next step when it matters."""
-        active = self.profile.value.profile
+        active = self.profile.profile
         if isinstance(new, ProfileParams):
             self.restart = new.profile != old.profile or self.restart
         elif isinstance(new, SetpointParams):
@@ -195,13 +196,13 @@ class CommandNode(LoopNode):
         t = (k - self.origin_k) * self.dt
         ref = source.evaluate(t)
         preview = None
-        if self.node_params.value.preview == 'sampled':
+        if self.cfg.preview == 'sampled':
             nxt = source.evaluate(t + self.dt)
             preview = (nxt.r, nxt.rd, nxt.rdd)
         return ref, preview
 
     def _publish(self, k, stamp_ns):
-        cfg = self.node_params.value
+        cfg = self.cfg
         start = time.perf_counter()
         self.stats.tick(start)
         ref, preview = self._reference(k)
@@ -215,7 +216,7 @@ class CommandNode(LoopNode):
     # -- inputs ------------------------------------------------------------------------------
     def _on_setpoint(self, msg):
         target = msg.data
-        limit = self.setpoint_params.value.max_abs_target
+        limit = self.setpoint_params.max_abs_target
         verdict = self.inputs.add(check_setpoint(target, max_abs=limit))
         if not verdict.accepted:
             self.stats.rejected += 1
@@ -237,7 +238,7 @@ class CommandNode(LoopNode):
             self.get_logger().warning(f'/clock went back to step {k} from {self.clock_k}: '
                                       'ignored', throttle_duration_sec=1.0)
             return
-        lookahead = self.node_params.value.lookahead
+        lookahead = self.cfg.lookahead
         gap = 0 if self.clock_k is None else k - self.clock_k
         if gap > lookahead and not self._gap_warned:
             # the plant's /clock comes every node.lockstep.clock_every steps: with fewer
@@ -251,7 +252,7 @@ class CommandNode(LoopNode):
 
     def _flush(self):
         """Lockstep: publish every reference up to clock step + lookahead."""
-        cfg = self.node_params.value
+        cfg = self.cfg
         if self.ref_pub.get_subscription_count() < cfg.wait_subscribers:
             now = time.monotonic()
             if now - self._gate_logged > 5.0:
@@ -268,7 +269,7 @@ class CommandNode(LoopNode):
 
     def _realtime_tick(self):
         now = self.get_clock().now().nanoseconds
-        cfg = self.node_params.value
+        cfg = self.cfg
         if self.ref_pub.get_subscription_count() < cfg.wait_subscribers:
             return
         if self.t0_ns is None:
@@ -281,8 +282,8 @@ class CommandNode(LoopNode):
     def status(self, s):
         """Report the references published and the profile."""
         s.extra['published'] = self.next_k
-        s.extra['profile'] = self.profile.value.profile
-        s.message = f'profile {self.profile.value.profile}'
+        s.extra['profile'] = self.profile.profile
+        s.message = f'profile {self.profile.profile}'
 
 
 def main(args=None):

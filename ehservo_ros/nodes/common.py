@@ -189,7 +189,7 @@ def run_node(name, factory, args=None):
     code = 0
     try:
         node = factory()
-        params = node.node_params.value
+        params = node.cfg
         spin_until_done(node, params.executor, priority=getattr(params, 'sched_priority', 0))
         code = getattr(node, 'exit_code', 0)
     except (KeyboardInterrupt, ExternalShutdownException):

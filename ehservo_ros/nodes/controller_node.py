@@ -45,7 +45,6 @@ from ehservo_ros.nodes.common import (data_qos, LoopNodeParams, MODES, ns_from_s
                                       step_ns)
 from ehservo_ros.nodes.horizon import DelayInjector, encode_horizon
 from ehservo_ros.nodes.loopnode import LoopNode
-from ehservo_ros.nodes.paramsupport import ParamBinding
 from ehservo_ros.nodes.refmsg import decode_reference, PositionOnlyEstimator
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -103,14 +102,15 @@ class ControllerNode(LoopNode):
         self.dt = self.model.integrator.step
         if cfg.mode == 'realtime':
             self.stats.period = self.dt
-        self.config = ParamBinding(self, ControllerConfig, check=self._config_check,
-                                   on_change=self._config_changed)
-        self.safety = ParamBinding(self, SafetyParams, prefix='safety.',
-                                   on_change=lambda new, old: setattr(self.trips, 'params', new))
-        self.check_overrides([self.config, self.safety])
+        # the current values (frozen dataclasses), replaced when a runtime set is accepted
+        self.config = self.bind('config', ControllerConfig, check=self._config_check,
+                                on_change=self._config_changed)
+        self.safety = self.bind('safety', SafetyParams, prefix='safety.',
+                                on_change=lambda new, old: setattr(self.trips, 'params', new))
+        self.check_overrides()
         # the following-error trip (CiA 402 window and time-out) lives where r and theta meet
-        self.trips = TripMonitor(self.safety.value)
-        self.controller = make_controller(self.config.value, self.model, dt=self.dt)
+        self.trips = TripMonitor(self.safety)
+        self.controller = make_controller(self.config, self.model, dt=self.dt)
         self.controller.reset()
         self.estimator = PositionOnlyEstimator(self.dt, cfg.estimator_window)
         self.refs = {}
@@ -139,7 +139,7 @@ class ControllerNode(LoopNode):
         self.cmd = Float64()
         # issue 14: the controller's side of the late-command rule, its horizons, and stalls
         # injected for tests (real time only)
-        self.sender = HorizonSender(self._predictor(self.config.value), cfg.horizon.feedback)
+        self.sender = HorizonSender(self._predictor(self.config), cfg.horizon.feedback)
         self.horizon_pub = None
         if cfg.mode == 'realtime':
             self.horizon_pub = self.create_publisher(JointTrajectory, cfg.horizon.topic, qos)
@@ -149,7 +149,7 @@ class ControllerNode(LoopNode):
             self.create_timer(self.dt, self._on_timer, clock=self.steady)
         if cfg.mode == 'lockstep':
             self.create_timer(0.05, self._lockstep_stale_watch, clock=self.steady)
-        self.get_logger().info(f'controller_node: {self.config.value.kind}, {cfg.mode}, '
+        self.get_logger().info(f'controller_node: {self.config.kind}, {cfg.mode}, '
                                f'period {self.dt * 1e3:g} ms')
 
     def _predictor(self, config):
@@ -179,7 +179,7 @@ class ControllerNode(LoopNode):
 
     # -- inputs ------------------------------------------------------------------------------
     def _on_reference(self, msg):
-        cfg = self.node_params.value
+        cfg = self.cfg
         stamp, ref, kind = decode_reference(msg, cfg.joint_name)
         self.ref_kinds[kind] = self.ref_kinds.get(kind, 0) + 1
         if ref is None:
@@ -207,7 +207,7 @@ class ControllerNode(LoopNode):
             self._try_lockstep()
 
     def _on_state(self, msg):
-        cfg = self.node_params.value
+        cfg = self.cfg
         stamp = ns_from_stamp(msg.header.stamp)
         verdict = check_joint_sample(
             msg.name, msg.position, msg.velocity, msg.effort, joint=cfg.joint_name,
@@ -237,7 +237,7 @@ class ControllerNode(LoopNode):
             self.stats.latency(age)
             answer = state_answer(
                 age, self.dt, stale_timeout=cfg.stale_timeout,
-                cmd_timeout_steps=self.safety.value.cmd_timeout_steps,
+                cmd_timeout_steps=self.safety.cmd_timeout_steps,
                 horizon_steps=cfg.horizon.steps if self.sender.predictor else 0)
             if answer == 'stale':
                 # behind a stall or a lost link: the plant's watchdog has nulled the valve,
@@ -262,7 +262,7 @@ class ControllerNode(LoopNode):
 
     def _send(self):
         """Publish ``self.cmd``; in lockstep not before the plant's reader has matched."""
-        if self.node_params.value.mode == 'lockstep' and \
+        if self.cfg.mode == 'lockstep' and \
                 self.cmd_pub.get_subscription_count() == 0:
             # discovery is two-way: a state can arrive before this writer knows the plant's
             # reader, and a command written then is lost (the plant would wait for its
@@ -305,7 +305,7 @@ class ControllerNode(LoopNode):
         self.last_command = 0.0
 
     def _lockstep_stale_watch(self):
-        timeout = self.node_params.value.lockstep_ref_timeout
+        timeout = self.cfg.lockstep_ref_timeout
         if self.pending is None or time.monotonic() - self.pending_since <= timeout:
             return
         if self.last_ref_ns is None and self.ref_sub.get_publisher_count() == 0:
@@ -315,7 +315,7 @@ class ControllerNode(LoopNode):
             # matched one's transient history then arrives). A matched publisher that sends
             # nothing for this step (a restart) still goes stale as before.
             self.get_logger().warning('lockstep: no reference publisher on '
-                                      f'{self.node_params.value.reference_topic} yet, waiting '
+                                      f'{self.cfg.reference_topic} yet, waiting '
                                       'for the command node', throttle_duration_sec=5.0)
             return
         self._stale_start('reference')
@@ -380,7 +380,7 @@ class ControllerNode(LoopNode):
     def _realtime_command(self):
         if self.latest_state is None:
             return
-        timeout = self.node_params.value.stale_timeout
+        timeout = self.cfg.stale_timeout
         stamp, meas, arrived = self.latest_state
         now = time.monotonic()
         if self.latest_ref is None or now - self.latest_ref_wall > timeout or \
@@ -408,7 +408,7 @@ class ControllerNode(LoopNode):
 
     def status(self, s):
         """Report the controller, its inputs, a pending state, trips and staleness."""
-        s.extra['controller'] = self.config.value.kind
+        s.extra['controller'] = self.config.kind
         for key, value in self.ref_kinds.items():
             s.extra[f'reference_{key}'] = value
         s.extra['pending_references'] = len(self.refs)
@@ -429,7 +429,7 @@ class ControllerNode(LoopNode):
             s.level = DiagnosticStatus.WARN
             s.message = f'stale {self.stale}: null command'
         if not s.message:
-            s.message = f'{self.config.value.kind} running'
+            s.message = f'{self.config.kind} running'
 
 
 def main(args=None):

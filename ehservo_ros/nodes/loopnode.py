@@ -2,12 +2,15 @@
 :class:`LoopNode`: what plant, controller and command nodes share.
 
 The ``node.*`` parameters (:class:`~ehservo_ros.nodes.common.LoopNodeParams` and the node's
-own fields), the ``/diagnostics`` publisher and its timer on the steady clock, the
-``~/reset_fault`` service, the input counters, the loop statistics, the count of messages
-published per topic, ``done`` / ``exit_code`` for :func:`~ehservo_ros.nodes.common.run_node`
-and the final statistics file (``node.stats_file``, JSON, read by ``ehservo run``). Every
-attribute is set in ``__init__``; a subclass adds its own and fills the hooks
-:meth:`LoopNode.status` (the diagnostics level and message) and :meth:`LoopNode.reset_fault`.
+own fields) and every other parameter dataclass of the node (:meth:`LoopNode.bind`: the node
+reads plain validated values, ``self.cfg``, ``self.safety``, ..., replaced when a runtime set
+is accepted; the bindings stay private), the ``/diagnostics`` publisher and its timer on the
+steady clock, the ``~/reset_fault`` service, the input counters, the loop statistics, the
+count of messages published per topic, ``done`` / ``exit_code`` for
+:func:`~ehservo_ros.nodes.common.run_node` and the final statistics file
+(``node.stats_file``, JSON, read by ``ehservo run``). Every attribute is set in ``__init__``;
+a subclass adds its own and fills the hooks :meth:`LoopNode.status` (the diagnostics level
+and message) and :meth:`LoopNode.reset_fault`.
 """
 
 import json
@@ -53,7 +56,8 @@ class LoopNode(Node):
 
     Attributes
     ----------
-    node_params : ParamBinding
+    cfg : LoopNodeParams
+        The current ``node.*`` parameters (a frozen dataclass, replaced on an accepted set).
     steady : rclpy.clock.Clock
         The steady clock of every timer that must run when sim time stops.
     stats : LoopStats
@@ -67,9 +71,10 @@ class LoopNode(Node):
 
     def __init__(self, name, params_cls, *, read_only=(), period=lambda cfg: 0.0, **kwargs):
         super().__init__(name, **kwargs)
-        self.node_params = ParamBinding(self, params_cls, prefix='node.',
-                                        read_only=tuple(read_only) + LOOP_READ_ONLY)
-        cfg = self.node_params.value
+        # (attribute, key) -> the ParamBinding whose value self.<attribute>[key] holds
+        self._bindings = {}
+        cfg = self.bind('cfg', params_cls, prefix='node.',
+                        read_only=tuple(read_only) + LOOP_READ_ONLY)
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.stats = LoopStats(f'ehservo/{name}', period(cfg))
         self.inputs = InputCounters()
@@ -83,14 +88,55 @@ class LoopNode(Node):
         self.create_service(Trigger, '~/reset_fault', self._on_reset_fault)
         self.create_timer(cfg.diagnostics_period, self.publish_diagnostics, clock=self.steady)
 
-    @property
-    def cfg(self):
-        """Return the current ``node.*`` parameters."""
-        return self.node_params.value
+    def bind(self, attr, cls, *, key=None, on_change=None, **kwargs):
+        """
+        Declare the parameters of ``cls``; keep their current value in ``self.<attr>``.
 
-    def check_overrides(self, bindings):
-        """Refuse a parameter-file value none of ``bindings`` (nor node.*) declared."""
-        check_unknown_overrides(self, [self.node_params, *bindings])
+        The :class:`~ehservo_ros.nodes.paramsupport.ParamBinding` stays private: the node
+        reads a plain validated value, which the post-set callback replaces once a runtime set
+        was accepted as a whole, before ``on_change(new, old)`` runs (the on-set ``check`` still
+        sees the old value there).
+
+        Parameters
+        ----------
+        attr : str
+            Attribute that holds the value.
+        cls : type
+            The parameter dataclass.
+        key : str, optional
+            Hold the value in the dict ``self.<attr>`` under ``key`` instead (made if absent).
+        on_change : callable, optional
+            ``on_change(new, old)`` after the value was replaced.
+        **kwargs
+            ``prefix``, ``read_only``, ``check``, ``base`` of ``ParamBinding``.
+
+        Returns
+        -------
+        object
+            The value at start-up.
+
+        """
+        def store(value):
+            if key is None:
+                setattr(self, attr, value)
+            else:
+                getattr(self, attr)[key] = value
+
+        def changed(new, old):
+            store(new)
+            if on_change is not None:
+                on_change(new, old)
+
+        if key is not None and not hasattr(self, attr):
+            setattr(self, attr, {})
+        binding = ParamBinding(self, cls, on_change=changed, **kwargs)
+        self._bindings[(attr, key)] = binding
+        store(binding.value)
+        return binding.value
+
+    def check_overrides(self):
+        """Refuse a parameter-file value that no :meth:`bind` declared (a typo)."""
+        check_unknown_overrides(self, self._bindings.values())
 
     def count(self, topic, n=1):
         """Count ``n`` messages published on ``topic``."""

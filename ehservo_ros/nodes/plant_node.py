@@ -41,7 +41,6 @@ from ehservo_ros.nodes.common import (data_qos, LoopNodeParams, MODES, run_node,
 from ehservo_ros.nodes.horizon import decode_horizon
 from ehservo_ros.nodes.loopnode import LoopNode
 from ehservo_ros.nodes.loopstats import AnswerTracker
-from ehservo_ros.nodes.paramsupport import ParamBinding
 import rclpy
 import rclpy.duration
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -92,17 +91,19 @@ class PlantNode(LoopNode):
                                     'wait_recorder', 'recorder_ready_topic', 'lockstep.',
                                     'horizon.'),
                          period=lambda cfg: 0.0, **kwargs)
-        self.plant_params = ParamBinding(self, PlantParams, read_only=('integrator.',),
-                                         on_change=lambda new, old: self.station.set_params(new))
-        self.safety = ParamBinding(self, SafetyParams, prefix='safety.',
-                                   on_change=lambda new, old: self.station.set_safety(new))
-        self.check_overrides([self.plant_params, self.safety])
+        # the current values (frozen dataclasses), replaced when a runtime set is accepted
+        self.plant_params = self.bind(
+            'plant_params', PlantParams, read_only=('integrator.',),
+            on_change=lambda new, old: self.station.set_params(new))
+        self.safety = self.bind('safety', SafetyParams, prefix='safety.',
+                                on_change=lambda new, old: self.station.set_safety(new))
+        self.check_overrides()
         cfg = self.cfg
         # (level, message kind) -> monotonic time it was last logged (_log)
         self._throttled = {}
         # lockstep never has a late command: the rule is real time's only
         rule = cfg.horizon.missing_command if cfg.mode == 'realtime' else 'last'
-        self.station = PlantStation(self.plant_params.value, self.safety.value, log=self._log,
+        self.station = PlantStation(self.plant_params, self.safety, log=self._log,
                                     missing_command=rule, feedback=cfg.horizon.feedback)
         self.dt = self.station.dt
         self.dt_ns = step_ns(self.dt)
