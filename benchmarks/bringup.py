@@ -1,14 +1,15 @@
 """
 Lockstep bring-ups in a loop: every recorded bag must hold every message of every topic.
 
-``python benchmarks/bringup.py [--json] [--count N] [--duration S]``
+``python benchmarks/bringup.py [--json] [--count N] [--duration S] [--keep DIR]``
 
 Runs ``--count`` (default 50) recorded lockstep bring-ups of the whole stack (plant,
 controller, command and recorder nodes as processes, ``ehservo run``'s machinery) of
 ``--duration`` s of plant time each (default 0.2: a bring-up is mostly discovery), and checks
 each bag against what every publisher says it sent (``ehservo_ros.cli.run.check_completeness``:
 ``/joint_states``, ``/valve_command``, ``/reference``, ``/clock``). A failed run is reported
-with the runner's message and the tail of the log of each node that failed.
+with the runner's message and the tail of the log of each node that failed; ``--keep DIR``
+keeps the whole folder of each failed run (bag, logs, statistics) in ``DIR``.
 
 JSON keys: ``bringups`` (runs made), ``complete`` (bags with every topic complete; the target
 is all of them), ``failed`` (``{run: failure}`` of the others), ``wall_s`` (mean wall time of
@@ -20,6 +21,7 @@ import json
 import math
 import os
 from pathlib import Path
+import shutil
 import sys
 import tempfile
 import time
@@ -35,7 +37,7 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 101))
 from ehservo_ros.cli.run import Experiment, run_experiment  # noqa: E402,I100
 
 
-def bringups(count, duration):
+def bringups(count, duration, keep=None):
     """Run ``count`` recorded lockstep bring-ups; return the result dict."""
     exp = Experiment({'name': 'bringup', 'mode': 'lockstep', 'duration': duration,
                       'step': 0.001, 'controller': 'smc_plus', 'profile': 'sine',
@@ -57,6 +59,9 @@ def bringups(count, duration):
             else:
                 # the failure and the tail of the log of every node that failed
                 failed[f'run{i:03d}'] = '\n'.join(lines[1:])
+                if keep:
+                    shutil.copytree(Path(tmp) / f'run{i:03d}', Path(keep) / f'run{i:03d}',
+                                    dirs_exist_ok=True)
     return {'bringups': count, 'complete': complete, 'failed': failed,
             'wall_s': sum(walls) / len(walls) if walls else None, 'duration_s': duration}
 
@@ -68,8 +73,9 @@ def main():
     parser.add_argument('--count', type=int, default=50, help='bring-ups (default 50)')
     parser.add_argument('--duration', type=float, default=0.2,
                         help='plant time of each run [s] (default 0.2)')
+    parser.add_argument('--keep', default=None, help='keep failed runs in this folder')
     args = parser.parse_args()
-    res = bringups(args.count, args.duration)
+    res = bringups(args.count, args.duration, args.keep)
     if args.json:
         print(json.dumps(res, indent=1))
     else:
