@@ -23,4 +23,5 @@ recorder_node:
     poll_period: 0.005            # [s] steady clock; depth 1000 leaves 1 s of slack at 1 kHz
     wait_publishers: ['']         # 'topic=count': True on ready_topic once matched with them all
     ready_topic: '~/ready'        # std_msgs/Bool, transient local (the lockstep plant waits for it)
+    transient_local_topics: ['']  # subscribed transient local: publishers' history too (ehservo run: the loop topics)
     use_sim_time: false           # true in lockstep: log time = /clock

@@ -427,3 +427,40 @@ def test_full_disk_stops_cleanly_and_keeps_the_data(tmp_path, peer, children):
     assert len(values) > 700 and values == [float(k) for k in range(len(values))]
     report = recover(tmp_path / 'full')
     assert report.messages == len(values)
+
+
+def test_transient_local_topics_take_the_publishers_history(tmp_path, peer, children):
+    """A message published before the recorder matched: in the bag only when asked for."""
+    from ehservo_ros.nodes.common import data_qos
+    pubs = {t: peer.node.create_publisher(Float64, t, data_qos(transient_local=True))
+            for t in ('/valve_command', '/setpoint')}
+    for i in range(5):
+        for pub in pubs.values():
+            pub.publish(Float64(data=float(i)))
+    proc = start_recorder(tmp_path, 'topics:=[/valve_command,/setpoint]',
+                          'transient_local_topics:=[/valve_command]', name='history')
+    children.append(proc)
+    for i in range(5, 8):  # once both subscriptions are matched
+        end = time.monotonic() + 30
+        while any(p.get_subscription_count() < 1 for p in pubs.values()):
+            assert time.monotonic() < end, 'the recorder never subscribed'
+            peer.executor.spin_once(timeout_sec=0.05)
+        for pub in pubs.values():
+            pub.publish(Float64(data=float(i)))
+    stats = peer.wait_counts({'/valve_command': 8, '/setpoint': 3})
+    assert stop(proc)[0] == 0, stats
+    values = {}
+    for m in BagReader(tmp_path / 'history'):
+        values.setdefault(m.topic, []).append(deserialize(m.data, m.msg_type).data)
+    assert values['/valve_command'] == [float(i) for i in range(8)]
+    # a volatile subscription never sees what came before it
+    assert values['/setpoint'] == [5.0, 6.0, 7.0]
+
+
+def test_transient_local_topics_must_be_recorded(tmp_path, children):
+    proc = start_recorder(tmp_path, 'topics:=[/valve_command]',
+                          'transient_local_topics:=[/reference]', name='bad')
+    children.append(proc)
+    _, err = proc.communicate(timeout=30)  # a parameter error ends it at once
+    code = proc.returncode
+    assert code != 0 and 'transient_local_topics' in err and '/reference' in err, err

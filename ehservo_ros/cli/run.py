@@ -206,6 +206,8 @@ def recorded_publishers(exp, mode):
     return out
 
 
+# the topics whose publishers (plant, controller, command node) are transient local
+TRANSIENT_LOCAL_TOPICS = ('/joint_states', '/valve_command', '/reference')
 # who says how many messages of each checked topic it published (node.stats_file)
 PUBLISHED_BY = {'/joint_states': NODE_PLANT, '/clock': NODE_PLANT,
                 '/valve_command': NODE_CONTROLLER, '/reference': NODE_COMMAND}
@@ -266,7 +268,9 @@ def node_plan(exp, out, mode=None):
         values = {'use_sim_time': lockstep, 'output_dir': str(out), 'bag_name': 'bag',
                   'config_files': files, 'command_line': ' '.join(sys.argv),
                   'wait_publishers': [f'{t}={n}' for t, n in
-                                      recorded_publishers(exp, mode).items()]}
+                                      recorded_publishers(exp, mode).items()],
+                  # the loop nodes' data publishers are transient local (keep-last 1000)
+                  'transient_local_topics': list(TRANSIENT_LOCAL_TOPICS)}
         values.update(exp.overrides.get(NODE_RECORDER, {}))
         files = [f for f in [exp.resolve('recorder')] if f]
         plan.append((NODE_RECORDER, files + [_write_params(

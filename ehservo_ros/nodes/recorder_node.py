@@ -115,6 +115,13 @@ class RecorderConfig:
                                    "lockstep plant waits for it ('' entries ignored)",
                                    item=str, drop_empty=True)
     ready_topic: str = param('~/ready', 'readiness (std_msgs/Bool, transient local)')
+    transient_local_topics: tuple = param((), 'recorded topics subscribed transient local: '
+                                          "their publishers' history (keep-last qos_depth) "
+                                          'reaches the bag even when a publisher matches the '
+                                          'recorder after its first message; only for '
+                                          'transient-local publishers (a volatile one would '
+                                          "not match: '' entries ignored)",
+                                          item=str, drop_empty=True)
 
     def check(self, prefix=''):
         """Refuse what the single-field specs cannot express (names, lengths, types)."""
@@ -133,6 +140,9 @@ class RecorderConfig:
                 bad('topics', topic, 'absolute topic names such as /joint_states')
         if len(set(self.topics)) != len(self.topics):
             bad('topics', list(self.topics), 'each topic once')
+        for topic in self.transient_local_topics:
+            if topic not in self.topics:
+                bad('transient_local_topics', topic, f'one of topics {list(self.topics)}')
         for entry in self.wait_publishers:
             topic, _, count = entry.partition('=')
             if topic not in self.topics or not count.isdigit():
@@ -285,7 +295,13 @@ class RecorderNode(Node):
                              if self._clock_topics & self._subs.keys() else None)
 
         owner = self._take_node or self
-        sub = owner.create_subscription(cls, topic, callback, self._qos, raw=True)
+        qos = self._qos
+        if topic in self.config.transient_local_topics:
+            # the reader's match can come before the writer's: a message published in
+            # between would miss a volatile reader (1 in 100 lockstep bring-ups lost one)
+            qos = QoSProfile(history=qos.history, depth=qos.depth, reliability=qos.reliability,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        sub = owner.create_subscription(cls, topic, callback, qos, raw=True)
         self._subs[topic] = (msg_type, sub)
         self._pending[topic] = msg_type
         self._counts.setdefault(topic, 0)
