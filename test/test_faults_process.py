@@ -11,6 +11,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
+from rosutil import Peer
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -152,22 +153,32 @@ def test_sigterm_to_a_running_stack_stops_every_node_and_finishes_the_bag(tmp_pa
     from rosbags.rosbag2 import Reader
     exp = Experiment({'name': 'term', 'duration': 1000.0, 'controller': 'pid',
                       'profile': 'sine', 'record': True})
+    # mid-run is when the recorder says it has joint states in the bag (its counts on
+    # /diagnostics): the plant's start-up line, the bag file and a fixed sleep came before
+    # the lockstep start gate opened on a loaded machine, and the stack was stopped with
+    # nothing recorded (KeyError in channel_message_counts: a channel without messages)
+    peer = Peer('test_sigterm', diagnostics=True)
     procs = [NodeProcess(node, files, log_dir=tmp_path / 'logs')
              for node, files in node_plan(exp, tmp_path)]
+
+    def recorded():
+        statuses = peer.diagnostics.get('recorder_node: bag')
+        return int(statuses[-1][2].get('count /joint_states', 0)) if statuses else 0
+
     try:
         plant = procs[-1]
         deadline = time.monotonic() + 90
-        while 'lockstep: waiting' in plant.output() or 'plant_node:' not in plant.output() \
-                or not list(tmp_path.glob('bag/*.mcap')):
+        while recorded() <= 100:
             assert time.monotonic() < deadline and plant.poll() is None, plant.output()
-            time.sleep(0.1)
-        time.sleep(2.0)                          # mid-run
+            peer.spin(0.1)
+        seen = recorded()
         for p in procs:
             p.proc.send_signal(signal.SIGTERM)
         codes = {p.node: p.wait(30) for p in procs}
     finally:
         for p in procs:
             p.stop()
+        peer.close()
     assert codes == dict.fromkeys(codes, 0), {p.node: p.output()[-2000:] for p in procs}
     bag = tmp_path / 'bag'
     assert (bag / 'metadata.yaml').exists()
@@ -176,5 +187,7 @@ def test_sigterm_to_a_running_stack_stops_every_node_and_finishes_the_bag(tmp_pa
     with open(next(bag.glob('*.mcap')), 'rb') as f:
         summary = make_reader(f).get_summary()
         channel = next(c.id for c in summary.channels.values() if c.topic == '/joint_states')
-        by_mcap = summary.statistics.channel_message_counts[channel]
-    assert by_rosbags == by_mcap > 100
+        # MCAP lists no count for a channel without messages
+        by_mcap = summary.statistics.channel_message_counts.get(channel, 0)
+    # everything the recorder had counted before the signal is in the finished bag
+    assert by_rosbags == by_mcap >= seen > 100, (by_rosbags, by_mcap, seen)
