@@ -158,11 +158,17 @@ def test_realtime_reports_statistics(ros, tmp_path):
         states.append(msg)
         pub.publish(Float64(data=0.0))
 
+    # the diagnostics subscription before the state subscription, and the plant waits for the
+    # state subscription and the command publisher before its first step: this process's
+    # endpoints are announced in the order they were created, so the plant has matched the
+    # diagnostics reader too when it starts. Started at once (the default), the plant ran its
+    # 3 s before a slow test process was matched, and not one diagnostics message came
     node.create_subscription(JointState, '/joint_states', echo, data_qos())
     plant = NodeProcess('plant_node', [PLANT_YAML],
                         ['-p', 'node.mode:=realtime', '-p', 'node.diagnostics_period:=0.5',
                          '-p', 'node.stop_time:=3.0', '-p', 'node.exit_when_done:=true',
-                         '-p', 'node.sched_priority:=20'],
+                         '-p', 'node.sched_priority:=20',
+                         '-p', 'node.realtime_wait_subscribers:=1'],
                         log_dir=tmp_path)
     try:
         assert spin_until(executor, lambda: plant.poll() is not None, 30), plant.output()
