@@ -191,3 +191,51 @@ def test_sigterm_to_a_running_stack_stops_every_node_and_finishes_the_bag(tmp_pa
         by_mcap = summary.statistics.channel_message_counts.get(channel, 0)
     # everything the recorder had counted before the signal is in the finished bag
     assert by_rosbags == by_mcap >= seen > 100, (by_rosbags, by_mcap, seen)
+
+
+def test_a_stopped_node_waits_until_its_readers_have_every_message(tmp_path):
+    # The recorder is stopped (SIGSTOP) while the command node publishes, then the command
+    # node gets SIGINT: the references published meanwhile are not acknowledged yet (more
+    # than the shared-memory queue holds, so some must be sent again). Before the command
+    # node waited for its readers at a stop (nodes.common.StopSignal), rclpy's signal handler
+    # shut its context down at once and the bag was short of what the node said it published
+    # (test_two_hosts: '/reference: 7111 of 9687 published messages in the bag').
+    import json
+    from mcap.reader import make_reader
+    stats = tmp_path / 'command.json'
+    recorder = NodeProcess('recorder_node', NODES['recorder_node'],
+                           ['-p', f'output_dir:={tmp_path}', '-p', 'bag_name:=bag',
+                            '-p', 'topics:=[/reference]',
+                            '-p', 'types:=[trajectory_msgs/msg/JointTrajectory]'],
+                           log_dir=tmp_path / 'logs')
+    command = NodeProcess('command_node', NODES['command_node'],
+                          ['-p', 'node.mode:=realtime', '-p', f'node.stats_file:={stats}'],
+                          log_dir=tmp_path / 'logs')
+    peer = Peer('test_acks', diagnostics=True)
+
+    def recorded():
+        statuses = peer.diagnostics.get('recorder_node: bag')
+        return int(statuses[-1][2].get('count /reference', 0)) if statuses else 0
+
+    try:
+        peer.wait_for(lambda: recorded() > 100 or recorder.poll() is not None, 60)
+        assert recorded() > 100, recorder.output()
+        recorder.proc.send_signal(signal.SIGSTOP)
+        time.sleep(0.8)                        # 800 references at 1 kHz the recorder has not
+        command.proc.send_signal(signal.SIGINT)
+        time.sleep(0.5)                        # the command node is waiting now
+        recorder.proc.send_signal(signal.SIGCONT)
+        assert command.wait(20) == 0, command.output()
+        recorder.proc.send_signal(signal.SIGINT)
+        assert recorder.wait(20) == 0, recorder.output()
+    finally:
+        recorder.proc.send_signal(signal.SIGCONT)
+        for proc in (command, recorder):
+            proc.stop()
+        peer.close()
+    published = json.loads(stats.read_text())['published']['/reference']
+    with open(next((tmp_path / 'bag').glob('*.mcap')), 'rb') as f:
+        summary = make_reader(f).get_summary()
+    channel = next(c.id for c in summary.channels.values() if c.topic == '/reference')
+    assert summary.statistics.channel_message_counts.get(channel, 0) == published > 1000
+    assert 'not every reader acknowledged' not in command.output()

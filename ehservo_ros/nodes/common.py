@@ -20,8 +20,10 @@ from ehservo_ros.core.paramspec import param, ParameterError
 from ehservo_ros.nodes.rtsched import apply_scheduling, PRIORITY_MAX
 from ehservo_ros.rosenv import ensure_loopback
 import rclpy
+import rclpy.duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 __all__ = [
     'EXECUTORS',
@@ -35,11 +37,22 @@ __all__ = [
     'make_executor',
     'spin_until_done',
     'run_node',
+    'StopSignal',
+    'wait_published_acked',
 ]
 
 # wall time for a shutdown under way to show in the context [s] (see spin_until_done)
 SHUTDOWN_SETTLE = 1.0
 EXECUTORS = ('single', 'events')
+# wall time a node that stops waits for its readers to acknowledge what it published [s]
+# (wait_published_acked). A Fast DDS reader acknowledges on the writer's heartbeat, sent
+# with the data now and then and every 3 s at the latest (WriterTimes.heartbeat_period):
+# more than that; a reader that is gone costs the whole of it (the runner's SIGINT timeout,
+# procs.stop_all, is 10 s)
+STOP_ACK_TIMEOUT = 4.0
+# not waited for at a stop: the periodic status and the parameter events are no record a
+# run checks, and at their low rate an acknowledgement waits for the 3 s heartbeat
+UNACKED_TOPICS = ('/diagnostics', '/parameter_events')
 # a folder: every node spun by spin_until_done writes ``<node name>.prof`` (cProfile) there
 PROFILE_ENV = 'EHSERVO_PROFILE_DIR'
 
@@ -103,12 +116,64 @@ def make_executor(kind='single', context=None):
     return SingleThreadedExecutor(context=context)
 
 
-def spin_until_done(node, kind='single', *, priority=0):
+class StopSignal:
+    """
+    SIGINT and SIGTERM noted, not acted on: spinning stops and the node ends in order.
+
+    rclpy's own handlers shut the context down inside the signal, and with it every
+    publisher: what a node had published a moment before (rmw_fastrtps publishes
+    asynchronously) and what a reader had not acknowledged yet (the backlog after a
+    partition) was lost with the process, and the run's bag came out short of what the node
+    said it published. With this handler the node stops spinning, waits for its readers
+    (:func:`wait_published_acked`) and then shuts down.
+    """
+
+    def __init__(self):
+        self.signum = None
+
+    def install(self):
+        """Take SIGINT and SIGTERM (also when started with SIGINT ignored, a background job)."""
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._note)
+
+    def _note(self, signum, frame):
+        self.signum = signum
+
+    @property
+    def received(self):
+        """Whether SIGINT or SIGTERM arrived."""
+        return self.signum is not None
+
+
+def wait_published_acked(node, timeout=STOP_ACK_TIMEOUT):
+    """
+    Wait until every reader acknowledged what ``node`` published, ``timeout`` [s] in all.
+
+    Returns the topics not acknowledged in time (``[]``: all were; a best-effort publisher,
+    or one without readers, counts as acknowledged; :data:`UNACKED_TOPICS` are not waited
+    for). Needs the node's context still valid.
+    """
+    deadline = time.monotonic() + timeout
+    late = []
+    for pub in list(node.publishers):
+        if pub.topic_name in UNACKED_TOPICS:
+            continue
+        left = max(0.0, deadline - time.monotonic())
+        try:
+            if not pub.wait_for_all_acked(rclpy.duration.Duration(seconds=left)):
+                late.append(pub.topic_name)
+        except RuntimeError:  # rclpy's RCLError: the context went away meanwhile
+            late.append(pub.topic_name)
+    return late
+
+
+def spin_until_done(node, kind='single', *, priority=0, stop=None):
     """
     Spin ``node`` until it sets ``node.done`` (a ``rclpy.task.Future``) or shutdown.
 
     ``priority`` > 0 first puts every thread of the process under SCHED_FIFO
     (:func:`ehservo_ros.nodes.rtsched.apply_scheduling`; a refusal is logged, not fatal).
+    ``stop`` (a :class:`StopSignal`) ends spinning too, within 0.1 s of the signal.
     """
     executor = make_executor(kind)
     executor.add_node(node)
@@ -121,7 +186,7 @@ def spin_until_done(node, kind='single', *, priority=0):
             node.get_logger().info(f'SCHED_FIFO priority {priority} on every thread')
     try:
         with _profiled(node.get_name()):
-            _spin(node, executor, kind)
+            _spin(node, executor, kind, stop)
     except RuntimeError:  # rclpy's RCLError is a RuntimeError
         # SIGINT/SIGTERM shut the context down while a callback was publishing, or while the
         # executor was taking a message (pybind11 then fails to convert the destroyed
@@ -138,12 +203,18 @@ def spin_until_done(node, kind='single', *, priority=0):
         executor.shutdown()
 
 
-def _spin(node, executor, kind):
+def _spin(node, executor, kind, stop=None):
     done = getattr(node, 'done', None)
-    if kind == 'events':
+
+    def running():
+        return (node.context.ok() and (done is None or not done.done())
+                and (stop is None or not stop.received))
+
+    if kind == 'events' or stop is not None:
         # rclpy 7.1.6 (PyPI): EventsExecutor.spin() and spin_until_future_complete()
-        # dispatch nothing here; spin_once() does (measured in benchmarks/realtime.py)
-        while node.context.ok() and (done is None or not done.done()):
+        # dispatch nothing here; spin_once() does (measured in benchmarks/realtime.py). A
+        # signal's Python handler runs between two spin_once() calls: at most 0.1 s apart
+        while running():
             executor.spin_once(timeout_sec=0.1)
     elif done is None:
         executor.spin()
@@ -173,25 +244,27 @@ def run_node(name, factory, args=None):
     """
     Run one node the way ros2/demos demo_nodes_py (jazzy) does; return the exit code.
 
-    ``rclpy.init``; build the node with ``factory()`` and spin it until it is done; a
-    ``KeyboardInterrupt`` or ``ExternalShutdownException`` is a clean stop; an invalid
+    ``rclpy.init``; build the node with ``factory()`` and spin it until it is done or
+    SIGINT/SIGTERM arrives (:class:`StopSignal`, a clean stop: exit code 0); wait for the
+    readers to acknowledge what it published (:func:`wait_published_acked`); an invalid
     parameter is one line naming it and exit code 2, not a traceback; the node is destroyed
     and rclpy shut down whatever happened. The node's ``exit_code`` attribute, if any, is
     the exit code of a run that ended by itself.
     """
     ensure_loopback()
-    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
-        # started as a background job of a shell without job control: take SIGINT again,
-        # the runner's stop (stop_all) and Ctrl-C go by it
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    rclpy.init(args=args)
+    stop = StopSignal()
+    stop.install()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
     try:
         node = factory()
         params = node.node_params.value
-        spin_until_done(node, params.executor, priority=getattr(params, 'sched_priority', 0))
-        code = getattr(node, 'exit_code', 0)
+        spin_until_done(node, params.executor, priority=getattr(params, 'sched_priority', 0),
+                        stop=stop)
+        done = getattr(node, 'done', None)
+        if done is not None and done.done():
+            code = getattr(node, 'exit_code', 0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterError as exc:
@@ -199,6 +272,11 @@ def run_node(name, factory, args=None):
         code = 2
     finally:
         if node is not None:
+            late = wait_published_acked(node) if node.context.ok() else []
+            if late:
+                node.get_logger().warning(
+                    f'stopping: not every reader acknowledged within {STOP_ACK_TIMEOUT:g} s '
+                    f'what {name} published on {", ".join(late)} (a reader gone or cut off)')
             if hasattr(node, 'write_stats'):
                 # the counts of what it published, for the run's completeness check
                 node.write_stats()

@@ -37,6 +37,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from ehservo_ros.bag import (BagError, BagWriter, has_header_stamp, message_class,
                              normalize_type, QosProfile, unique_bag_path)
 from ehservo_ros.core.paramspec import param, ParameterError, to_flat
+from ehservo_ros.nodes.common import StopSignal
 from ehservo_ros.nodes.paramsupport import ParamBinding
 from ehservo_ros.rosenv import ensure_loopback
 import rclpy
@@ -477,17 +478,13 @@ class StopRequested(Exception):
     """SIGINT or SIGTERM arrived: leave spin() between callbacks, never inside a write."""
 
 
-_STOP = {'signal': None}
-
-
-def _on_signal(signum, frame):
-    """Note the signal; the 20 ms steady timer raises :class:`StopRequested`."""
-    _STOP['signal'] = signum
+# the signal noted; the 20 ms steady timer raises StopRequested
+_STOP = StopSignal()
 
 
 def _check_stop():
-    if _STOP['signal'] is not None:
-        raise StopRequested(signal.Signals(_STOP['signal']).name)
+    if _STOP.received:
+        raise StopRequested(signal.Signals(_STOP.signum).name)
 
 
 def _stamp_ns(data):
@@ -502,8 +499,7 @@ def main(args=None):
     # Our own SIGINT/SIGTERM handlers: rclpy's would shut the context down at once, and the
     # messages still queued in the middleware could no longer be taken into the bag.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _on_signal)
-    signal.signal(signal.SIGTERM, _on_signal)
+    _STOP.install()
     node = None
     code = 0
     try:
