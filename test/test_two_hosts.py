@@ -92,10 +92,19 @@ def test_lockstep_across_hosts_records_bit_identical_joint_states(tmp_path):
 
 # -- real time: link faults ----------------------------------------------------------------------
 class Fault:
-    """What the fault thread did, in wall-clock time (``time.time()``, the bag's log time)."""
+    """
+    What the fault thread did, in wall-clock time (``time.time()``, the bag's log time).
+
+    ``start`` is taken before the fault is made and ``down`` once it certainly holds,
+    ``end`` before it is undone and ``up`` once it certainly is: the fault began in
+    [start, down] and ended in [end, up]. Bringing the veth down or up runs ``ip`` several
+    times and waits for the carrier, which took 0.5-0.9 s under load: the link was then still
+    up for half a second after ``start`` (commands logged after it, no command gap covering
+    the fault).
+    """
 
     def __init__(self):
-        self.start = self.end = None
+        self.start = self.down = self.end = self.up = None
 
 
 def realtime_run(tmp_path, name, inject, duration=8.0):
@@ -120,7 +129,7 @@ def check_survived(code, summary, fault, *, min_gap):
     Returns the bag.
     """
     assert code == 0, summary['failure']
-    assert fault.start is not None and fault.end is not None, 'the fault never ran'
+    assert fault.start is not None and fault.up is not None, 'the fault never ran'
     stats = summary['plant_stats']
     bag = bag_of(summary)
     js, cmd = bag.series['joint_states'], bag.series['valve_command']
@@ -131,14 +140,14 @@ def check_survived(code, summary, fault, *, min_gap):
     taken = sum(v for k, v in stats.items() if k.startswith('input_'))
     assert len(cmd) >= taken, (taken, len(cmd))
     # the fault happened while the plant stepped, with time before and after
-    assert js.log_t[0] < fault.start - 1.0 and js.log_t[-1] > fault.end + 2.0, \
-        (js.log_t[0], js.log_t[-1], fault.start, fault.end)
+    assert js.log_t[0] < fault.start - 1.0 and js.log_t[-1] > fault.up + 2.0, \
+        (js.log_t[0], js.log_t[-1], fault.start, fault.up)
     # the bag says when the link was gone: no command logged during the fault (a gap that
     # covers it; a reader that lost a packet in the burst after it can show a later gap of
     # its own, while the plant took those commands: the plant's diagnostics below say it)
     covering = [k for k in range(len(cmd) - 1)
-                if cmd.log_t[k] <= fault.start + 0.05 and cmd.log_t[k + 1] >= fault.end - 0.05]
-    assert covering, (fault.start, fault.end)
+                if cmd.log_t[k] <= fault.down + 0.05 and cmd.log_t[k + 1] >= fault.end - 0.05]
+    assert covering, (fault.start, fault.down, fault.end, fault.up)
     i = covering[0]
     assert cmd.log_t[i + 1] - cmd.log_t[i] >= min_gap, (cmd.log_t[i], cmd.log_t[i + 1])
     last_cmd = cmd.log_t[i]
@@ -152,8 +161,8 @@ def check_survived(code, summary, fault, *, min_gap):
     # and only then, plus the catching up with the backlog after it (0.3 s on a quiet
     # machine, 1.3 s once at a load average of 8 on two cores)
     late = [r[0] for r in plant if r[2].get('watchdog_expired') == 'True'
-            and not fault.start <= r[0] <= fault.end + 2.0]
-    assert not late, (late, fault.start, fault.end)
+            and not fault.start <= r[0] <= fault.up + 2.0]
+    assert not late, (late, fault.start, fault.up)
     assert int(plant[-1][2]['watchdog_expirations']) >= 1
     for _, _, values in plant:
         since = int(values['steps_since_command'])
@@ -227,9 +236,11 @@ def summary_out(summary):
 def _partition(net, fault):
     fault.start = time.time()
     net.set_link(False)
+    fault.down = time.time()
     time.sleep(1.0)
     fault.end = time.time()
     net.set_link(True)
+    fault.up = time.time()
 
 
 def _controller_pid():
@@ -247,9 +258,11 @@ def _stop_controller(net, fault):
     pid = _controller_pid()
     fault.start = time.time()
     os.kill(pid, signal.SIGSTOP)
+    fault.down = time.time()
     time.sleep(0.3)
     fault.end = time.time()
     os.kill(pid, signal.SIGCONT)
+    fault.up = time.time()
 
 
 # name: (what is done once the loop runs, the shortest command gap it must leave)
