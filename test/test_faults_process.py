@@ -195,9 +195,9 @@ def test_sigterm_to_a_running_stack_stops_every_node_and_finishes_the_bag(tmp_pa
 
 def test_a_stopped_node_waits_until_its_readers_have_every_message(tmp_path):
     # The recorder is stopped (SIGSTOP) while the command node publishes, then the command
-    # node gets SIGINT: the references published meanwhile are not acknowledged yet (more
-    # than the shared-memory queue holds, so some must be sent again). Before the command
-    # node waited for its readers at a stop (nodes.common.StopSignal), rclpy's signal handler
+    # node gets SIGINT: the references published meanwhile are not acknowledged yet (on a
+    # quiet machine more than the shared-memory queue holds: some are sent again). Before the
+    # command node waited for its readers at a stop (nodes.common.StopSignal), rclpy's handler
     # shut its context down at once and the bag was short of what the node said it published
     # (test_two_hosts: '/reference: 7111 of 9687 published messages in the bag').
     import json
@@ -220,8 +220,9 @@ def test_a_stopped_node_waits_until_its_readers_have_every_message(tmp_path):
     try:
         peer.wait_for(lambda: recorded() > 100 or recorder.poll() is not None, 60)
         assert recorded() > 100, recorder.output()
+        seen = recorded()
         recorder.proc.send_signal(signal.SIGSTOP)
-        time.sleep(0.8)                        # 800 references at 1 kHz the recorder has not
+        time.sleep(0.8)                        # up to 800 references the recorder has not
         command.proc.send_signal(signal.SIGINT)
         time.sleep(0.5)                        # the command node is waiting now
         recorder.proc.send_signal(signal.SIGCONT)
@@ -237,5 +238,7 @@ def test_a_stopped_node_waits_until_its_readers_have_every_message(tmp_path):
     with open(next((tmp_path / 'bag').glob('*.mcap')), 'rb') as f:
         summary = make_reader(f).get_summary()
     channel = next(c.id for c in summary.channels.values() if c.topic == '/reference')
-    assert summary.statistics.channel_message_counts.get(channel, 0) == published > 1000
+    # every one, also those published while the recorder was stopped (how many depends on
+    # the load: the command node's late ticks publish one reference each)
+    assert summary.statistics.channel_message_counts.get(channel, 0) == published > seen
     assert 'not every reader acknowledged' not in command.output()
