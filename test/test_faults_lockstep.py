@@ -48,6 +48,22 @@ def tracks(states):
     return max(angle) > 0.8 * AMPLITUDE and min(angle) < -0.8 * AMPLITUDE
 
 
+def states_after(watcher, t0, steps=800, last=400):
+    """
+    Wait for the plant time ``t0 + steps`` ms; return the states of its ``last`` steps.
+
+    In plant time, not counted from the watcher's list: on a loaded machine the watcher
+    takes the 1 kHz states hundreds of steps behind the diagnostics that said the loop
+    resumed, so "800 states after that status" were still states from before it (the shaft
+    at rest, tracks() false: the flaky failure of issue 12).
+    """
+    end = t0 + steps * 1e-3
+    watcher.wait(lambda: watcher.states and watcher.t_last() >= end, 90,
+                 f'plant time {end:.3f} s')
+    return [m for m in watcher.states
+            if end - last * 1e-3 < ns_from_stamp(m.header.stamp) * 1e-9 <= end]
+
+
 def test_controller_killed_plant_coasts_with_valve_null_then_resumes(tmp_path, watcher):
     files = plan(tmp_path, plant={'node.lockstep.command_grace': GRACE,
                                   'node.lockstep.resend_timeout': 0.3})
@@ -89,9 +105,10 @@ def test_controller_killed_plant_coasts_with_valve_null_then_resumes(tmp_path, w
                                  int(d[4].get('coasts', 0)) == 1
                                  for d in watcher.diag('plant_node', report[0])),
                      90, 'lockstep to resume')
-        resumed = len(watcher.states)
-        watcher.wait(lambda: len(watcher.states) >= resumed + 800, 90, '800 more steps')
-        assert tracks(watcher.states[-400:])
+        back = next(d for d in watcher.diag('plant_node', report[0])
+                    if d[4].get('coasting') == 'False' and int(d[4].get('coasts', 0)) == 1)
+        # the plant's step when it said so: lockstep had resumed by then
+        assert tracks(states_after(watcher, int(back[4]['step']) * 1e-3))
         last = watcher.diag('plant_node')[-1][4]
         assert int(last['missing_commands']) > 0 and last['fault'] == 'none'
         assert 'lockstep resumes' in plant.output()
@@ -135,9 +152,10 @@ def test_command_node_killed_controller_commands_null_and_resumes(tmp_path, watc
         watcher.wait(lambda: any(d[4].get('stale') == 'none'
                                  for d in watcher.diag('controller_node', report[0])),
                      90, 'references to return')
-        resumed = len(watcher.states)
-        watcher.wait(lambda: len(watcher.states) >= resumed + 800, 90, '800 more steps')
-        assert tracks(watcher.states[-400:])
+        back = next(d for d in watcher.diag('controller_node', report[0])
+                    if d[4].get('stale') == 'none')
+        # the plant time of the newest state the controller had taken when it said so
+        assert tracks(states_after(watcher, float(back[4]['state_t_s'])))
         last = watcher.diag('controller_node')[-1][4]
         # the new command node starts at the plant's step, not at step 0 (replaying every
         # reference from 0 let the plant run on with null commands while the references

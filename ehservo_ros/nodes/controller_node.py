@@ -412,6 +412,8 @@ class ControllerNode(LoopNode):
             s.extra[f'reference_{key}'] = value
         s.extra['pending_references'] = len(self.refs)
         s.extra['late_states'] = self.late_states
+        # plant time of the newest joint state taken: what a status says holds from there on
+        s.extra['state_t_s'] = '' if self.last_state_ns is None else self.last_state_ns * 1e-9
         s.extra['injected_delays'] = self.injector.count
         s.message, self.error = self.error, ''
         if self.pending is not None and time.monotonic() - self.pending_since > 1.0:
