@@ -134,3 +134,32 @@ def test_interrupted_run_stops_every_node(tmp_path):
     summary = json.loads((out / 'summary.json').read_text())
     assert_no_process_left(summary['pids'])
     assert_no_process_left({str(c.pid): c.pid for c in children})
+
+
+@pytest.mark.parametrize('record', [True, False], ids=['recorded', 'unrecorded'])
+def test_lockstep_start_gate_waits_for_every_clock_subscription(record, tmp_path):
+    # the plant's gate counted as many /clock subscriptions as state readers (2): it could
+    # open before the command node's own one was matched (a run of null commands after the
+    # first lookahead). It must count every one the planned nodes create.
+    from ehservo_ros.cli.run import clock_subscriptions, Experiment, node_plan
+    from ehservo_ros.nodes.procs import NodeProcess, stop_all
+    from rosutil import Peer
+    exp = Experiment({'name': 'gate', 'duration': 1.0, 'controller': 'pid',
+                      'profile': 'sine', 'record': record})
+    plan = node_plan(exp, tmp_path)
+    plant_values = yaml.safe_load(Path(plan[-1][1][-1]).read_text())
+    gate = plant_values['plant_node']['ros__parameters']['node.lockstep.wait_clock_subscribers']
+    assert gate == clock_subscriptions(record)
+    # every node but the plant (the publisher of /clock), then count what the graph has
+    procs = [NodeProcess(node, files, log_dir=tmp_path / 'logs') for node, files in plan[:-1]]
+    peer = Peer('test_gate')
+    try:
+        def subscriptions():
+            return len(peer.node.get_subscriptions_info_by_topic('/clock'))
+        peer.wait_for(lambda: subscriptions() >= gate, 60)
+        peer.spin(1.0)                     # none more come: the count is exact
+        assert subscriptions() == gate, peer.node.get_subscriptions_info_by_topic('/clock')
+    finally:
+        peer.close()
+        codes = stop_all(procs)
+    assert all(code == 0 for code in codes.values()), codes

@@ -241,6 +241,23 @@ def check_completeness(out, bag, mode):
     return rows, problems
 
 
+def clock_subscriptions(record):
+    """
+    Return how many subscriptions on ``/clock`` a lockstep run of :func:`node_plan` has.
+
+    Every sim-time node has one of rclpy's time source (controller, command node, recorder)
+    and the command node and the recorder one more of their own (the step that sets the
+    references due; the recording). The plant's start gate waits for all of them: it
+    waited for as many as there are state readers (2), and on a loaded machine the gate
+    opened with the command node's own subscription not matched yet, the command node saw
+    no /clock, published no reference after its first lookahead and the controller answered
+    every later step with a null command ('stale reference'; test_two_hosts lockstep: 51
+    references in a 300-step run, joint states not bit-identical).
+    """
+    time_sources = 3 if record else 2
+    return time_sources + (2 if record else 1)
+
+
 def recorder_available():
     """Whether the recorder node of the bag layer is installed."""
     return importlib.util.find_spec('ehservo_ros.nodes.recorder_node') is not None
@@ -295,7 +312,7 @@ def node_plan(exp, out, mode=None):
               'node.stats_file': str(stats_path(out, NODE_PLANT)),
               'node.lockstep.wait_subscribers': readers,
               'node.lockstep.wait_command_subscribers': readers,
-              'node.lockstep.wait_clock_subscribers': readers,
+              'node.lockstep.wait_clock_subscribers': clock_subscriptions(record),
               'node.lockstep.start_timeout': 60.0,
               'node.wait_recorder': record}
     if not lockstep:
