@@ -176,6 +176,7 @@ def check_survived(code, summary, fault, *, min_gap):
                        f"{early[:2]}; missed_deadlines={stats['missed_deadlines']} of "
                        f"{stats['steps']}")
     before = (js.log_t < fault.start) & (js.log_t > fault.start - 0.4)
+    assert before.any(), 'no joint state logged in the 0.4 s before the fault'
     moving = np.abs(js.fields['velocity'][before]).max()
     assert moving > 0.3                     # 3 Hz, 0.03 rad: 0.57 rad/s peak
     if fault.end - last_cmd > 0.8:
