@@ -197,7 +197,7 @@ def test_a_stopped_node_waits_until_its_readers_have_every_message(tmp_path):
     # The recorder is stopped (SIGSTOP) while the command node publishes, then the command
     # node gets SIGINT: the references published meanwhile are not acknowledged yet (on a
     # quiet machine more than the shared-memory queue holds: some are sent again). Before the
-    # command node waited for its readers at a stop (nodes.common.StopSignal), rclpy's handler
+    # command node waited for its readers at a stop (nodes.common.run_node), rclpy's handler
     # shut its context down at once and the bag was short of what the node said it published
     # (test_two_hosts: '/reference: 7111 of 9687 published messages in the bag').
     import json

@@ -20,13 +20,14 @@ from ehservo_ros.core.paramspec import param, ParameterError
 from ehservo_ros.nodes.rtsched import apply_scheduling, PRIORITY_MAX
 from ehservo_ros.rosenv import ensure_loopback
 import rclpy
-import rclpy.duration
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 __all__ = [
     'EXECUTORS',
+    'SHUTDOWN_SETTLE',
     'LOOP_READ_ONLY',
     'LoopNodeParams',
     'MODES',
@@ -37,24 +38,23 @@ __all__ = [
     'make_executor',
     'spin_until_done',
     'run_node',
-    'StopSignal',
-    'wait_published_acked',
+    'flush_publishers',
 ]
 
 # wall time for a shutdown under way to show in the context [s] (see spin_until_done)
 SHUTDOWN_SETTLE = 1.0
 EXECUTORS = ('single', 'events')
+# a folder: every node spun by spin_until_done writes ``<node name>.prof`` (cProfile) there
+PROFILE_ENV = 'EHSERVO_PROFILE_DIR'
 # wall time a node that stops waits for its readers to acknowledge what it published [s]
-# (wait_published_acked). A Fast DDS reader acknowledges on the writer's heartbeat, sent
-# with the data now and then and every 3 s at the latest (WriterTimes.heartbeat_period):
-# more than that; a reader that is gone costs the whole of it (the runner's SIGINT timeout,
+# (flush_publishers). A Fast DDS reader acknowledges on the writer's heartbeat, sent with
+# the data now and then and every 3 s at the latest (WriterTimes.heartbeat_period): more
+# than that; a reader that is gone costs the whole of it (the runner's SIGINT timeout,
 # procs.stop_all, is 10 s)
 STOP_ACK_TIMEOUT = 4.0
 # not waited for at a stop: the periodic status and the parameter events are no record a
 # run checks, and at their low rate an acknowledgement waits for the 3 s heartbeat
 UNACKED_TOPICS = ('/diagnostics', '/parameter_events')
-# a folder: every node spun by spin_until_done writes ``<node name>.prof`` (cProfile) there
-PROFILE_ENV = 'EHSERVO_PROFILE_DIR'
 
 
 @dataclass(frozen=True)
@@ -116,64 +116,12 @@ def make_executor(kind='single', context=None):
     return SingleThreadedExecutor(context=context)
 
 
-class StopSignal:
-    """
-    SIGINT and SIGTERM noted, not acted on: spinning stops and the node ends in order.
-
-    rclpy's own handlers shut the context down inside the signal, and with it every
-    publisher: what a node had published a moment before (rmw_fastrtps publishes
-    asynchronously) and what a reader had not acknowledged yet (the backlog after a
-    partition) was lost with the process, and the run's bag came out short of what the node
-    said it published. With this handler the node stops spinning, waits for its readers
-    (:func:`wait_published_acked`) and then shuts down.
-    """
-
-    def __init__(self):
-        self.signum = None
-
-    def install(self):
-        """Take SIGINT and SIGTERM (also when started with SIGINT ignored, a background job)."""
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self._note)
-
-    def _note(self, signum, frame):
-        self.signum = signum
-
-    @property
-    def received(self):
-        """Whether SIGINT or SIGTERM arrived."""
-        return self.signum is not None
-
-
-def wait_published_acked(node, timeout=STOP_ACK_TIMEOUT):
-    """
-    Wait until every reader acknowledged what ``node`` published, ``timeout`` [s] in all.
-
-    Returns the topics not acknowledged in time (``[]``: all were; a best-effort publisher,
-    or one without readers, counts as acknowledged; :data:`UNACKED_TOPICS` are not waited
-    for). Needs the node's context still valid.
-    """
-    deadline = time.monotonic() + timeout
-    late = []
-    for pub in list(node.publishers):
-        if pub.topic_name in UNACKED_TOPICS:
-            continue
-        left = max(0.0, deadline - time.monotonic())
-        try:
-            if not pub.wait_for_all_acked(rclpy.duration.Duration(seconds=left)):
-                late.append(pub.topic_name)
-        except RuntimeError:  # rclpy's RCLError: the context went away meanwhile
-            late.append(pub.topic_name)
-    return late
-
-
-def spin_until_done(node, kind='single', *, priority=0, stop=None):
+def spin_until_done(node, kind='single', *, priority=0):
     """
     Spin ``node`` until it sets ``node.done`` (a ``rclpy.task.Future``) or shutdown.
 
     ``priority`` > 0 first puts every thread of the process under SCHED_FIFO
     (:func:`ehservo_ros.nodes.rtsched.apply_scheduling`; a refusal is logged, not fatal).
-    ``stop`` (a :class:`StopSignal`) ends spinning too, within 0.1 s of the signal.
     """
     executor = make_executor(kind)
     executor.add_node(node)
@@ -186,7 +134,7 @@ def spin_until_done(node, kind='single', *, priority=0, stop=None):
             node.get_logger().info(f'SCHED_FIFO priority {priority} on every thread')
     try:
         with _profiled(node.get_name()):
-            _spin(node, executor, kind, stop)
+            _spin(node, executor, kind)
     except RuntimeError:  # rclpy's RCLError is a RuntimeError
         # SIGINT/SIGTERM shut the context down while a callback was publishing, or while the
         # executor was taking a message (pybind11 then fails to convert the destroyed
@@ -203,23 +151,52 @@ def spin_until_done(node, kind='single', *, priority=0, stop=None):
         executor.shutdown()
 
 
-def _spin(node, executor, kind, stop=None):
+def _spin(node, executor, kind):
     done = getattr(node, 'done', None)
+    # rclpy 7.1.6 (PyPI): EventsExecutor.spin() and spin_until_future_complete() dispatch
+    # nothing here; spin_once() does (measured in benchmarks/realtime.py). For both kinds the
+    # wait is bounded, so that a stop signal (run_node's handler) is taken within 0.1 s
+    while node.context.ok() and (done is None or not done.done()) and _STOP['signal'] is None:
+        executor.spin_once(timeout_sec=0.1)
 
-    def running():
-        return (node.context.ok() and (done is None or not done.done())
-                and (stop is None or not stop.received))
 
-    if kind == 'events' or stop is not None:
-        # rclpy 7.1.6 (PyPI): EventsExecutor.spin() and spin_until_future_complete()
-        # dispatch nothing here; spin_once() does (measured in benchmarks/realtime.py). A
-        # signal's Python handler runs between two spin_once() calls: at most 0.1 s apart
-        while running():
-            executor.spin_once(timeout_sec=0.1)
-    elif done is None:
-        executor.spin()
-    else:
-        executor.spin_until_future_complete(done)
+# the stop signal run_node's handler took (None: none yet)
+_STOP = {'signal': None}
+
+
+def _stop_signal(signum, frame):
+    """
+    SIGINT/SIGTERM: note it; the spin loop ends within 0.1 s, the context still up.
+
+    Never raise here: the handler runs between two bytecodes of whatever callback is running,
+    and the events executor turns an exception out of a callback into a fatal error.
+    """
+    _STOP['signal'] = signum
+
+
+def flush_publishers(node, timeout=STOP_ACK_TIMEOUT):
+    """
+    Wait until every reliable reader has acknowledged what ``node`` published (``timeout``).
+
+    A stop must not drop the messages still in flight: the run's completeness check counts
+    every message a node says it published against the bag (issue 13). Returns the topics
+    not acknowledged in time (``[]``: all were; a publisher without readers counts as
+    acknowledged). :data:`UNACKED_TOPICS` are not waited for: with a 1 s timeout the
+    publisher of ``/diagnostics`` could use it all waiting for the 3 s heartbeat, and the data
+    topics after it were not waited for at all.
+    """
+    deadline = time.monotonic() + timeout
+    late = []
+    for pub in list(node.publishers):
+        if pub.topic_name in UNACKED_TOPICS:
+            continue
+        left = max(0.0, deadline - time.monotonic())
+        try:
+            if not pub.wait_for_all_acked(Duration(seconds=left)):
+                late.append(pub.topic_name)
+        except RuntimeError:  # a context shut down meanwhile: nothing to wait for
+            late.append(pub.topic_name)
+    return late
 
 
 @contextlib.contextmanager
@@ -244,35 +221,37 @@ def run_node(name, factory, args=None):
     """
     Run one node the way ros2/demos demo_nodes_py (jazzy) does; return the exit code.
 
-    ``rclpy.init``; build the node with ``factory()`` and spin it until it is done or
-    SIGINT/SIGTERM arrives (:class:`StopSignal`, a clean stop: exit code 0); wait for the
-    readers to acknowledge what it published (:func:`wait_published_acked`); an invalid
+    ``rclpy.init``; build the node with ``factory()`` and spin it until it is done; a
+    ``KeyboardInterrupt`` or ``ExternalShutdownException`` is a clean stop; an invalid
     parameter is one line naming it and exit code 2, not a traceback; the node is destroyed
     and rclpy shut down whatever happened. The node's ``exit_code`` attribute, if any, is
     the exit code of a run that ended by itself.
     """
     ensure_loopback()
-    stop = StopSignal()
-    stop.install()
+    # Our own SIGINT/SIGTERM handlers (also when started with SIGINT ignored, as a background
+    # job of a shell without job control: the runner's stop and Ctrl-C go by it): rclpy's
+    # would shut the context down at once, dropping what is still in flight to the recorder
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    _STOP['signal'] = None
+    previous = {sig: signal.signal(sig, _stop_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     code = 0
     try:
         node = factory()
         params = node.node_params.value
-        spin_until_done(node, params.executor, priority=getattr(params, 'sched_priority', 0),
-                        stop=stop)
-        done = getattr(node, 'done', None)
-        if done is not None and done.done():
-            code = getattr(node, 'exit_code', 0)
+        spin_until_done(node, params.executor, priority=getattr(params, 'sched_priority', 0))
+        code = getattr(node, 'exit_code', 0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterError as exc:
         print(f'{name}: parameter error: {exc}', file=sys.stderr)
         code = 2
     finally:
+        # nothing may interrupt the flush and the statistics
+        for sig in previous:
+            signal.signal(sig, signal.SIG_IGN)
         if node is not None:
-            late = wait_published_acked(node) if node.context.ok() else []
+            late = flush_publishers(node) if node.context.ok() else []
             if late:
                 node.get_logger().warning(
                     f'stopping: not every reader acknowledged within {STOP_ACK_TIMEOUT:g} s '
@@ -282,4 +261,6 @@ def run_node(name, factory, args=None):
                 node.write_stats()
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code
