@@ -46,6 +46,15 @@ SHUTDOWN_SETTLE = 1.0
 EXECUTORS = ('single', 'events')
 # a folder: every node spun by spin_until_done writes ``<node name>.prof`` (cProfile) there
 PROFILE_ENV = 'EHSERVO_PROFILE_DIR'
+# wall time a node that stops waits for its readers to acknowledge what it published [s]
+# (flush_publishers). A Fast DDS reader acknowledges on the writer's heartbeat, sent with
+# the data now and then and every 3 s at the latest (WriterTimes.heartbeat_period): more
+# than that; a reader that is gone costs the whole of it (the runner's SIGINT timeout,
+# procs.stop_all, is 10 s)
+STOP_ACK_TIMEOUT = 4.0
+# not waited for at a stop: the periodic status and the parameter events are no record a
+# run checks, and at their low rate an acknowledgement waits for the 3 s heartbeat
+UNACKED_TOPICS = ('/diagnostics', '/parameter_events')
 
 
 @dataclass(frozen=True)
@@ -165,24 +174,29 @@ def _stop_signal(signum, frame):
     _STOP['signal'] = signum
 
 
-def flush_publishers(node, timeout=1.0):
+def flush_publishers(node, timeout=STOP_ACK_TIMEOUT):
     """
     Wait until every reliable reader has acknowledged what ``node`` published (``timeout``).
 
     A stop must not drop the messages still in flight: the run's completeness check counts
-    every message a node says it published against the bag (issue 13).
+    every message a node says it published against the bag (issue 13). Returns the topics
+    not acknowledged in time (``[]``: all were; a publisher without readers counts as
+    acknowledged). :data:`UNACKED_TOPICS` are not waited for: with a 1 s timeout the
+    publisher of ``/diagnostics`` could use it all waiting for the 3 s heartbeat, and the data
+    topics after it were not waited for at all.
     """
     deadline = time.monotonic() + timeout
+    late = []
     for pub in list(node.publishers):
-        left = deadline - time.monotonic()
-        if left <= 0.0:
-            return False
+        if pub.topic_name in UNACKED_TOPICS:
+            continue
+        left = max(0.0, deadline - time.monotonic())
         try:
             if not pub.wait_for_all_acked(Duration(seconds=left)):
-                return False
+                late.append(pub.topic_name)
         except RuntimeError:  # a context shut down meanwhile: nothing to wait for
-            return False
-    return True
+            late.append(pub.topic_name)
+    return late
 
 
 @contextlib.contextmanager
@@ -237,8 +251,11 @@ def run_node(name, factory, args=None):
         for sig in previous:
             signal.signal(sig, signal.SIG_IGN)
         if node is not None:
-            if node.context.ok():
-                flush_publishers(node)
+            late = flush_publishers(node) if node.context.ok() else []
+            if late:
+                node.get_logger().warning(
+                    f'stopping: not every reader acknowledged within {STOP_ACK_TIMEOUT:g} s '
+                    f'what {name} published on {", ".join(late)} (a reader gone or cut off)')
             if hasattr(node, 'write_stats'):
                 # the counts of what it published, for the run's completeness check
                 node.write_stats()
