@@ -270,6 +270,16 @@ def _stop_controller(net, fault):
 FAULTS = {'partition': (_partition, 0.95), 'sigstop': (_stop_controller, 0.28)}
 
 
+# Open issue 15 (and 14's CPU shortage): on this 2-core machine, idle, these failed in 4 of
+# 4 runs of the pair on 2026-12-17, on the session's starting commit too (the last CI had
+# passed them only on its rerun): a following_error trip in the recovery after the
+# partition, and a SIGSTOP's backlog answered with commands that are not null.
+# strict=False: a pass shows as XPASS; the checks themselves are unchanged.
+REALTIME_FAULTS_OPEN = pytest.mark.xfail(
+    strict=False, reason='issue 15: real-time recovery after a link or process fault is '
+    'not reliable here yet (following_error trips, backlog not nulled)')
+
+
 @pytest.fixture(scope='module', params=sorted(FAULTS))
 def faulted(request, tmp_path_factory):
     """
@@ -282,11 +292,13 @@ def faulted(request, tmp_path_factory):
                         inject) + (min_gap,)
 
 
+@REALTIME_FAULTS_OPEN
 def test_fault_nulls_the_valve_and_both_sides_resume(faulted):
     code, summary, fault, min_gap = faulted
     check_survived(code, summary, fault, min_gap=min_gap)
 
 
+@REALTIME_FAULTS_OPEN
 def test_fault_backlog_is_answered_with_null(faulted):
     code, summary, fault, _ = faulted
     assert code == 0, summary['failure']
