@@ -102,6 +102,11 @@ def test_horizon_message_round_trip_and_invalid_ones():
     sparse = encode_horizon(7, ff, 1000, knots=[0, 2, 4, 5])
     assert [p.time_from_start.nanosec for p in sparse.points] == [0, 2000, 4000, 5000]
     assert decode_horizon(sparse, 1000) == (7, ff)
+    # a horizon too long to expand (a last point beyond max_periods)
+    long = encode_horizon(7, [0.0, 1.0], 1000, knots=[0, 1])
+    long.points[1].time_from_start.sec = 10 ** 6
+    assert decode_horizon(long, 1000)[1] is None
+    assert decode_horizon(encode_horizon(7, [0.0] * 4, 1000), 1000, max_periods=2)[1] is None
     # a point between two periods, times not increasing, or a first point after 0
     for times in ([0, 1500, 4000, 5000], [0, 4000, 2000, 5000], [1000, 2000, 4000, 5000]):
         for p, ns in zip(sparse.points, times):

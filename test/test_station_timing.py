@@ -74,6 +74,26 @@ def test_horizon_of_an_unknown_state_or_invalid_is_refused_and_counted():
     assert st.u == 0.0   # no command ever: null
 
 
+def test_horizon_values_are_judged_as_commands_are():
+    """A NaN or absurd value refuses the whole horizon; beyond the limit, values are clamped."""
+    limit = PLANT.hydraulics.command_limit
+    st = PlantStation(PLANT, SafetyParams(), missing_command='horizon')
+    st.published(5)
+    for bad in ([0.1, float('nan')], [0.1, float('inf')], [0.1, 1000.0 * limit], []):
+        assert not st.set_horizon(5, bad), bad
+    assert st.horizons_rejected == 4 and st.horizons_received == 0
+    # the command answering state 5 and the horizon after it, then two late periods
+    verdict = st.take(0.0)
+    st.hold(verdict.value)
+    st.answered(0, verdict.value)
+    assert st.set_horizon(5, [0.0, 3.0 * limit, -3.0 * limit])
+    st.advance()
+    _tick(st, 6)
+    assert st.u == limit and np.isfinite(st.sim.x).all()
+    _tick(st, 7)
+    assert st.u == -limit and np.isfinite(st.sim.x).all()
+
+
 def test_null_rule_and_the_late_answer_of_an_older_state():
     st = PlantStation(PLANT, SafetyParams(), missing_command='null')
     _tick(st, 0, 0.5)

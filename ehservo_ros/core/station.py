@@ -183,13 +183,17 @@ class PlantStation:
         Take a horizon ``ff`` [V] predicted after the state stamped ``stamp_ns``.
 
         Returns whether it was taken: refused (and counted) when ``ff`` is None (an invalid
-        message) or names no state this station published recently.
+        message), names no state this station published recently, or holds a value a
+        command would be refused for (non-finite, absurd: :func:`check_command`); values
+        beyond the command limit are clamped to it, as a command is.
         """
         k = self._steps_of.get(int(stamp_ns))
-        if ff is None or k is None:
+        verdicts = [] if ff is None else [
+            check_command(v, limit=self.params.hydraulics.command_limit) for v in ff]
+        if ff is None or k is None or not verdicts or not all(v.accepted for v in verdicts):
             self.horizons_rejected += 1
             return False
-        self.rule.set_horizon(k, ff)
+        self.rule.set_horizon(k, [v.value for v in verdicts])
         self.horizons_received += 1
         return True
 

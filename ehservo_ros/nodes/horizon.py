@@ -50,14 +50,15 @@ def encode_horizon(stamp_ns, ff, dt_ns, *, knots=None, joint='axis', msg=None):
     return msg
 
 
-def decode_horizon(msg, dt_ns, joint='axis'):
+def decode_horizon(msg, dt_ns, joint='axis', *, max_periods=1000):
     """
     Return ``(stamp_ns, ff)`` of a horizon message, or ``(stamp_ns, None)`` if invalid.
 
     ``ff`` has one value per period ``0 .. last point``, linear between the points
     (:func:`~ehservo_ros.core.timing.expand_horizon`). Invalid: another joint, no point, a
     point without exactly one finite effort, a first point not at 0, times not increasing or
-    not whole periods of ``dt_ns``.
+    not whole periods of ``dt_ns``, or a last point beyond ``max_periods`` (the largest
+    ``horizon.steps``: a message must not make the plant expand a huge array).
     """
     stamp = ns_from_stamp(msg.header.stamp)
     if list(msg.joint_names) != [joint] or not msg.points:
@@ -67,7 +68,8 @@ def decode_horizon(msg, dt_ns, joint='axis'):
         if len(p.effort) != 1 or not math.isfinite(p.effort[0]):
             return stamp, None
         period, rest = divmod(ns_from_stamp(p.time_from_start), int(dt_ns))
-        if rest or (index and period <= index[-1]) or (not index and period != 0):
+        if rest or (index and period <= index[-1]) or (not index and period != 0) \
+                or period > max_periods:
             return stamp, None
         index.append(period)
         values.append(float(p.effort[0]))
