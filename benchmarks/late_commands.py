@@ -2,7 +2,7 @@
 Late commands, offline: which rule for a missing command keeps the loop stable.
 
 ``python benchmarks/late_commands.py [--json] [--seed N] [--controller KIND] [--every N]
-[--knot N] [--design NAME]``
+[--knot N] [--tolerance V] [--design NAME]``
 
 Runs the offline closed loop (:func:`ehservo_ros.core.closed_loop.simulate`) with the
 timing model of :mod:`ehservo_ros.core.timing` for four timing cases (a persistent latency
@@ -79,7 +79,8 @@ def sine_run(plant, ctl, timing=None, *, frequency=5.0, duration=3.0, **kw):
             None if fault is None else fault.kind)
 
 
-def designs(plant, kind, every=5, knot=HorizonParams().knot):
+def designs(plant, kind, every=5, knot=HorizonParams().knot,
+            tolerance=HorizonParams().tolerance):
     """Return ``{name: (controller config, simulate keywords factory)}``."""
     cfg = config_for(kind)
     soft = config_for(kind, None, **{f'{kind}.c1': 10000.0, f'{kind}.c2': 200.0,
@@ -88,7 +89,7 @@ def designs(plant, kind, every=5, knot=HorizonParams().knot):
     def horizon(fb):
         return lambda: {'hold': 'horizon', 'feedback': fb,
                         'horizon': CommandHorizon(cfg, plant, dt=DT, every=every, knot=knot,
-                                                  tolerance=HorizonParams().tolerance)}
+                                                  tolerance=tolerance)}
     out = {'last': (cfg, lambda: {'hold': 'last'}),
            'null': (cfg, lambda: {'hold': 'null'})}
     for fb in (0.0, 0.5, 0.8, 1.0):
@@ -107,13 +108,16 @@ def main(argv=None):
                         help='periods between two horizons (node.horizon.every)')
     parser.add_argument('--knot', type=int, default=HorizonParams().knot,
                         help='periods between two points of a horizon (node.horizon.knot)')
+    parser.add_argument('--tolerance', type=float, default=HorizonParams().tolerance,
+                        help='largest error of the line between two points [V] '
+                        '(node.horizon.tolerance)')
     parser.add_argument('--design', action='append', default=None,
                         help='run only this design (repeatable; the lockstep runs always)')
     args = parser.parse_args(argv)
     plant = PlantParams()
     out = {'controller': args.controller, 'seed': args.seed, 'every': args.every,
-           'knot': args.knot, 'cases': {}}
-    table = designs(plant, args.controller, args.every, args.knot)
+           'knot': args.knot, 'tolerance': args.tolerance, 'cases': {}}
+    table = designs(plant, args.controller, args.every, args.knot, args.tolerance)
     lock = {name: sine_run(plant, cfg) for name, (cfg, _) in
             (('nominal', table['last']), ('soft', table['soft_last']))}
     out['lockstep_sine'] = {k: {'amplitude_error_pct': v[0], 'phase_error_deg': v[1]}
