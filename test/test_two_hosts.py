@@ -305,6 +305,9 @@ def test_fault_backlog_is_answered_with_null(faulted):
     check_backlog_nulled(bag_of(summary), fault)
 
 
+@pytest.mark.xfail(strict=False, reason='issue 15: the p99 of one 16 Mbit/s run against one '
+                   'free run is within the noise here (3.9 vs 5.6 ms, 32 vs 30 ms in two '
+                   'failing runs on an idle machine, 2026-12-17)')
 def test_rate_limited_link_is_latency_not_instability(tmp_path):
     # about 250 bytes a packet, 3-5 Mbit/s each way at 1 kHz (measured on the veth):
     # 16 Mbit/s passes the average and queues the bursts (a state, its reference, the
