@@ -39,6 +39,8 @@ __all__ = [
     'spin_until_done',
     'run_node',
     'flush_publishers',
+    'stop_requested',
+    'stop_signals',
 ]
 
 # wall time for a shutdown under way to show in the context [s] (see spin_until_done)
@@ -156,7 +158,7 @@ def _spin(node, executor, kind):
     # rclpy 7.1.6 (PyPI): EventsExecutor.spin() and spin_until_future_complete() dispatch
     # nothing here; spin_once() does (measured in benchmarks/realtime.py). For both kinds the
     # wait is bounded, so that a stop signal (run_node's handler) is taken within 0.1 s
-    while node.context.ok() and (done is None or not done.done()) and _STOP['signal'] is None:
+    while node.context.ok() and (done is None or not done.done()) and stop_requested() is None:
         executor.spin_once(timeout_sec=0.1)
 
 
@@ -172,6 +174,31 @@ def _stop_signal(signum, frame):
     and the events executor turns an exception out of a callback into a fatal error.
     """
     _STOP['signal'] = signum
+
+
+def stop_requested():
+    """Return the stop signal taken by :func:`stop_signals` (``None``: none yet)."""
+    return _STOP['signal']
+
+
+@contextlib.contextmanager
+def stop_signals():
+    """
+    Own SIGINT/SIGTERM for the block: a signal only ends the spin (:func:`stop_requested`).
+
+    Also when the process was started with SIGINT ignored (a background job of a shell
+    without job control: the runner's stop and Ctrl-C go by it). rclpy's handlers would shut
+    the context down at once, dropping what is still in flight to the recorder, and a thread
+    publishing at that moment would raise. A second signal during the stop (the flush, the
+    statistics) only notes it again. The previous handlers come back at the end.
+    """
+    _STOP['signal'] = None
+    previous = {sig: signal.signal(sig, _stop_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def flush_publishers(node, timeout=STOP_ACK_TIMEOUT):
@@ -228,39 +255,32 @@ def run_node(name, factory, args=None):
     the exit code of a run that ended by itself.
     """
     ensure_loopback()
-    # Our own SIGINT/SIGTERM handlers (also when started with SIGINT ignored, as a background
-    # job of a shell without job control: the runner's stop and Ctrl-C go by it): rclpy's
-    # would shut the context down at once, dropping what is still in flight to the recorder
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    _STOP['signal'] = None
-    previous = {sig: signal.signal(sig, _stop_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     code = 0
-    try:
-        node = factory()
-        params = node.cfg
-        spin_until_done(node, params.executor, priority=getattr(params, 'sched_priority', 0))
-        code = getattr(node, 'exit_code', 0)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterError as exc:
-        print(f'{name}: parameter error: {exc}', file=sys.stderr)
-        code = 2
-    finally:
-        # nothing may interrupt the flush and the statistics
-        for sig in previous:
-            signal.signal(sig, signal.SIG_IGN)
-        if node is not None:
-            late = flush_publishers(node) if node.context.ok() else []
-            if late:
-                node.get_logger().warning(
-                    f'stopping: not every reader acknowledged within {STOP_ACK_TIMEOUT:g} s '
-                    f'what {name} published on {", ".join(late)} (a reader gone or cut off)')
-            if hasattr(node, 'write_stats'):
-                # the counts of what it published, for the run's completeness check
-                node.write_stats()
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    with stop_signals():
+        try:
+            node = factory()
+            params = node.cfg
+            spin_until_done(node, params.executor,
+                            priority=getattr(params, 'sched_priority', 0))
+            code = getattr(node, 'exit_code', 0)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except ParameterError as exc:
+            print(f'{name}: parameter error: {exc}', file=sys.stderr)
+            code = 2
+        finally:
+            if node is not None:
+                late = flush_publishers(node) if node.context.ok() else []
+                if late:
+                    node.get_logger().warning(
+                        f'stopping: not every reader acknowledged within '
+                        f'{STOP_ACK_TIMEOUT:g} s what {name} published on {", ".join(late)} '
+                        '(a reader gone or cut off)')
+                if hasattr(node, 'write_stats'):
+                    # the counts of what it published, for the run's completeness check
+                    node.write_stats()
+                node.destroy_node()
+            rclpy.try_shutdown()
     return code

@@ -24,7 +24,7 @@ import time
 
 from ehservo_ros.bag import BagError, BagReader, message_class
 from ehservo_ros.core.paramspec import param, ParameterError
-from ehservo_ros.nodes.common import SHUTDOWN_SETTLE
+from ehservo_ros.nodes.common import flush_publishers, stop_requested, stop_signals
 from ehservo_ros.nodes.paramsupport import ParamBinding
 from ehservo_ros.rosenv import ensure_loopback
 import rclpy
@@ -197,47 +197,37 @@ class ReplayNode(Node):
 
 def main(args=None):
     """Replay until the bag ends (or SIGINT/SIGTERM); return the exit code."""
-    # rclpy's handlers for SIGINT and SIGTERM shut the context down: spin() then raises
-    # ExternalShutdownException and the finally clause finishes cleanly
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
+    # Our own SIGINT/SIGTERM handlers (as the loop nodes, nodes/common.py): rclpy's would
+    # shut the context down under the player thread while it publishes (RCLError there)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
     player = None
-    try:
-        node = ReplayNode()
-
-        def run():
-            try:
-                node.play()
-            finally:
-                if node.config.exit_at_end and not node.config.loop:
-                    # wakes rclpy.spin in the main thread (ExternalShutdownException)
-                    rclpy.try_shutdown(context=node.context)
-
-        player = threading.Thread(target=run, name='replay', daemon=True)
-        player.start()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ParameterError, BagError, InvalidParameterValueException) as exc:
-        print(f'replay_node: {exc}', file=sys.stderr)
-        code = 1
-    except RuntimeError:
-        # the signal handler shut the context down while spin() was building its wait set
-        # (RCLError, a RuntimeError; seen once in test_loop_until_stopped): a clean stop.
-        # The handles can go a moment before the context reads as shut down
-        deadline = time.monotonic() + SHUTDOWN_SETTLE
-        while node is not None and node.context.ok() and time.monotonic() < deadline:
-            time.sleep(0.01)
-        if node is None or node.context.ok():
-            raise
-    finally:
-        if node is not None:
-            node.stop()
-            if player is not None:
-                player.join(timeout=5.0)
-            node.destroy_node()
-        rclpy.try_shutdown()
+    with stop_signals():
+        try:
+            node = ReplayNode()
+            player = threading.Thread(target=node.play, name='replay', daemon=True)
+            player.start()
+            ends = node.config.exit_at_end and not node.config.loop
+            while node.context.ok() and stop_requested() is None and not (
+                    ends and not player.is_alive()):
+                rclpy.spin_once(node, timeout_sec=0.1)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except (ParameterError, BagError, InvalidParameterValueException) as exc:
+            print(f'replay_node: {exc}', file=sys.stderr)
+            code = 1
+        finally:
+            if node is not None:
+                node.stop()
+                if player is not None:
+                    player.join(timeout=10.0)
+                if node.context.ok():
+                    # what a stopped replay published reaches its readers (play() waits at
+                    # the end of the bag itself)
+                    flush_publishers(node)
+                node.destroy_node()
+            rclpy.try_shutdown()
     return code
 
 
