@@ -164,3 +164,47 @@ def test_command_node_killed_controller_commands_null_and_resumes(tmp_path, watc
     finally:
         codes = stop_all(procs)
     assert all(code == 0 for node, code in codes.items()), codes
+
+
+def test_silent_references_while_the_plant_coasts_turn_stale(tmp_path, watcher):
+    """
+    A matched reference publisher that sends nothing, the plant coasting: null, then lockstep.
+
+    The plant coasts (1 s without a command) and streams states at the control period, much
+    faster than ``node.lockstep_ref_timeout``. The controller's wait for a reference used to
+    restart at every newer state, so it never turned stale and never answered: the plant
+    coasted for good and the controller said nothing (a restarted controller of issue 12 took
+    39000 states so). The wait counts from the oldest unanswered state.
+    """
+    from ehservo_ros.nodes.common import data_qos
+    from trajectory_msgs.msg import JointTrajectory
+    # no command node: the controller is the only /clock reader
+    files = plan(tmp_path, plant={'node.lockstep.command_grace': GRACE,
+                                  'node.lockstep.wait_clock_subscribers': 1},
+                 controller={'node.lockstep_ref_timeout': 2.0 * GRACE})
+    silent = watcher.node.create_publisher(JointTrajectory, '/reference',
+                                           data_qos(10, transient_local=True))
+    procs = []
+    try:
+        controller = NodeProcess('controller_node', files['controller_node'],
+                                 log_dir=tmp_path)
+        watcher.wait(lambda: silent.get_subscription_count() > 0, 30,
+                     'the controller to match the silent reference publisher')
+        plant = NodeProcess('plant_node', files['plant_node'], log_dir=tmp_path)
+        procs = [controller, plant]
+        watcher.wait(lambda: any(d[4].get('coasting') == 'True'
+                                 for d in watcher.diag('plant_node')),
+                     30, 'the plant to coast')
+        watcher.wait(lambda: any(d[4].get('stale') == 'reference'
+                                 for d in watcher.diag('controller_node')),
+                     30, 'the controller to report a stale reference')
+        watcher.wait(lambda: any(d[4].get('coasting') == 'False' and d[4].get('coasts') == '1'
+                                 for d in watcher.diag('plant_node')),
+                     30, 'lockstep to resume on null commands')
+        n = len(watcher.commands)
+        watcher.wait(lambda: len(watcher.commands) >= n + 200, 30, '200 more commands')
+        assert watcher.commands and all(c.data == 0.0 for c in watcher.commands)
+        assert 'lockstep resumes' in plant.output()
+    finally:
+        codes = stop_all(procs)
+    assert all(code == 0 for node, code in codes.items()), codes

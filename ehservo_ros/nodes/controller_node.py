@@ -220,10 +220,15 @@ class ControllerNode(LoopNode):
         meas = Measurement(*verdict.value)
         if cfg.mode == 'lockstep':
             if self.pending is not None:
-                # a newer state before the reference of the older one: the older is lost
+                # a newer state before the reference of the older one: the older is lost.
+                # The wait goes on from the older one: a plant stepping in real time (coasting)
+                # sends states faster than the time-out, and references that never come must
+                # still turn stale (they did not: the restarted controller of issue 12 took
+                # 39000 states in silence)
                 self.stats.missed_deadlines += 1
+            else:
+                self.pending_since = time.monotonic()
             self.pending = (stamp, meas)
-            self.pending_since = time.monotonic()
             self._try_lockstep()
             if self.stale == 'reference' and self.pending is not None:
                 # references are gone: answer at once with null, do not wait again

@@ -27,6 +27,9 @@ from rclpy.node import Node
 from rclpy.task import Future
 from std_srvs.srv import Trigger
 
+# topics not listed in the diagnostics' matched_publishers and matched_subscriptions
+UNWATCHED_TOPICS = ('/parameter_events', '/rosout', '/diagnostics')
+
 __all__ = ['LoopNode', 'write_stats_file']
 
 
@@ -177,6 +180,14 @@ class LoopNode(Node):
         """Publish the node's status on ``/diagnostics``."""
         s = self.stats
         s.extra.update(self.input_counts())
+        # publishers matched per input topic: an input that stays silent although matched
+        # (a middleware fault) reads apart from one nobody publishes
+        s.extra['matched_publishers'] = ' '.join(
+            f'{sub.topic_name}:{sub.get_publisher_count()}' for sub in self.subscriptions
+            if sub.topic_name not in UNWATCHED_TOPICS)
+        s.extra['matched_subscriptions'] = ' '.join(
+            f'{pub.topic_name}:{pub.get_subscription_count()}' for pub in self.publishers
+            if pub.topic_name not in UNWATCHED_TOPICS)
         s.level = DiagnosticStatus.OK
         self.status(s)
         self.diag_pub.publish(diagnostics_array(self.get_clock().now().to_msg(),
