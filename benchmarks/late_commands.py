@@ -52,6 +52,13 @@ CASES = {
     'stalls_20ms_20/s': {'latency': 4e-4, 'jitter': 0.5, 'stall_rate': 20.0,
                          'stall_mean': 20e-3},
 }
+# --long: stalls as at normal priority beside a busy process (p99 latency ~140 ms live)
+LONG_CASES = {
+    'stalls_60ms_3/s': {'latency': 1.2e-3, 'jitter': 0.5, 'stall_rate': 3.0,
+                        'stall_mean': 60e-3, 'stall_max': 0.2},
+    'stalls_120ms_2/s': {'latency': 1.2e-3, 'jitter': 0.5, 'stall_rate': 2.0,
+                         'stall_mean': 120e-3, 'stall_max': 0.3},
+}
 TARGETS, TIMES, SEQ_DURATION = (0.5, -0.3, 0.0), (0.5, 6.5, 12.5), 18.0
 
 
@@ -80,7 +87,7 @@ def sine_run(plant, ctl, timing=None, *, frequency=5.0, duration=3.0, **kw):
 
 
 def designs(plant, kind, every=5, knot=HorizonParams().knot,
-            tolerance=HorizonParams().tolerance):
+            tolerance=HorizonParams().tolerance, steps=HorizonParams().steps):
     """Return ``{name: (controller config, simulate keywords factory)}``."""
     cfg = config_for(kind)
     soft = config_for(kind, None, **{f'{kind}.c1': 10000.0, f'{kind}.c2': 200.0,
@@ -89,7 +96,7 @@ def designs(plant, kind, every=5, knot=HorizonParams().knot,
     def horizon(fb):
         return lambda: {'hold': 'horizon', 'feedback': fb,
                         'horizon': CommandHorizon(cfg, plant, dt=DT, every=every, knot=knot,
-                                                  tolerance=tolerance)}
+                                                  tolerance=tolerance, steps=steps)}
     out = {'last': (cfg, lambda: {'hold': 'last'}),
            'null': (cfg, lambda: {'hold': 'null'})}
     for fb in (0.0, 0.5, 0.8, 1.0):
@@ -111,19 +118,24 @@ def main(argv=None):
     parser.add_argument('--tolerance', type=float, default=HorizonParams().tolerance,
                         help='largest error of the line between two points [V] '
                         '(node.horizon.tolerance)')
+    parser.add_argument('--steps', type=int, default=HorizonParams().steps,
+                        help='periods of a horizon (node.horizon.steps)')
+    parser.add_argument('--long', action='store_true',
+                        help='the long-stall cases (a busy core at normal priority) instead')
     parser.add_argument('--design', action='append', default=None,
                         help='run only this design (repeatable; the lockstep runs always)')
     args = parser.parse_args(argv)
     plant = PlantParams()
     out = {'controller': args.controller, 'seed': args.seed, 'every': args.every,
-           'knot': args.knot, 'tolerance': args.tolerance, 'cases': {}}
-    table = designs(plant, args.controller, args.every, args.knot, args.tolerance)
+           'knot': args.knot, 'tolerance': args.tolerance, 'steps': args.steps, 'cases': {}}
+    table = designs(plant, args.controller, args.every, args.knot, args.tolerance,
+                    args.steps)
     lock = {name: sine_run(plant, cfg) for name, (cfg, _) in
             (('nominal', table['last']), ('soft', table['soft_last']))}
     out['lockstep_sine'] = {k: {'amplitude_error_pct': v[0], 'phase_error_deg': v[1]}
                             for k, v in lock.items()}
     out['lockstep_setpoints'] = setpoint_run(plant, table['last'][0])
-    for case, kw in CASES.items():
+    for case, kw in (LONG_CASES if args.long else CASES).items():
         tp = TimingParams(seed=args.seed, **kw)
         rows = {}
         for name, (cfg, make_kw) in table.items():
