@@ -25,3 +25,4 @@ command_node:
       reference_topic: /reference
       setpoint_topic: /setpoint
       sched_priority: 0                # SCHED_FIFO priority of the process (0: normal)
+      sched_slice_us: 0.0              # normal priority: time-sharing slice [us] (0: kernel default)

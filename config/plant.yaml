@@ -53,3 +53,4 @@ plant_node:
       lockstep:
         clock_every: 10                # /clock at every 10th step (each wakes every sim-time node)
       sched_priority: 0                # SCHED_FIFO priority (0: normal scheduling); docs/nodes.md
+      sched_slice_us: 0.0              # normal priority: time-sharing slice [us] (0: kernel default)

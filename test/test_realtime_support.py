@@ -95,6 +95,13 @@ def test_without_message_info_the_pairing_is_by_order():
     assert tr.answer(1.3 * MS) is None
 
 
+def child_json(code):
+    """Run ``code`` in a child Python; return the JSON of its last line."""
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60, check=True, env=dict(os.environ)).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
 def test_no_priority_changes_nothing():
     before = os.sched_getscheduler(0)
     assert apply_scheduling(0) == []
@@ -116,12 +123,45 @@ def test_a_priority_reaches_every_thread_or_says_why():
         'print(json.dumps({"problems": problems, "policies": list(pol.values()),'
         ' "fifo": os.SCHED_FIFO}))\n'
     )
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         timeout=60, check=True, env=dict(os.environ)).stdout
-    got = json.loads(out.strip().splitlines()[-1])
+    got = child_json(code)
     assert len(got['policies']) >= 2
     if got['problems']:
         assert 'not permitted' in got['problems'][0] or 'normal priority' in got['problems'][0]
         assert got['fifo'] not in got['policies']
     else:
         assert set(got['policies']) == {got['fifo']}
+
+
+def test_a_slice_reaches_every_thread_at_normal_priority_or_says_why():
+    # in a child: the test process keeps its own slice
+    code = (
+        'import json, os, threading\n'
+        'from ehservo_ros.nodes.rtsched import apply_slice, get_slice, process_threads\n'
+        'ev = threading.Event()\n'
+        't = threading.Thread(target=ev.wait); t.start()\n'
+        'before = get_slice()\n'
+        'problems = apply_slice(250.0)\n'
+        'got = {tid: (os.sched_getscheduler(tid), get_slice(tid)) for tid in process_threads()}\n'
+        'ev.set(); t.join()\n'
+        'print(json.dumps({"problems": problems, "before": before,'
+        ' "got": list(got.values()), "other": os.SCHED_OTHER, "nice": os.nice(0)}))\n'
+    )
+    got = child_json(code)
+    assert len(got['got']) >= 2
+    assert all(policy == got['other'] for policy, _ in got['got'])   # still time-sharing
+    assert got['nice'] == os.nice(0)
+    if got['problems']:
+        assert 'default slice stays' in got['problems'][0] or 'not available' in \
+            got['problems'][0]
+    else:
+        assert got['before'] != 250.0
+        assert all(slice_us == 250.0 for _, slice_us in got['got'])
+
+
+def test_a_slice_the_kernel_would_refuse_is_a_parameter_error():
+    from ehservo_ros.core.paramspec import from_mapping, ParameterError
+    from ehservo_ros.nodes.common import LoopNodeParams
+    assert from_mapping(LoopNodeParams, {'sched_slice_us': 0.0}).sched_slice_us == 0.0
+    assert from_mapping(LoopNodeParams, {'sched_slice_us': 100.0}).sched_slice_us == 100.0
+    with pytest.raises(ParameterError, match=r"'node.sched_slice_us' = 50.0 .*100 <= value"):
+        from_mapping(LoopNodeParams, {'sched_slice_us': 50.0}, prefix='node.')

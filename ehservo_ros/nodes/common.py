@@ -17,7 +17,7 @@ import time
 from builtin_interfaces.msg import Time
 from ehservo_ros.core.experiment import MODES
 from ehservo_ros.core.paramspec import param, ParameterError
-from ehservo_ros.nodes.rtsched import apply_scheduling, PRIORITY_MAX
+from ehservo_ros.nodes.rtsched import apply_scheduling, apply_slice, PRIORITY_MAX, SLICE_RANGE_US
 from ehservo_ros.rosenv import ensure_loopback
 import rclpy
 from rclpy.duration import Duration
@@ -71,13 +71,25 @@ class LoopNodeParams:
     sched_priority: int = param(0, 'SCHED_FIFO priority of every thread of the process '
                                 '(0: normal scheduling; needs CAP_SYS_NICE, see rtsched)', '-',
                                 low=0, high=PRIORITY_MAX)
+    sched_slice_us: float = param(
+        0.0, 'normal priority: the time-sharing slice every thread asks for (0: the kernel '
+        'default; EEVDF, Linux 6.12+): a shorter one lets the node preempt a busy process '
+        'when its message comes, see rtsched', 'us', low=0.0, high=SLICE_RANGE_US[1])
     stats_file: str = param('', 'write the final loop statistics and the count of messages '
                             'published per topic to this JSON file at the end ("": none; '
                             'ehservo run reads it)', 'path')
 
+    def check(self, prefix=''):
+        """Refuse a slice the kernel would refuse (0, or in ``SLICE_RANGE_US``)."""
+        low, high = SLICE_RANGE_US
+        if self.sched_slice_us and not low <= self.sched_slice_us <= high:
+            raise ParameterError(f"parameter '{prefix}sched_slice_us' = {self.sched_slice_us!r} "
+                                 f'is not allowed: 0 (the default slice) or {low:g} <= value '
+                                 f'<= {high:g}')
+
 
 # the parameters of LoopNodeParams fixed once the node runs
-LOOP_READ_ONLY = ('qos_depth', 'executor', 'sched_priority', 'stats_file')
+LOOP_READ_ONLY = ('qos_depth', 'executor', 'sched_priority', 'sched_slice_us', 'stats_file')
 
 
 def data_qos(depth=1000, *, transient_local=False):
@@ -118,22 +130,24 @@ def make_executor(kind='single', context=None):
     return SingleThreadedExecutor(context=context)
 
 
-def spin_until_done(node, kind='single', *, priority=0):
+def spin_until_done(node, kind='single', *, priority=0, slice_us=0.0):
     """
     Spin ``node`` until it sets ``node.done`` (a ``rclpy.task.Future``) or shutdown.
 
     ``priority`` > 0 first puts every thread of the process under SCHED_FIFO
-    (:func:`ehservo_ros.nodes.rtsched.apply_scheduling`; a refusal is logged, not fatal).
+    (:func:`ehservo_ros.nodes.rtsched.apply_scheduling`; a refusal is logged, not fatal);
+    else ``slice_us`` > 0 asks for that time-sharing slice
+    (:func:`ehservo_ros.nodes.rtsched.apply_slice`, the same).
     """
     executor = make_executor(kind)
     executor.add_node(node)
     # after the executor: its threads and the middleware's exist and are scheduled too
     if priority:
-        problems = apply_scheduling(priority)
-        for line in problems:
-            node.get_logger().warning(line)
-        if not problems:
-            node.get_logger().info(f'SCHED_FIFO priority {priority} on every thread')
+        _log_scheduling(node, apply_scheduling(priority),
+                        f'SCHED_FIFO priority {priority} on every thread')
+    elif slice_us:
+        _log_scheduling(node, apply_slice(slice_us),
+                        f'time-sharing slice {slice_us:g} us on every thread')
     try:
         with _profiled(node.get_name()):
             _spin(node, executor, kind)
@@ -151,6 +165,14 @@ def spin_until_done(node, kind='single', *, priority=0):
     finally:
         executor.remove_node(node)
         executor.shutdown()
+
+
+def _log_scheduling(node, problems, done):
+    """Log what could not be scheduled (a warning each), or ``done``."""
+    for line in problems:
+        node.get_logger().warning(line)
+    if not problems:
+        node.get_logger().info(done)
 
 
 def _spin(node, executor, kind):
@@ -263,7 +285,8 @@ def run_node(name, factory, args=None):
             node = factory()
             params = node.cfg
             spin_until_done(node, params.executor,
-                            priority=getattr(params, 'sched_priority', 0))
+                            priority=getattr(params, 'sched_priority', 0),
+                            slice_us=getattr(params, 'sched_slice_us', 0.0))
             code = getattr(node, 'exit_code', 0)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
