@@ -14,9 +14,10 @@ node says so and runs on at normal priority.
 privilege needed) and asks the kernel's fair scheduler for a shorter slice
 (``sched_setattr`` with ``sched_runtime``, EEVDF, Linux 6.12 and later). EEVDF gives a thread
 with a shorter slice an earlier virtual deadline, so a node that wakes for its next message
-preempts a busy process on that core instead of waiting for the rest of that process's slice
-(1.4 ms by default here, several per loop period). It does not give the node more CPU time
-than its fair share.
+can preempt a busy process on that core instead of waiting for the rest of that process's
+slice (:func:`get_slice` reads it: 1400 us by default on the development machine, more than a
+loop period). It does not give the node more CPU time than its fair share, and beside a busy
+process it measured no help (docs/nodes.md, "Slice"): off by default.
 """
 
 import ctypes
