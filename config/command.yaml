@@ -22,6 +22,8 @@ command_node:
       lookahead: 50                    # lockstep: references ahead of /clock (>= plant clock_every)
       preview: taylor                  # taylor (exact jerk) | sampled
       position_only: false             # true: positions only, as a flight-sim host sends
+      batch: 10                        # realtime: one message every 10 periods (1: every period)
+      batch_span: 30                   # realtime: with the references of the next 30 periods
       reference_topic: /reference
       setpoint_topic: /setpoint
       sched_priority: 0                # SCHED_FIFO priority of the process (0: normal)

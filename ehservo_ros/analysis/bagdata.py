@@ -220,6 +220,10 @@ def _series_times(headers, logs):
     return list(logs)
 
 
+def _duration_ns(duration):
+    return duration.sec * 1_000_000_000 + duration.nanosec
+
+
 def _first(seq):
     return float(seq[0]) if len(seq) else float('nan')
 
@@ -238,6 +242,12 @@ def _extract(msg, msgtype, joint):
     if msgtype == 'trajectory_msgs/msg/JointTrajectory':
         if not msg.points:
             return None
+        if len(msg.points) > 2:
+            # a reference batch (docs/interface.md): every point but the closing one is a
+            # sample, at the stamp + its time_from_start; :func:`_unbatch` spreads them
+            return {_BATCH: [(_duration_ns(p.time_from_start), _first(p.positions),
+                              _first(p.velocities), _first(p.accelerations))
+                             for p in msg.points[:-1]]}
         msg, msgtype = msg.points[0], 'trajectory_msgs/msg/JointTrajectoryPoint'
     if msgtype == 'trajectory_msgs/msg/JointTrajectoryPoint':
         return {'r': _first(msg.positions), 'rd': _first(msg.velocities),
@@ -259,6 +269,36 @@ def _extract(msg, msgtype, joint):
                 return None
         return {'data': float(value.x)}
     return None
+
+
+_BATCH = '_batch'
+
+
+def _unbatch(ts, logs, rows):
+    """
+    Spread reference batches into samples: ``(stamps, log times, rows)`` one per period.
+
+    A batch's samples count up to the next message's stamp: the newer message replaces the
+    older one's prediction from its own first instant (the command node's convention). A
+    message that is not a batch is one sample at its stamp.
+    """
+    order = sorted(range(len(rows)), key=lambda i: ts[i] if ts[i] is not None else logs[i])
+    out_t, out_log, out_rows = [], [], []
+    for pos, i in enumerate(order):
+        start = ts[i] if ts[i] is not None else logs[i]
+        nxt = order[pos + 1] if pos + 1 < len(order) else None
+        end = None if nxt is None else (ts[nxt] if ts[nxt] is not None else logs[nxt])
+        samples = rows[i].get(_BATCH)
+        if samples is None:
+            samples = [(0, rows[i].get('r', np.nan), rows[i].get('rd', np.nan),
+                        rows[i].get('rdd', np.nan))]
+        for offset, r, rd, rdd in samples:
+            if end is not None and start + offset >= end and offset:
+                break
+            out_t.append(start + offset)
+            out_log.append(logs[i])
+            out_rows.append({'r': r, 'rd': rd, 'rdd': rdd})
+    return out_t, out_log, out_rows
 
 
 def _assign(topic, msgtype, wanted, roles, by_topic, raw, diag_rows):
@@ -392,6 +432,8 @@ def _read(reader, data, wanted, joint):
     data.diagnostics = diag_rows
     data.topics = {t: (channels.get(t, {}).get('type', ''), n) for t, n in counts.items()}
     for role, (topic, msgtype, ts, logs, rows) in raw.items():
+        if any(_BATCH in row for row in rows):
+            ts, logs, rows = _unbatch(ts, logs, rows)
         keys = sorted({k for row in rows for k in row})
         arrays = {k: np.array([row.get(k, np.nan) for row in rows], dtype=float)
                   for k in keys}

@@ -1,9 +1,12 @@
 """The reference a controller tracks: angle and its first three time derivatives."""
 
 from dataclasses import dataclass
-from typing import Any
+import math
+from typing import Any, Sequence
 
-__all__ = ['Reference']
+import numpy as np
+
+__all__ = ['Reference', 'ReferenceBatch', 'hermite_jerk']
 
 
 @dataclass(frozen=True)
@@ -30,3 +33,77 @@ class Reference:
     rd: Any = 0.0
     rdd: Any = 0.0
     rddd: Any = 0.0
+
+
+def hermite_jerk(p0: Any, v0: Any, a0: Any, p1: Any, v1: Any, a1: Any, h: float) -> Any:
+    """
+    Return the third derivative at 0 of the quintic Hermite segment on ``[0, h]``.
+
+    The quintic matching position, speed and acceleration at both ends has the cubic
+    coefficient ``c3 = (20 (p1 - p0) - (8 v1 + 12 v0) h - (3 a0 - a1) h^2) / (2 h^3)``;
+    r'''(0) = 6 c3. Exact for polynomials up to degree 5. Floats or arrays.
+    """
+    c3 = (20.0 * (p1 - p0) - (8.0 * v1 + 12.0 * v0) * h - (3.0 * a0 - a1) * h * h) \
+        / (2.0 * h ** 3)
+    return 6.0 * c3
+
+
+@dataclass(frozen=True)
+class ReferenceBatch:
+    """
+    References for the instants ``t0 + i h``, i = 0..n-1: what one reference message holds.
+
+    In real time the command node publishes, every few periods, the samples of the next
+    periods (docs/interface.md, "Reference batches"); a single reference is a batch of one.
+    The controller takes the sample of the period it is in, counted from the message's
+    arrival on its own clock (the sender's stamps are another computer's clock).
+
+    Attributes
+    ----------
+    refs : tuple of Reference
+        The samples, each with its r''' over the period to the next point.
+    h : float
+        Sample spacing [s] (the control period).
+
+    """
+
+    refs: Sequence[Reference]
+    h: float
+
+    @classmethod
+    def from_points(cls, r: Any, rd: Any, rdd: Any, h: float) -> 'ReferenceBatch':
+        """
+        Build the batch of the trajectory points ``(r, rd, rdd)`` at ``i h``, i = 0..n.
+
+        Every point but the last becomes a sample; the last only closes the period before
+        it. The r''' of sample i is ``(rdd[i+1] - rdd[i]) / h``: exact for the shaped
+        setpoints (the shaper's jerk is constant over each period), zero across a jump
+        that a signal reports with zero derivatives (the step profile; the quintic Hermite
+        segment would make it a spike of 60 jump / h^3), and r''' half a period later
+        for smooth signals (a 5 Hz sine: 1.6 % of its jerk amplitude at 1 ms). Needs at
+        least two points and ``h > 0``.
+        """
+        r, rd, rdd = (np.asarray(v, dtype=float).ravel() for v in (r, rd, rdd))
+        if not r.size == rd.size == rdd.size or r.size < 2:
+            raise ValueError(f'a reference batch needs >= 2 points with r, rd and rdd each '
+                             f'(got {r.size}, {rd.size}, {rdd.size})')
+        if not (math.isfinite(h) and h > 0.0):
+            raise ValueError(f'reference batch spacing h = {h!r} must be finite and > 0')
+        jerk = np.diff(rdd) / h
+        refs = tuple(Reference(float(a), float(b), float(c), float(d))
+                     for a, b, c, d in zip(r[:-1], rd[:-1], rdd[:-1], jerk))
+        return cls(refs, float(h))
+
+    def at(self, tau: float) -> Reference:
+        """Return the sample of the period ``tau`` [s] after the first (held at both ends)."""
+        i = int(tau // self.h) if tau > 0.0 else 0
+        return self.refs[min(i, len(self.refs) - 1)]
+
+    def stale(self, tau: float, timeout: float) -> bool:
+        """
+        Whether the batch is too old ``tau`` [s] after its first instant.
+
+        Once it has run out (past its last sample's period), and never before ``timeout``:
+        a batch of one is stale after ``timeout``, as a single reference always was.
+        """
+        return tau > max((len(self.refs) - 1) * self.h, timeout)

@@ -18,10 +18,17 @@ The message is a ``trajectory_msgs/JointTrajectory`` (:mod:`ehservo_ros.nodes.re
   arrives (1 step = ``node.step``). The plant sends /clock at every
   ``node.lockstep.clock_every``-th step (10), so ``lookahead`` must be at least that; a
   larger jump is logged once.
-* ``realtime``: a wall-clock timer at ``1 / node.step`` publishes the reference at the current
-  time, stamped with the wall clock.
+* ``realtime``: a wall-clock timer publishes the reference from the current time, stamped
+  with the wall clock. With ``node.batch`` = 1, at every period, the reference of that
+  period. With ``node.batch`` = B > 1 (the default, 10), every B periods, a batch of the
+  next ``node.batch_span`` periods (docs/interface.md, "Reference batches"): one message
+  where there were B, which is most of this node's CPU and a share of the controller's and
+  the recorder's (docs/realtime.md, "Reference batches"). The setpoint shaper is stepped
+  for the B periods of the batch; the rest of the span is its prediction (a copy of it),
+  replaced by the next batch. A target received meanwhile is taken by the next batch.
 """
 
+import copy
 from dataclasses import dataclass, is_dataclass
 import sys
 import time
@@ -34,7 +41,8 @@ from ehservo_ros.core.validation import check_setpoint, Verdict
 from ehservo_ros.nodes.common import (data_qos, LoopNodeParams, MODES, ns_from_stamp, run_node,
                                       step_ns)
 from ehservo_ros.nodes.loopnode import LoopNode
-from ehservo_ros.nodes.refmsg import encode_reference, PREVIEWS
+from ehservo_ros.nodes.refmsg import encode_batch, encode_reference, PREVIEWS
+import numpy as np
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
@@ -94,6 +102,23 @@ class CommandNodeParams(LoopNodeParams):
     setpoint_topic: str = param('/setpoint', 'target angle topic (std_msgs/Float64, rad)')
     wait_subscribers: int = param(1, 'subscriptions on the reference topic required before '
                                   'the first reference is published', '-', low=0, high=100)
+    batch: int = param(10, 'realtime: publish every batch periods the references of the next '
+                       'batch_span periods in one message (1: one reference per period)',
+                       'periods', low=1, high=1000)
+    batch_span: int = param(30, 'realtime: periods one batch covers (>= batch; the controller '
+                            'holds a batch until it runs out, and at least its stale_timeout)',
+                            'periods', low=1, high=1000)
+
+    def check(self, prefix=''):
+        """Refuse a span shorter than the batch, and batches of a position-only reference."""
+        super().check(prefix)
+        if self.batch_span < self.batch:
+            raise ParameterError(f"parameter '{prefix}batch_span' = {self.batch_span!r} is not "
+                                 f"allowed: it must be >= '{prefix}batch' = {self.batch!r}")
+        if self.position_only and self.batch != 1:
+            raise ParameterError(f"parameter '{prefix}batch' = {self.batch!r} is not allowed "
+                                 f"with '{prefix}position_only' = true: a position-only "
+                                 'reference is one sample per message (1)')
 
 
 class CommandNode(LoopNode):
@@ -102,8 +127,9 @@ class CommandNode(LoopNode):
     def __init__(self, **kwargs):
         super().__init__('command_node', CommandNodeParams,
                          read_only=('mode', 'step', 'joint_name', 'reference_topic',
-                                    'setpoint_topic', 'position_only'),
-                         period=lambda cfg: 0.0 if cfg.mode == 'lockstep' else cfg.step,
+                                    'setpoint_topic', 'position_only', 'batch', 'batch_span'),
+                         period=lambda cfg: 0.0 if cfg.mode == 'lockstep'
+                         else cfg.step * cfg.batch,
                          **kwargs)
         # the current values (frozen dataclasses), replaced when a runtime set is accepted
         self.profile = self.bind('profile', ProfileParams, check=self._check,
@@ -141,7 +167,7 @@ class CommandNode(LoopNode):
                                      data_qos(cfg.qos_depth))
             self.create_timer(0.02, self._flush, clock=self.steady)
         else:
-            self.create_timer(cfg.step, self._realtime_tick, clock=self.steady)
+            self.create_timer(cfg.step * cfg.batch, self._realtime_tick, clock=self.steady)
         self.get_logger().info(f'command_node: {cfg.mode}, profile '
                                f'{self.profile.profile!r} on {cfg.reference_topic}')
 
@@ -213,6 +239,37 @@ class CommandNode(LoopNode):
         self.count(cfg.reference_topic)
         self.stats.computed(start)
 
+    def _batch(self, k):
+        """Return ``(r, rd, rdd)`` arrays of steps k .. k + batch_span (real-time batches)."""
+        cfg = self.cfg
+        profile, source = self._source()
+        n = cfg.batch_span + 1
+        if profile == SETPOINT:
+            # the batch's own periods step the shaper; the rest is a copy's prediction, which
+            # the next batch replaces (with a target received meanwhile)
+            refs = [source.step() for _ in range(cfg.batch)]
+            ahead = copy.deepcopy(source)
+            refs += [ahead.step() for _ in range(n - cfg.batch)]
+            self.last_ref = refs[cfg.batch - 1]
+            return tuple(np.array([getattr(x, f) for x in refs], dtype=float)
+                         for f in ('r', 'rd', 'rdd'))
+        t = (k - self.origin_k + np.arange(n)) * self.dt
+        ref = source.evaluate(t)
+        self.last_ref = source.evaluate(t[cfg.batch - 1])
+        return tuple(np.broadcast_to(np.asarray(v, dtype=float), t.shape)
+                     for v in (ref.r, ref.rd, ref.rdd))
+
+    def _publish_batch(self, k, stamp_ns):
+        cfg = self.cfg
+        start = time.perf_counter()
+        self.stats.tick(start)
+        r, rd, rdd = self._batch(k)
+        encode_batch(stamp_ns, r, rd, rdd, joint=cfg.joint_name, step_ns=self.dt_ns,
+                     msg=self.msg)
+        self.ref_pub.publish(self.msg)
+        self.count(cfg.reference_topic)
+        self.stats.computed(start)
+
     # -- inputs ------------------------------------------------------------------------------
     def _on_setpoint(self, msg):
         target = msg.data
@@ -276,8 +333,11 @@ class CommandNode(LoopNode):
             self.t0_ns = now
         # the step index follows the wall clock, so a late tick does not slow the signal
         k = max(self.next_k, (now - self.t0_ns) // self.dt_ns)
-        self._publish(k, now)
-        self.next_k = k + 1
+        if cfg.batch == 1:
+            self._publish(k, now)
+        else:
+            self._publish_batch(k, now)
+        self.next_k = k + cfg.batch
 
     def status(self, s):
         """Report the references published and the profile."""

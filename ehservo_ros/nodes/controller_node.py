@@ -38,6 +38,7 @@ from ehservo_ros.core.controllers import ControllerConfig, make_controller
 from ehservo_ros.core.paramspec import nested, param, ParameterError
 from ehservo_ros.core.plant import Measurement
 from ehservo_ros.core.plant_params import load_plant_params
+from ehservo_ros.core.reference import ReferenceBatch
 from ehservo_ros.core.safety import SafetyParams, TripMonitor
 from ehservo_ros.core.timing import CommandHorizon, HorizonParams, HorizonSender, state_answer
 from ehservo_ros.core.validation import check_joint_sample, check_reference, Verdict
@@ -45,7 +46,7 @@ from ehservo_ros.nodes.common import (data_qos, LoopNodeParams, MODES, ns_from_s
                                       step_ns)
 from ehservo_ros.nodes.horizon import DelayInjector, encode_horizon
 from ehservo_ros.nodes.loopnode import LoopNode
-from ehservo_ros.nodes.refmsg import decode_reference, PositionOnlyEstimator
+from ehservo_ros.nodes.refmsg import decode_batch, decode_reference, PositionOnlyEstimator
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
@@ -116,6 +117,9 @@ class ControllerNode(LoopNode):
         self.refs = {}
         self.latest_ref = None
         self.latest_ref_wall = None
+        # real time: the newest reference as a batch (one sample unless the command node
+        # sends batches), applied from its arrival time latest_ref_wall
+        self.latest_batch = None
         self.last_ref_ns = None
         # lockstep: the joint state waiting for its reference, and since when (monotonic)
         self.pending = None
@@ -181,10 +185,17 @@ class ControllerNode(LoopNode):
     def _on_reference(self, msg):
         cfg = self.cfg
         stamp, ref, kind = decode_reference(msg, cfg.joint_name)
+        batch = None
+        if ref is not None and kind == 'full' and len(msg.points) > 2 and \
+                cfg.mode == 'realtime':
+            # a batch (docs/interface.md): every sample is judged below, and one bad sample
+            # refuses the whole batch
+            batch = decode_batch(msg, cfg.joint_name)[1]
+            kind, ref = ('invalid', None) if batch is None else ('batch', ref)
         self.ref_kinds[kind] = self.ref_kinds.get(kind, 0) + 1
         if ref is None:
             reason = 'wrong_joint' if list(msg.joint_names) != [cfg.joint_name] \
-                else 'bad_length'
+                else 'bad_length' if len(msg.points) <= 2 else 'bad_batch'
             self._reject('reference', Verdict(False, None, reason))
             return
         if self.last_ref_ns is not None and stamp <= self.last_ref_ns:
@@ -192,11 +203,15 @@ class ControllerNode(LoopNode):
             return
         if kind == 'position':
             ref = self.estimator.update(ref.r)
-        verdict = check_reference((ref.r, ref.rd, ref.rdd, ref.rddd))
-        if not verdict.accepted:
-            self._reject('reference', verdict)
-            return
+        if batch is None:
+            batch = ReferenceBatch((ref,), self.dt)
+        for sample in batch.refs:
+            verdict = check_reference((sample.r, sample.rd, sample.rdd, sample.rddd))
+            if not verdict.accepted:
+                self._reject('reference', verdict)
+                return
         self.inputs.add(verdict)
+        self.latest_batch = batch
         self.last_ref_ns = stamp
         if self.stale == 'reference' and cfg.mode == 'lockstep':
             self._stale_over()
@@ -388,7 +403,8 @@ class ControllerNode(LoopNode):
         timeout = self.cfg.stale_timeout
         stamp, meas, arrived = self.latest_state
         now = time.monotonic()
-        if self.latest_ref is None or now - self.latest_ref_wall > timeout or \
+        batch = self.latest_batch
+        if batch is None or batch.stale(now - self.latest_ref_wall, timeout) or \
                 now - arrived > timeout:
             self.stats.stale_inputs += 1
             if self.latest_ref is not None:
@@ -398,10 +414,13 @@ class ControllerNode(LoopNode):
             return
         if self.stale is not None:
             self._stale_over()
-        self._command(stamp * 1e-9, meas, self.latest_ref)
+        # the sample of the period it is now, counted from the batch's arrival on this
+        # node's clock (the stamp is the command node's clock: another computer's, maybe)
+        ref = batch.at(now - self.latest_ref_wall)
+        self._command(stamp * 1e-9, meas, ref)
         self.sender.command(self.last_command)
         if self.trips.fault is None:
-            ff = self.sender.predict(stamp * 1e-9, self.latest_ref)
+            ff = self.sender.predict(stamp * 1e-9, ref)
             if ff is not None:
                 self.horizon_pub.publish(encode_horizon(
                     stamp, ff, step_ns(self.dt), knots=self.sender.predictor.knots,

@@ -17,6 +17,12 @@ Convention (docs/interface.md, "Reference"):
   segment *is* that cubic and r''' is recovered exactly up to rounding; or ``'sampled'``, the
   reference's own values at t_k + h, whose Hermite r''' has an error O(h^3 r^(6))
   (measured in test/test_lockstep.py).
+* **Reference batch** (real time, ``node.batch`` > 1 on the command node): the same
+  full points, n + 1 of them at ``time_from_start = i h`` (h = one control period), i =
+  0..n: the reference of the next n periods from ``header.stamp``, the last point only
+  closing the Hermite segment before it. A two-point full reference is a batch of one. The
+  controller applies the sample of the period it is in, counted from the message's arrival
+  (:class:`~ehservo_ros.core.reference.ReferenceBatch`).
 * **Position-only reference** (what a flight-simulator host sends): one point with only
   ``positions = [r]``; the controller estimates the derivatives
   (:class:`PositionOnlyEstimator`).
@@ -25,7 +31,7 @@ No other field is used; ``effort`` stays empty.
 """
 
 from builtin_interfaces.msg import Duration
-from ehservo_ros.core.reference import Reference
+from ehservo_ros.core.reference import hermite_jerk, Reference, ReferenceBatch
 from ehservo_ros.nodes.common import ns_from_stamp, stamp_from_ns
 import numpy as np
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -34,6 +40,8 @@ __all__ = [
     'PREVIEWS',
     'encode_reference',
     'decode_reference',
+    'encode_batch',
+    'decode_batch',
     'hermite_jerk',
     'taylor_preview',
     'PositionOnlyEstimator',
@@ -53,19 +61,6 @@ def taylor_preview(ref, h):
     return (r + h * (rd + h * (rdd / 2.0 + h * rddd / 6.0)),
             rd + h * (rdd + h * rddd / 2.0),
             rdd + h * rddd)
-
-
-def hermite_jerk(p0, v0, a0, p1, v1, a1, h):
-    """
-    Return the third derivative at 0 of the quintic Hermite segment on ``[0, h]``.
-
-    The quintic matching position, speed and acceleration at both ends has the cubic
-    coefficient ``c3 = (20 (p1 - p0) - (8 v1 + 12 v0) h - (3 a0 - a1) h^2) / (2 h^3)``;
-    r'''(0) = 6 c3. Exact for polynomials up to degree 5.
-    """
-    c3 = (20.0 * (p1 - p0) - (8.0 * v1 + 12.0 * v0) * h - (3.0 * a0 - a1) * h * h) \
-        / (2.0 * h ** 3)
-    return 6.0 * c3
 
 
 def encode_reference(stamp_ns, ref, *, joint='axis', horizon_ns=1_000_000, preview=None,
@@ -106,6 +101,56 @@ def encode_reference(stamp_ns, ref, *, joint='axis', horizon_ns=1_000_000, previ
                               accelerations=[float(a1)], time_from_start=_duration(horizon_ns))
     msg.points = [p0, p1]
     return msg
+
+
+def encode_batch(stamp_ns, r, rd, rdd, *, joint='axis', step_ns=1_000_000, msg=None):
+    """
+    Return a ``JointTrajectory`` carrying the reference batch ``(r, rd, rdd)`` from ``stamp_ns``.
+
+    Point i (of n + 1 >= 2) is at ``time_from_start = i step_ns``, with ``positions = [r[i]]``,
+    ``velocities = [rd[i]]`` and ``accelerations = [rdd[i]]``. ``msg`` is filled in place.
+    """
+    if len(r) < 2 or not len(r) == len(rd) == len(rdd):
+        raise ValueError(f'a reference batch needs >= 2 points with r, rd and rdd each (got '
+                         f'{len(r)}, {len(rd)}, {len(rdd)})')
+    msg = JointTrajectory() if msg is None else msg
+    msg.header.stamp = stamp_from_ns(stamp_ns)
+    msg.joint_names = [joint]
+    msg.points = [JointTrajectoryPoint(positions=[float(a)], velocities=[float(b)],
+                                       accelerations=[float(c)],
+                                       time_from_start=_duration(i * step_ns))
+                  for i, (a, b, c) in enumerate(zip(r, rd, rdd))]
+    return msg
+
+
+def decode_batch(msg, joint='axis'):
+    """
+    Read a full reference (two or more points at a constant spacing) as a batch.
+
+    Returns
+    -------
+    tuple
+        ``(stamp_ns, ReferenceBatch or None)``: None when the message is not a full
+        reference of the joint, its points are not evenly spaced from 0, or a value is not
+        finite (the caller judges the samples with ``check_reference``).
+
+    """
+    stamp = ns_from_stamp(msg.header.stamp)
+    points = msg.points
+    if list(msg.joint_names) != [joint] or len(points) < 2:
+        return stamp, None
+    step = ns_from_stamp(points[1].time_from_start)
+    r, rd, rdd = [], [], []
+    for i, p in enumerate(points):
+        if (len(p.positions) != 1 or len(p.velocities) != 1 or len(p.accelerations) != 1
+                or ns_from_stamp(p.time_from_start) != i * step):
+            return stamp, None
+        r.append(p.positions[0])
+        rd.append(p.velocities[0])
+        rdd.append(p.accelerations[0])
+    if step <= 0 or not np.all(np.isfinite([r, rd, rdd])):
+        return stamp, None
+    return stamp, ReferenceBatch.from_points(r, rd, rdd, step / 1e9)
 
 
 def decode_reference(msg, joint='axis'):
