@@ -37,7 +37,8 @@ offline loop with the timing model fitted to this round's recorded latencies
 ``trips`` counts rounds with a plant or controller fault. ``--hog N`` runs N busy processes
 (``while True: pass``) during the stack runs. ``--setpoints`` runs the README's by-hand
 sequence instead of the sine (profile setpoint; 0.5, -0.3, 0 rad, ``--duration`` / 3
-apart): ``setpoint_errors_mrad`` is the angle minus the target just before the next one.
+apart): ``setpoint_errors_mrad`` is the angle minus the target just before the next one
+(empty for a target no reader acknowledged within 30 s; ``setpoints_lost`` counts them).
 
 JSON: the top level is the nodes' default executor (``events``); with ``--executor both``
 the other one is beside it under ``single``. Keys per executor:
@@ -80,6 +81,8 @@ import yaml  # noqa: E402
 STEP = 0.001
 DEFAULT_EXECUTOR = 'events'
 SETPOINTS = (0.5, -0.3, 0.0)
+# seconds `ehservo setpoint` may take to find the command node and have its acknowledgement
+SETPOINT_WAIT = 30.0
 
 
 def _send_setpoints(bag_dir, duration, stop):
@@ -94,8 +97,10 @@ def _send_setpoints(bag_dir, duration, stop):
     for target in SETPOINTS:
         if stop.is_set():
             break
-        publish_setpoint(target)
-        sent.append(time.time_ns())
+        # as `ehservo setpoint` does, with time for a busy machine's discovery; a target no
+        # reader acknowledged is counted lost (its error is left empty)
+        readers = publish_setpoint(target, wait=SETPOINT_WAIT)
+        sent.append((time.time_ns(), readers))
         stop.wait(duration / 3.0)
     return sent
 
@@ -183,12 +188,14 @@ def tracking(summary, args):
     theta = js.fields['position']
     if args.setpoints:
         out = []
-        times = list(summary.get('setpoint_times_ns') or [])
+        sent = list(summary.get('setpoint_times_ns') or [])
+        times = [t for t, _ in sent]
         ends = times[1:] + [int(js.t_ns[-1])]
-        for target, end in zip(SETPOINTS, ends):
+        for target, end, (_, readers) in zip(SETPOINTS, ends, sent):
             i = int(np.searchsorted(js.t_ns, end)) - 1
-            out.append(1e3 * (float(theta[i]) - target) if i >= 0 else None)
-        return {'setpoint_errors_mrad': out}
+            out.append(1e3 * (float(theta[i]) - target) if i >= 0 and readers else None)
+        return {'setpoint_errors_mrad': out,
+                'setpoints_lost': len(SETPOINTS) - sum(1 for _, n in sent if n)}
     ref = data.series['reference']
     t = (js.t_ns - js.t_ns[0]) * 1e-9
     r = np.interp(js.t_ns - js.t_ns[0], ref.t_ns - js.t_ns[0], ref.fields['r'])
@@ -296,7 +303,7 @@ def combine(rounds):
     keys = ('deadline_miss_pct', 'loop_cpu_pct', 'latency_p99_us', 'pingpong_p99_us',
             'p99_ratio', 'plant_fault', 'controller_fault', 'amplitude_error_pct',
             'phase_error_deg', 'offline_amplitude_error_pct', 'offline_phase_error_deg',
-            'setpoint_errors_mrad')
+            'setpoint_errors_mrad', 'setpoints_lost')
     out['rounds'] = [{k: r[k] for k in keys if k in r} for r in rounds]
     return out
 

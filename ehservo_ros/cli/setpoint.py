@@ -9,11 +9,14 @@ __all__ = ['publish_setpoint', 'add_parser']
 
 def publish_setpoint(angle, *, topic='/setpoint', wait=5.0, min_readers=1):
     """
-    Publish one ``std_msgs/Float64`` target [rad] reliably; return the number of readers.
+    Publish one ``std_msgs/Float64`` target [rad] reliably; return the readers that have it.
 
     Waits up to ``wait`` seconds for ``min_readers`` subscribers (the command node; a
-    recorder of ``/setpoint`` is another) and for them to acknowledge the message; with
-    fewer by then it publishes to those there are.
+    recorder of ``/setpoint`` is another; discovering a new process took up to 3.4 s on a
+    busy machine here), publishes to those there are, and waits up to ``wait`` seconds more
+    for all of them to acknowledge. Returns their number, or 0 when there was none or one
+    did not acknowledge in time (the target may then be lost: send it again, a target is
+    idempotent).
     """
     from ehservo_ros.nodes.common import data_qos
     import rclpy
@@ -29,13 +32,14 @@ def publish_setpoint(angle, *, topic='/setpoint', wait=5.0, min_readers=1):
         while pub.get_subscription_count() < min_readers and time.monotonic() < deadline:
             time.sleep(0.02)
         readers = pub.get_subscription_count()
+        acked = False
         if readers:
             # discovery done on our side; give the reader's side a moment to match
             time.sleep(0.2)
             pub.publish(Float64(data=float(angle)))
-            pub.wait_for_all_acked(Duration(seconds=max(wait, 0.1)))
+            acked = pub.wait_for_all_acked(Duration(seconds=max(wait, 0.1)))
         node.destroy_node()
-        return readers
+        return readers if acked else 0
     finally:
         rclpy.try_shutdown(context=context)
 
@@ -47,8 +51,10 @@ def _main(args):
         return 2
     readers = publish_setpoint(args.angle, topic=args.topic, wait=args.wait)
     if not readers:
-        print(f'ehservo setpoint: nobody subscribes to {args.topic} (is command_node running '
-              'with profile setpoint, in the same ROS_DOMAIN_ID?)', file=sys.stderr)
+        print(f'ehservo setpoint: no reader of {args.topic} acknowledged the target within '
+              f'{args.wait:g} s (is command_node running with profile setpoint, in the same '
+              'ROS_DOMAIN_ID? on a busy machine, discovery can take seconds: --wait longer)',
+              file=sys.stderr)
         return 1
     print(f'setpoint {args.angle:g} rad -> {args.topic} ({readers} reader(s))')
     return 0
