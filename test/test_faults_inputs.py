@@ -7,7 +7,7 @@ import time
 from ehservo_ros.core.reference import Reference
 from ehservo_ros.nodes.common import data_qos, stamp_from_ns
 from ehservo_ros.nodes.procs import NodeProcess
-from ehservo_ros.nodes.refmsg import encode_reference
+from ehservo_ros.nodes.refmsg import encode_batch, encode_reference
 import pytest
 from rosgraph_msgs.msg import Clock as ClockMsg
 from rosutil import Children, held, Peer
@@ -197,3 +197,48 @@ def test_realtime_controller_commands_null_on_stale_inputs_and_recovers(
     assert stale() == 'joint_state' and all(c.data == 0.0 for c in peer.commands[-20:])
     assert int(peer.last_diag('controller_node')['stale_inputs']) > 0
     assert ctrl.poll() is None
+
+
+def test_realtime_controller_takes_batches_and_refuses_a_bad_one_whole(peer, children, tmp_path):
+    # a batch of 31 points every 10 periods (the command node's default); a bad sample
+    # anywhere in it refuses the whole batch: the reference then goes stale (null commands),
+    # and good batches bring it back
+    children.start('controller_node', 'controller.yaml',
+                   '-p', 'kind:=pid', '-p', 'node.mode:=realtime', '-p',
+                   'node.trigger:=timer', '-p', 'node.stale_timeout:=0.05', '-p',
+                   'node.diagnostics_period:=0.1')
+    states, refs = controller_inputs(peer)
+    clock = peer.node.get_clock()
+
+    def batch(now, bad=None):
+        r, rd, rdd = [0.01] * 31, [0.0] * 31, [0.0] * 31
+        if bad == 'nan':
+            rd[17] = NAN
+        elif bad == 'absurd':
+            r[23] = 1e12
+        return encode_batch(now, r, rd, rdd, step_ns=MS)
+
+    def feed(seconds, bad=None):
+        deadline, k = time.monotonic() + seconds, 0
+        while time.monotonic() < deadline:
+            now = clock.now().nanoseconds
+            states.publish(joint_state(now))
+            if k % 10 == 0:
+                refs.publish(batch(now, bad))
+            k += 1
+            peer.spin(0.002)
+
+    def diag():
+        return peer.last_diag('controller_node')
+
+    feed(1.0)
+    assert diag().get('stale') == 'none' and peer.commands[-1].data > 1.0, diag()
+    assert int(diag()['reference_batch']) > 0
+    for bad, reason in (('nan', 'bad_batch'), ('absurd', 'absurd')):
+        feed(0.6, bad)
+        assert diag().get('stale') == 'reference', diag()
+        assert int(diag().get(f'input_{reason}', 0)) > 0, diag()
+        assert all(c.data == 0.0 for c in peer.commands[-20:])
+        feed(0.6)
+        assert diag().get('stale') == 'none' and peer.commands[-1].data > 1.0, diag()
+    assert int(diag()['reference_invalid']) > 0

@@ -13,7 +13,8 @@ The nodes unpack a message and ask here whether to use it. The rules:
 * A reference sample (r and its derivatives) must be finite and within absurd bounds, and
   its stamp newer than the last one accepted (``out_of_order`` otherwise); a message that
   names another joint is ``wrong_joint``, one with missing or extra array entries
-  ``bad_length``.
+  ``bad_length``; a reference batch (docs/interface.md) that is not evenly spaced from 0
+  or holds a non-finite value is ``bad_batch``, and one bad sample refuses the batch.
 * A setpoint (target angle) must be finite and within ``max_abs_target``; it is never
   clamped (a far target is a wrong target, not a saturated one).
 
@@ -35,7 +36,7 @@ __all__ = [
 ]
 
 REASONS = ('ok', 'clamped', 'non_finite', 'absurd', 'bad_length', 'wrong_joint',
-           'out_of_order')
+           'out_of_order', 'bad_batch')
 
 
 @dataclass(frozen=True)
