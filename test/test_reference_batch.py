@@ -111,9 +111,9 @@ def test_command_node_batch_parameters_are_checked_together():
     assert (cfg.batch, cfg.batch_span) == (10, 30)
     with pytest.raises(ParameterError, match=r"'batch_span' = 5 .*>= 'batch' = 10"):
         from_mapping(CommandNodeParams, {'batch_span': 5})
-    with pytest.raises(ParameterError, match="'batch' = 10 .*'position_only'"):
-        from_mapping(CommandNodeParams, {'position_only': True})
-    assert from_mapping(CommandNodeParams, {'position_only': True, 'batch': 1}).batch == 1
+    assert cfg.periods_per_message == 10
+    # a position-only host sends one sample per period: the batch does not apply
+    assert from_mapping(CommandNodeParams, {'position_only': True}).periods_per_message == 1
     with pytest.raises(ParameterError, match="'batch'"):
         from_mapping(CommandNodeParams, {'batch': 0})
 

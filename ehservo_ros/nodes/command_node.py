@@ -25,7 +25,8 @@ The message is a ``trajectory_msgs/JointTrajectory`` (:mod:`ehservo_ros.nodes.re
   where there were B, which is most of this node's CPU and a share of the controller's and
   the recorder's (docs/realtime.md, "Reference batches"). The setpoint shaper is stepped
   for the B periods of the batch; the rest of the span is its prediction (a copy of it),
-  replaced by the next batch. A target received meanwhile is taken by the next batch.
+  replaced by the next batch. A target received meanwhile is taken by the next batch. A
+  position-only reference (``node.position_only``) is one sample per period.
 """
 
 import copy
@@ -103,22 +104,24 @@ class CommandNodeParams(LoopNodeParams):
     wait_subscribers: int = param(1, 'subscriptions on the reference topic required before '
                                   'the first reference is published', '-', low=0, high=100)
     batch: int = param(10, 'realtime: publish every batch periods the references of the next '
-                       'batch_span periods in one message (1: one reference per period)',
+                       'batch_span periods in one message (1: one reference per period; a '
+                       'position-only reference is always one per period)',
                        'periods', low=1, high=1000)
     batch_span: int = param(30, 'realtime: periods one batch covers (>= batch; the controller '
                             'holds a batch until it runs out, and at least its stale_timeout)',
                             'periods', low=1, high=1000)
 
     def check(self, prefix=''):
-        """Refuse a span shorter than the batch, and batches of a position-only reference."""
+        """Refuse a span shorter than the batch."""
         super().check(prefix)
         if self.batch_span < self.batch:
             raise ParameterError(f"parameter '{prefix}batch_span' = {self.batch_span!r} is not "
                                  f"allowed: it must be >= '{prefix}batch' = {self.batch!r}")
-        if self.position_only and self.batch != 1:
-            raise ParameterError(f"parameter '{prefix}batch' = {self.batch!r} is not allowed "
-                                 f"with '{prefix}position_only' = true: a position-only "
-                                 'reference is one sample per message (1)')
+
+    @property
+    def periods_per_message(self) -> int:
+        """Periods one real-time message covers: ``batch``, 1 for a position-only host."""
+        return 1 if self.position_only else self.batch
 
 
 class CommandNode(LoopNode):
@@ -129,7 +132,7 @@ class CommandNode(LoopNode):
                          read_only=('mode', 'step', 'joint_name', 'reference_topic',
                                     'setpoint_topic', 'position_only', 'batch', 'batch_span'),
                          period=lambda cfg: 0.0 if cfg.mode == 'lockstep'
-                         else cfg.step * cfg.batch,
+                         else cfg.step * cfg.periods_per_message,
                          **kwargs)
         # the current values (frozen dataclasses), replaced when a runtime set is accepted
         self.profile = self.bind('profile', ProfileParams, check=self._check,
@@ -167,7 +170,8 @@ class CommandNode(LoopNode):
                                      data_qos(cfg.qos_depth))
             self.create_timer(0.02, self._flush, clock=self.steady)
         else:
-            self.create_timer(cfg.step * cfg.batch, self._realtime_tick, clock=self.steady)
+            self.create_timer(cfg.step * cfg.periods_per_message, self._realtime_tick,
+                              clock=self.steady)
         self.get_logger().info(f'command_node: {cfg.mode}, profile '
                                f'{self.profile.profile!r} on {cfg.reference_topic}')
 
@@ -333,11 +337,11 @@ class CommandNode(LoopNode):
             self.t0_ns = now
         # the step index follows the wall clock, so a late tick does not slow the signal
         k = max(self.next_k, (now - self.t0_ns) // self.dt_ns)
-        if cfg.batch == 1:
+        if cfg.periods_per_message == 1:
             self._publish(k, now)
         else:
             self._publish_batch(k, now)
-        self.next_k = k + cfg.batch
+        self.next_k = k + cfg.periods_per_message
 
     def status(self, s):
         """Report the references published and the profile."""
