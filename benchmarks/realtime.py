@@ -38,7 +38,8 @@ offline loop with the timing model fitted to this round's recorded latencies
 (``while True: pass``) during the stack runs. ``--setpoints`` runs the README's by-hand
 sequence instead of the sine (profile setpoint; 0.5, -0.3, 0 rad, ``--duration`` / 3
 apart): ``setpoint_errors_mrad`` is the angle minus the target just before the next one
-(empty for a target no reader acknowledged within 30 s; ``setpoints_lost`` counts them).
+was written (empty for a target no reader acknowledged within 30 s; ``setpoints_lost``
+counts them).
 
 JSON: the top level is the nodes' default executor (``events``); with ``--executor both``
 the other one is beside it under ``single``. Keys per executor:
@@ -86,7 +87,7 @@ SETPOINT_WAIT = 30.0
 
 
 def _send_setpoints(bag_dir, duration, stop):
-    """Wait for the recording to start, then send the setpoints ``duration / 3`` apart."""
+    """Wait for the recording to start, then send the setpoints every ``duration / 3``."""
     from ehservo_ros.cli.setpoint import publish_setpoint
     deadline = time.monotonic() + 120
     while not stop.is_set() and not any(Path(bag_dir).parent.glob('**/*.mcap')) and \
@@ -94,14 +95,21 @@ def _send_setpoints(bag_dir, duration, stop):
         time.sleep(0.1)
     time.sleep(1.0)
     sent = []
-    for target in SETPOINTS:
-        if stop.is_set():
+    start = time.monotonic()
+    for i, target in enumerate(SETPOINTS):
+        # on a fixed schedule: a slow discovery of one target does not push the next ones
+        # (and the last) towards the end of the run
+        if stop.wait(max(0.0, start + i * duration / 3.0 - time.monotonic())):
             break
         # as `ehservo setpoint` does, with time for a busy machine's discovery; a target no
         # reader acknowledged is counted lost (its error is left empty)
-        readers = publish_setpoint(target, wait=SETPOINT_WAIT)
-        sent.append((time.time_ns(), readers))
-        stop.wait(duration / 3.0)
+        written = []
+        readers = publish_setpoint(target, wait=SETPOINT_WAIT,
+                                   on_publish=lambda: written.append(time.time_ns()))
+        # the time it was written, not acknowledged: the acknowledgement came seconds after
+        # the command node had taken the target in some runs, and the angle then measured
+        # was already the next target's
+        sent.append((written[0] if written else time.time_ns(), readers))
     return sent
 
 

@@ -7,7 +7,7 @@ import time
 __all__ = ['publish_setpoint', 'add_parser']
 
 
-def publish_setpoint(angle, *, topic='/setpoint', wait=5.0, min_readers=1):
+def publish_setpoint(angle, *, topic='/setpoint', wait=5.0, min_readers=1, on_publish=None):
     """
     Publish one ``std_msgs/Float64`` target [rad] reliably; return the readers that have it.
 
@@ -16,7 +16,8 @@ def publish_setpoint(angle, *, topic='/setpoint', wait=5.0, min_readers=1):
     busy machine here), publishes to those there are, and waits up to ``wait`` seconds more
     for all of them to acknowledge. Returns their number, or 0 when there was none or one
     did not acknowledge in time (the target may then be lost: send it again, a target is
-    idempotent).
+    idempotent). ``on_publish()``, if given, is called right after the target is written
+    (the acknowledgement can come seconds later than the reader took it).
     """
     from ehservo_ros.nodes.common import data_qos
     import rclpy
@@ -37,6 +38,8 @@ def publish_setpoint(angle, *, topic='/setpoint', wait=5.0, min_readers=1):
             # discovery done on our side; give the reader's side a moment to match
             time.sleep(0.2)
             pub.publish(Float64(data=float(angle)))
+            if on_publish is not None:
+                on_publish()
             acked = pub.wait_for_all_acked(Duration(seconds=max(wait, 0.1)))
         node.destroy_node()
         return readers if acked else 0
