@@ -22,7 +22,9 @@ runtime change rebuilds the controller (its internal state restarts) or is refus
   stale (a backlog after a short stall) is answered at once by the late-command rule
   (:class:`~ehservo_ros.core.timing.HorizonSender`: what the plant applies meanwhile);
   every ``node.horizon.every``-th command is followed by the horizon of predicted
-  feed-forward on ``node.horizon.topic`` (issue 14, docs/realtime.md).
+  feed-forward on ``node.horizon.topic`` (issue 14, docs/realtime.md). A reference batch
+  (docs/interface.md, "Reference batches") is applied a sample per period, counted from
+  its arrival.
 
 A position-only reference (positions only) is completed by
 :class:`~ehservo_ros.nodes.refmsg.PositionOnlyEstimator`.
