@@ -149,3 +149,40 @@ def test_sender_answers_a_backlog_as_the_plant_applies_it():
     last.command(0.7)
     assert last.late() == 0.7 and last.predict(0.0, ref) is None
     make_controller('smc_plus', PLANT, dt=dt)   # the predictor's law builds alone too
+
+
+def test_catch_up_steps_the_periods_a_late_tick_left_out_with_the_rule():
+    # a tick 3.4 periods late: the plant steps 3 periods before it publishes again, each
+    # with the rule's command, as the offline loop (which never waits) does
+    live = PlantStation(PLANT, SafetyParams(), missing_command='horizon', feedback=0.5)
+    offline = PlantStation(PLANT, SafetyParams(), missing_command='horizon', feedback=0.5)
+    for st in (live, offline):
+        _tick(st, 0, 0.4)
+        assert st.set_horizon(0, np.full(10, 0.25))
+    assert live.catch_up(1) == 0                 # on time: nothing to catch up
+    # the tick of step 1 comes at 4.4 periods: steps 1, 2, 3 caught up, state 4 published
+    assert live.catch_up(4) == 3 and live.k == 4 and live.caught_up == 3
+    for k in (1, 2, 3):
+        offline.late()
+        offline.advance()
+    assert np.array_equal(live.sim.x, offline.sim.x) and live.u == offline.u
+    assert live.status()['caught_up_steps'] == 3
+    # a command answers the state it answers, counted over the gaps: state 4 published,
+    # the next tick late again (steps 4-6 caught up), state 7 published, then the answer
+    # to state 4 arrives with one state still waiting (k - waiting would say step 6)
+    live.published(4000)
+    assert live.catch_up(7) == 3
+    live.published(7000)
+    verdict = live.take(0.3)
+    live.hold(verdict.value)
+    live.answered(1, verdict.value)
+    assert live.rule.k == 4
+    # with no gap the old arithmetic holds: k - waiting
+    st = PlantStation(PLANT, SafetyParams(), missing_command='horizon')
+    for k in range(3):
+        _tick(st, k, 0.1)
+    st.published(10)
+    st.advance()
+    st.published(11)
+    st.answered(1, 0.2)
+    assert st.rule.k == 3

@@ -30,8 +30,9 @@ at a tick where the answer to the newest state has not come calls :meth:`late` b
 
 from __future__ import annotations
 
+from collections import deque
 import math
-from typing import Callable, Dict, Optional, Sequence
+from typing import Callable, Deque, Dict, Optional, Sequence
 
 from ehservo_ros.core.plant import Measurement, PlantSimulator
 from ehservo_ros.core.plant_model import OMEGA, P_L, THETA, XV
@@ -117,6 +118,10 @@ class PlantStation:
         self.horizons_rejected = 0
         # stamp [ns] of a published state -> its step (the horizons name their state by it)
         self._steps_of: Dict[int, int] = {}
+        # the steps of the recent published states, in order (with catch-up steps between
+        # them they are not consecutive)
+        self._published: Deque[int] = deque(maxlen=self.STAMPS_KEPT)
+        self.caught_up = 0
 
     # -- parameters ------------------------------------------------------------------------
     def set_params(self, params: PlantParams) -> None:
@@ -165,6 +170,7 @@ class PlantStation:
     def published(self, stamp_ns: int) -> None:
         """Record that the state of the current step ``k`` went out stamped ``stamp_ns``."""
         self._steps_of[int(stamp_ns)] = self.k
+        self._published.append(self.k)
         if len(self._steps_of) > self.STAMPS_KEPT:
             for old in list(self._steps_of)[:self.STAMPS_KEPT // 2]:
                 del self._steps_of[old]
@@ -173,10 +179,14 @@ class PlantStation:
         """
         Take the accepted command ``u`` as the answer to a published state.
 
-        ``waiting`` states are still unanswered after it; they are the newest, consecutive,
-        so ``u`` answers the state of step ``k - waiting``.
+        ``waiting`` states are still unanswered after it; they are the newest published,
+        so ``u`` answers the one published before them (its step, counting the steps a late
+        tick caught up between them: :meth:`catch_up`).
         """
-        self.rule.command(self.k - int(waiting), u)
+        waiting = int(waiting)
+        k = self._published[-1 - waiting] if waiting < len(self._published) \
+            else self.k - waiting
+        self.rule.command(k, u)
 
     def set_horizon(self, stamp_ns: int, ff: Optional[Sequence[float]]) -> bool:
         """
@@ -211,6 +221,25 @@ class PlantStation:
             self.watchdog.feed()
         self.u = float(self.rule.missing(self.k))
         self.late_periods += 1
+
+    def catch_up(self, due: int) -> int:
+        """
+        Step the periods a late tick left out, up to step ``due``; return how many.
+
+        Real time: the physics does not wait for a busy loop. A tick that comes more than a
+        period late would otherwise step one period for the wall time of several, and the
+        simulated plant would run slower than the wall clock that the reference follows
+        (20 % slower at normal priority here: a phase lag that is the simulation's, not the
+        loop's). Each period caught up has no answer of its own: :meth:`late` (the rule's
+        command), then :meth:`advance`.
+        """
+        n = 0
+        while self.k < due:
+            self.late()
+            self.advance()
+            n += 1
+        self.caught_up += n
+        return n
 
     def expire(self) -> None:
         """Null the valve now: the commands are known to be gone (lockstep coasting)."""
@@ -262,6 +291,7 @@ class PlantStation:
             'watchdog_expirations': self.watchdog.expirations,
             'steps_since_command': self.watchdog.steps_since_command,
             'late_periods': self.late_periods,
+            'caught_up_steps': self.caught_up,
             'horizons_received': self.horizons_received,
             'horizons_rejected': self.horizons_rejected,
         }

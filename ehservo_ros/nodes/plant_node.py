@@ -67,6 +67,10 @@ class PlantNodeParams(LoopNodeParams):
                                'step at once when it answers the newest state (callback), or '
                                'take the waiting commands at each tick and step then (poll)',
                                choices=('poll', 'callback'))
+    realtime_catch_up: bool = param(True, 'real time: a tick more than a period late first '
+                                    'steps the periods it left out, so that plant time keeps '
+                                    'the wall clock (false: one step per tick; a busy machine '
+                                    'then runs the plant slower than real time)')
     realtime_wait_subscribers: int = param(0, 'real time: subscriptions on the state topic '
                                            'required, with a publisher on the command topic and '
                                            'lockstep.start_delay to settle, before the first '
@@ -402,6 +406,11 @@ class PlantNode(LoopNode):
             self.station.advance()
             self.stats.computed(now)
         self.advanced = False
+        if self.cfg.realtime_catch_up:
+            # the physics keeps the wall clock: step the periods this tick is late by
+            due = int((now - self.t_first_step) / self.dt)
+            stop = stop_step(self.cfg.stop_time, self.dt)
+            self.station.catch_up(due if stop is None else min(due, stop))
         # the times before publishing: the answer can come back before publish() returns
         self.unanswered.published(time.perf_counter(), time.time_ns())
         stamp_ns = self.get_clock().now().nanoseconds
