@@ -183,7 +183,12 @@ def test_realtime_reports_statistics(ros, tmp_path):
                 'latency_p50_us', 'latency_p99_us', 'stale_inputs', 'commands_lost',
                 'commands_unpaired', 'states_dropped'):
         assert key in values
-    assert int(values['steps']) == 3001
+    # 3 s of plant time: 3000 steps, and one state per tick; a tick more than a period late
+    # first steps the periods it left out (plant time keeps the wall clock), so the ticks
+    # and those catch-up steps add up to the 3001 states of steps 0..3000
+    assert int(values['step']) == 3000
+    assert int(values['steps']) + int(values['caught_up_steps']) == 3001, values
+    assert len(states) == int(values['steps'])
     # the priority is applied, or the node says why not and runs on (exit code 0 above)
     out = plant.output()
     assert 'SCHED_FIFO priority 20 on every thread' in out or 'not permitted' in out, out
