@@ -121,3 +121,46 @@ def test_stamps_follow_clock_with_lookahead(ros, tmp_path):
     assert refs == [k * 1_000_000 for k in [*range(26), *range(30, 51), *range(60, 81)]]
     log = cmd.output()
     assert log.count('more than node.lookahead = 20') == 1, log
+
+
+def test_setpoint_helper_waits_for_the_command_node_not_any_reader():
+    # the recorder subscribes to /setpoint too: a target only it acknowledged was counted as
+    # sent while the command node never had it (a benchmark run lost three that way)
+    import threading
+    import time
+    from ehservo_ros.cli.setpoint import publish_setpoint
+    from rosutil import Peer
+    from std_msgs.msg import Float64
+    topic = '/setpoint_helper_test'
+    peers = [Peer('recorder_node')]
+    try:
+        got = {'recorder_node': peers[0].record(Float64, topic)}
+        result = []
+
+        def send():
+            result.append(publish_setpoint(0.25, topic=topic, wait=2.0))
+
+        def run_while_spinning(target):
+            thread = threading.Thread(target=target)
+            thread.start()
+            while thread.is_alive():
+                for p in peers:
+                    p.executor.spin_once(timeout_sec=0.01)
+            for _ in range(20):
+                for p in peers:
+                    p.executor.spin_once(timeout_sec=0.01)
+
+        start = time.monotonic()
+        run_while_spinning(send)
+        # no command node: nothing is sent, and the caller hears so after its wait
+        assert result == [0] and not got['recorder_node']
+        assert time.monotonic() - start >= 2.0
+        peers.append(Peer('command_node'))
+        got['command_node'] = peers[1].record(Float64, topic)
+        result.clear()
+        run_while_spinning(send)
+        assert result and result[0] >= 1
+        assert [m.data for m in got['command_node']] == [0.25]
+    finally:
+        for p in peers:
+            p.close()

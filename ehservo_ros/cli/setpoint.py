@@ -7,15 +7,18 @@ import time
 __all__ = ['publish_setpoint', 'add_parser']
 
 
-def publish_setpoint(angle, *, topic='/setpoint', wait=5.0, min_readers=1, on_publish=None):
+def publish_setpoint(angle, *, topic='/setpoint', wait=5.0, min_readers=1, on_publish=None,
+                     reader_node='command_node'):
     """
     Publish one ``std_msgs/Float64`` target [rad] reliably; return the readers that have it.
 
-    Waits up to ``wait`` seconds for ``min_readers`` subscribers (the command node; a
-    recorder of ``/setpoint`` is another; discovering a new process took up to 3.4 s on a
-    busy machine here), publishes to those there are, and waits up to ``wait`` seconds more
-    for all of them to acknowledge. Returns their number, or 0 when there was none or one
-    did not acknowledge in time (the target may then be lost: send it again, a target is
+    Waits up to ``wait`` seconds for ``min_readers`` subscribers, among them one of the node
+    named ``reader_node`` (the command node; None: any; a recorder of ``/setpoint`` is a
+    reader too, and a target that only the recorder acknowledged was lost for the command
+    node; discovering a new process took up to 3.4 s on a busy machine here), publishes to
+    those there are, and waits up to ``wait`` seconds more for all of them to acknowledge.
+    Returns their number, or 0 when ``reader_node`` was not there or a reader did not
+    acknowledge in time (the target may then be lost: send it again, a target is
     idempotent). ``on_publish()``, if given, is called right after the target is written
     (the acknowledgement can come seconds later than the reader took it).
     """
@@ -29,10 +32,17 @@ def publish_setpoint(angle, *, topic='/setpoint', wait=5.0, min_readers=1, on_pu
     try:
         node = rclpy.create_node('ehservo_setpoint', context=context)
         pub = node.create_publisher(Float64, topic, data_qos())
+
+        def ready():
+            if pub.get_subscription_count() < min_readers:
+                return False
+            return reader_node is None or reader_node in [
+                info.node_name for info in node.get_subscriptions_info_by_topic(topic)]
+
         deadline = time.monotonic() + wait
-        while pub.get_subscription_count() < min_readers and time.monotonic() < deadline:
+        while not ready() and time.monotonic() < deadline:
             time.sleep(0.02)
-        readers = pub.get_subscription_count()
+        readers = pub.get_subscription_count() if ready() else 0
         acked = False
         if readers:
             # discovery done on our side; give the reader's side a moment to match
@@ -52,12 +62,13 @@ def _main(args):
         print(f'ehservo setpoint: angle {args.angle!r} is not a finite number',
               file=sys.stderr)
         return 2
-    readers = publish_setpoint(args.angle, topic=args.topic, wait=args.wait)
+    readers = publish_setpoint(args.angle, topic=args.topic, wait=args.wait,
+                               reader_node=args.node or None)
     if not readers:
-        print(f'ehservo setpoint: no reader of {args.topic} acknowledged the target within '
-              f'{args.wait:g} s (is command_node running with profile setpoint, in the same '
-              'ROS_DOMAIN_ID? on a busy machine, discovery can take seconds: --wait longer)',
-              file=sys.stderr)
+        print(f'ehservo setpoint: {args.node or "no reader"} of {args.topic} did not '
+              f'acknowledge the target within {args.wait:g} s (is command_node running with '
+              'profile setpoint, in the same ROS_DOMAIN_ID? on a busy machine, discovery can '
+              'take seconds: --wait longer)', file=sys.stderr)
         return 1
     print(f'setpoint {args.angle:g} rad -> {args.topic} ({readers} reader(s))')
     return 0
@@ -71,6 +82,9 @@ def add_parser(subparsers):
                     'command node shapes it when its profile is setpoint).')
     parser.add_argument('angle', type=float, help='target angle [rad]')
     parser.add_argument('--topic', default='/setpoint', help='topic (default /setpoint)')
+    parser.add_argument('--node', default='command_node',
+                        help="the node that must have the target (default command_node; '' "
+                             'for any reader)')
     parser.add_argument('--wait', type=float, default=5.0,
                         help='seconds to wait for a subscriber and its acknowledgement')
     parser.set_defaults(func=_main)
