@@ -216,7 +216,8 @@ def test_realtime_controller_takes_batches_and_refuses_a_bad_one_whole(peer, chi
             rd[17] = NAN
         elif bad == 'absurd':
             r[23] = 1e12
-        return encode_batch(now, r, rd, rdd, step_ns=MS)
+        # spaced 1 s apart, a batch would hold the reference for half a minute
+        return encode_batch(now, r, rd, rdd, step_ns=1000 * MS if bad == 'spacing' else MS)
 
     def feed(seconds, bad=None):
         deadline, k = time.monotonic() + seconds, 0
@@ -234,7 +235,7 @@ def test_realtime_controller_takes_batches_and_refuses_a_bad_one_whole(peer, chi
     feed(1.0)
     assert diag().get('stale') == 'none' and peer.commands[-1].data > 1.0, diag()
     assert int(diag()['reference_batch']) > 0
-    for bad, reason in (('nan', 'bad_batch'), ('absurd', 'absurd')):
+    for bad, reason in (('nan', 'bad_batch'), ('absurd', 'absurd'), ('spacing', 'bad_batch')):
         feed(0.6, bad)
         assert diag().get('stale') == 'reference', diag()
         assert int(diag().get(f'input_{reason}', 0)) > 0, diag()

@@ -186,3 +186,11 @@ def test_catch_up_steps_the_periods_a_late_tick_left_out_with_the_rule():
     st.published(11)
     st.answered(1, 0.2)
     assert st.rule.k == 3
+
+
+def test_catch_up_is_bounded_per_tick():
+    # a plant process stopped for 5 s must not step 5000 periods in one callback
+    st = PlantStation(PLANT, SafetyParams(), missing_command='horizon')
+    _tick(st, 0, 0.1)
+    assert st.catch_up(5000) == PlantStation.CATCH_UP_MAX
+    assert st.k == 1 + PlantStation.CATCH_UP_MAX and st.finite()

@@ -98,6 +98,9 @@ class PlantStation:
 
     # states remembered for matching a horizon's stamp (2 s at 1 kHz)
     STAMPS_KEPT = 2000
+    # the most periods one late tick catches up (a stopped process would otherwise come back
+    # to minutes of steps in one callback); the caller rebases its clock beyond that
+    CATCH_UP_MAX = 1000
 
     def __init__(self, params: PlantParams, safety: SafetyParams, *, log: Log = quiet,
                  missing_command: str = 'last', feedback: float = 0.5):
@@ -231,9 +234,10 @@ class PlantStation:
         simulated plant would run slower than the wall clock that the reference follows
         (20 % slower at normal priority here: a phase lag that is the simulation's, not the
         loop's). Each period caught up has no answer of its own: :meth:`late` (the rule's
-        command), then :meth:`advance`.
+        command), then :meth:`advance`. At most :data:`CATCH_UP_MAX` periods per call.
         """
         n = 0
+        due = min(int(due), self.k + self.CATCH_UP_MAX)
         while self.k < due:
             self.late()
             self.advance()

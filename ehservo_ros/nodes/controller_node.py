@@ -60,6 +60,10 @@ TRIGGERS = ('state', 'timer')
 MATCH_TIMEOUT = 2.0
 
 
+# the longest reference batch taken (periods): the command node's batch_span bound
+MAX_BATCH = 1000
+
+
 @dataclass(frozen=True)
 class ControllerNodeParams(LoopNodeParams):
     """Node-level parameters of controller_node (``node.*``)."""
@@ -193,6 +197,12 @@ class ControllerNode(LoopNode):
             # a batch (docs/interface.md): every sample is judged below, and one bad sample
             # refuses the whole batch
             batch = decode_batch(msg, cfg.joint_name)[1]
+            # spaced by this controller's period and at most 1000 of them: a wider spacing
+            # or a longer batch would hold one message for longer than the staleness rule
+            # means (a 3-point batch 1000 s apart: 1000 s without a reference going stale)
+            if batch is not None and (len(batch.refs) > MAX_BATCH
+                                      or abs(batch.h - self.dt) > 1e-9):
+                batch = None
             kind, ref = ('invalid', None) if batch is None else ('batch', ref)
         self.ref_kinds[kind] = self.ref_kinds.get(kind, 0) + 1
         if ref is None:

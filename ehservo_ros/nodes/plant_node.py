@@ -411,6 +411,13 @@ class PlantNode(LoopNode):
             due = int((now - self.t_first_step) / self.dt)
             stop = stop_step(self.cfg.stop_time, self.dt)
             self.station.catch_up(due if stop is None else min(due, stop))
+            behind = due - self.station.k
+            if behind > 0 and (stop is None or self.station.k < stop):
+                # stopped for longer than the catch-up bound (SIGSTOP, a suspended VM): the
+                # plant resumes from here instead of stepping the whole gap at once
+                self.t_first_step += behind * self.dt
+                self._log('warning', f'plant {behind * self.dt:.3f} s behind the wall clock '
+                          'after a stall: not stepped, plant time resumes here', throttle=1.0)
         # the times before publishing: the answer can come back before publish() returns
         self.unanswered.published(time.perf_counter(), time.time_ns())
         stamp_ns = self.get_clock().now().nanoseconds

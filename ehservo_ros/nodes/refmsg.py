@@ -20,7 +20,9 @@ Convention (docs/interface.md, "Reference"):
 * **Reference batch** (real time, ``node.batch`` > 1 on the command node): the same
   full points, n + 1 of them at ``time_from_start = i h`` (h = one control period), i =
   0..n: the reference of the next n periods from ``header.stamp``, the last point only
-  closing the Hermite segment before it. A two-point full reference is a batch of one. The
+  closing the period before it (r''' of a sample: the acceleration's difference to the
+  next point). The controller refuses a batch spaced by anything but its own period, or
+  longer than 1000 periods. A two-point full reference is a batch of one. The
   controller applies the sample of the period it is in, counted from the message's arrival
   (:class:`~ehservo_ros.core.reference.ReferenceBatch`).
 * **Position-only reference** (what a flight-simulator host sends): one point with only
