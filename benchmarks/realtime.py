@@ -37,9 +37,9 @@ offline loop with the timing model fitted to this round's recorded latencies
 ``trips`` counts rounds with a plant or controller fault. ``--hog N`` runs N busy processes
 (``while True: pass``) during the stack runs. ``--setpoints`` runs the README's by-hand
 sequence instead of the sine (profile setpoint; 0.5, -0.3, 0 rad, ``--duration`` / 3
-apart): ``setpoint_errors_mrad`` is the angle minus the target just before the next one
-was written (empty for a target no reader acknowledged within 30 s; ``setpoints_lost``
-counts them).
+apart, the first 1 s after the plant's first real-time step): ``setpoint_errors_mrad`` is
+the angle minus the target just before the next one was written (empty for a target no
+reader acknowledged within 30 s; ``setpoints_lost`` counts them).
 
 JSON: the top level is the nodes' default executor (``events``); with ``--executor both``
 the other one is beside it under ``single``. Keys per executor:
@@ -86,12 +86,21 @@ SETPOINTS = (0.5, -0.3, 0.0)
 SETPOINT_WAIT = 30.0
 
 
-def _send_setpoints(bag_dir, duration, stop):
-    """Wait for the recording to start, then send the setpoints every ``duration / 3``."""
+def _plant_stepping(out):
+    """Whether the run's plant has logged its first real-time step."""
+    from ehservo_ros.nodes.plant_node import FIRST_STEP_LOG
+    log = Path(out) / 'logs' / 'plant_node.log'
+    return log.exists() and FIRST_STEP_LOG in log.read_text(errors='replace')
+
+
+def _send_setpoints(out, duration, stop):
+    """Wait for the plant's first step, then send the setpoints every ``duration / 3``."""
     from ehservo_ros.cli.setpoint import publish_setpoint
+    # not before the plant steps: it waits for the recorder, and a target sent before it
+    # moves the reference away from an axis that is not yet simulated (a step of the whole
+    # move, tripping following_error at the first state: two runs did)
     deadline = time.monotonic() + 120
-    while not stop.is_set() and not any(Path(bag_dir).parent.glob('**/*.mcap')) and \
-            time.monotonic() < deadline:
+    while not stop.is_set() and not _plant_stepping(out) and time.monotonic() < deadline:
         time.sleep(0.1)
     time.sleep(1.0)
     sent = []
@@ -139,7 +148,7 @@ def stack(duration, executor, out, controller, priority=0, sets=(), *, frequency
     exp = Experiment(spec)
     stop, sent = threading.Event(), []
     sender = threading.Thread(target=lambda: sent.extend(
-        _send_setpoints(Path(out) / 'bag', duration, stop))) if setpoints else None
+        _send_setpoints(out, duration, stop))) if setpoints else None
     if sender is not None:
         sender.start()
     try:

@@ -48,7 +48,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64
 from trajectory_msgs.msg import JointTrajectory
 
-__all__ = ['LockstepParams', 'PlantNodeParams', 'PlantNode', 'main']
+__all__ = ['FIRST_STEP_LOG', 'LockstepParams', 'PlantNodeParams', 'PlantNode', 'main']
+
+# logged (INFO) at the first real-time step, once the graph it waits for is ready
+FIRST_STEP_LOG = 'first real-time step'
 
 
 @dataclass(frozen=True)
@@ -399,6 +402,9 @@ class PlantNode(LoopNode):
             self._drain()
         if self.t_first_step is None:
             self.t_first_step = now
+            # the plant's time starts here: a reference that moved before this (a setpoint
+            # sent while the plant waited for its readers) is a step for the controller
+            self._log('info', f'{FIRST_STEP_LOG}: plant time starts')
         elif not self.advanced:
             # the command for the previous state is late: a miss; the station's rule decides
             self.stats.missed_deadlines += 1
