@@ -5,9 +5,10 @@ Late commands, offline: which rule for a missing command keeps the loop stable.
 [--knot N] [--tolerance V] [--design NAME]``
 
 Runs the offline closed loop (:func:`ehservo_ros.core.closed_loop.simulate`) with the
-timing model of :mod:`ehservo_ros.core.timing` for four timing cases (a persistent latency
+timing model of :mod:`ehservo_ros.core.timing` for five timing cases (a persistent latency
 beyond the period, as at normal priority with a busy core; stalls of 6 ms at 20/s on a
-1.2 ms latency; 10 ms stalls at 50/s; 20 ms stalls at 20/s) and every candidate design:
+1.2 ms latency; 10 ms stalls at 50/s; 20 ms stalls at 20/s; the model fitted to a live
+setpoint run at normal priority, 7 ms stalls 108 times a second) and every candidate design:
 
 * ``last``: the plant holds the last command (the rule before issue 14);
 * ``null``: the valve to null on a missing command;
@@ -16,12 +17,14 @@ beyond the period, as at normal priority with a busy core; stalls of 6 ms at 20/
   every ``--knot`` periods as the nodes send it, default theirs) plus the last command's
   feedback decaying by X per period;
 * ``soft_last``: the last command held, with the SMC's gains reduced (c1 10000, c2 200,
-  k1 100) -- a real-time-mode gain reduction.
+  k1 100) -- a real-time-mode gain reduction;
+* ``horizon_fb0.5_bw100``: the real-time default, the horizon with the SMC's feedback
+  slowed to 100 rad/s (composite+: c1 x 0.25, c2 and k1 x 0.5; ``node.realtime_bandwidth``).
 
 Per case and design: the README's setpoint sequence (0.5, -0.3, 0 rad, 6 s apart) -- the
 first trip the nodes would latch, the largest load pressure and tracking error, the end
 errors -- and a 1 deg 5 Hz sine's amplitude and phase errors minus those of the lockstep
-run (no timing faults) of the same controller.
+run (no timing faults) of the same controller and gains.
 """
 
 import argparse
@@ -34,6 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from ehservo_ros.core.closed_loop import simulate  # noqa: E402
+from ehservo_ros.core.controllers import limit_bandwidth, REALTIME_BANDWIDTH  # noqa: E402
 from ehservo_ros.core.metrics import tracking_error_at  # noqa: E402
 from ehservo_ros.core.plant_params import PlantParams  # noqa: E402
 from ehservo_ros.core.signals import ShapedSetpoints, Sine  # noqa: E402
@@ -51,6 +55,10 @@ CASES = {
                          'stall_mean': 10e-3},
     'stalls_20ms_20/s': {'latency': 4e-4, 'jitter': 0.5, 'stall_rate': 20.0,
                          'stall_mean': 20e-3},
+    # fit_latencies of a live run's bag: the setpoint sequence at normal priority, no busy
+    # process, 2026-12-17 (benchmarks/realtime.py --setpoints --priority 0; it tripped)
+    'live_fit_7ms_108/s': {'latency': 6.1e-4, 'jitter': 0.21, 'stall_rate': 107.6,
+                           'stall_mean': 6.9e-3, 'stall_max': 0.31},
 }
 # --long: stalls as at normal priority beside a busy process (p99 latency ~140 ms live)
 LONG_CASES = {
@@ -102,6 +110,13 @@ def designs(plant, kind, every=5, knot=HorizonParams().knot,
     for fb in (0.0, 0.5, 0.8, 1.0):
         out[f'horizon_fb{fb:g}'] = (cfg, horizon(fb))
     out['soft_last'] = (soft, lambda: {'hold': 'last'})
+    # the real-time default: the horizon, and the feedback slowed to 100 rad/s
+    # (controller_node's node.realtime_bandwidth)
+    slow = limit_bandwidth(cfg, REALTIME_BANDWIDTH)
+    out[f'horizon_fb0.5_bw{REALTIME_BANDWIDTH:g}'] = (slow, lambda: {
+        'hold': 'horizon', 'feedback': 0.5,
+        'horizon': CommandHorizon(slow, plant, dt=DT, every=every, knot=knot,
+                                  tolerance=tolerance, steps=steps)})
     return out
 
 
@@ -130,9 +145,14 @@ def main(argv=None):
            'knot': args.knot, 'tolerance': args.tolerance, 'steps': args.steps, 'cases': {}}
     table = designs(plant, args.controller, args.every, args.knot, args.tolerance,
                     args.steps)
-    lock = {name: sine_run(plant, cfg) for name, (cfg, _) in
-            (('nominal', table['last']), ('soft', table['soft_last']))}
-    out['lockstep_sine'] = {k: {'amplitude_error_pct': v[0], 'phase_error_deg': v[1]}
+    # each design against the lockstep run of its own gains
+    lock = {}
+    for name, (cfg, _) in table.items():
+        if args.design and name not in args.design and name != 'last':
+            continue
+        key = next((k for k, c in lock.items() if c[0] == cfg), name)
+        lock.setdefault(key, (cfg, sine_run(plant, cfg)))
+    out['lockstep_sine'] = {k: {'amplitude_error_pct': v[1][0], 'phase_error_deg': v[1][1]}
                             for k, v in lock.items()}
     out['lockstep_setpoints'] = setpoint_run(plant, table['last'][0])
     for case, kw in (LONG_CASES if args.long else CASES).items():
@@ -141,7 +161,7 @@ def main(argv=None):
         for name, (cfg, make_kw) in table.items():
             if args.design and name not in args.design:
                 continue
-            ref = lock['soft' if name.startswith('soft') else 'nominal']
+            ref = next(v for c, v in lock.values() if c == cfg)
             row = setpoint_run(plant, cfg, TimingModel(tp, DT), **make_kw())
             a, p, trip = sine_run(plant, cfg, TimingModel(tp, DT), **make_kw())
             row.update(sine_amplitude_vs_lockstep_pt=a - ref[0],

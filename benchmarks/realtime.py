@@ -30,7 +30,9 @@ Tracking (issue 14): every round also fits the recorded angle against the record
 reference at ``--frequency`` (``amplitude_error_pct``, ``phase_error_deg``, settled after
 0.5 s) and gives ``lockstep_amplitude_error_pct``/``lockstep_phase_error_deg``: the same
 experiment in lockstep, i.e. the offline closed loop it equals within 1e-9 rad
-(docs/interface.md), and ``offline_amplitude_error_pct``/``offline_phase_error_deg``: the
+(docs/interface.md), with the gains the live controller ran (real time slows the SMC's
+feedback, ``node.realtime_bandwidth``; ``lockstep_configured_*`` are the gains as
+configured), and ``offline_amplitude_error_pct``/``offline_phase_error_deg``: the
 offline loop with the timing model fitted to this round's recorded latencies
 (:func:`ehservo_ros.core.timing.fit_latencies` of
 :func:`ehservo_ros.analysis.bagdata.command_latencies`; ``timing_fit`` lists it).
@@ -181,6 +183,29 @@ def controller_stats(summary):
     return out
 
 
+def live_law(args):
+    """
+    Return (the controller configuration as given, the one the live controller runs).
+
+    The controller parameters of ``--set controller_node:...`` apply to both; real time
+    slows the SMC's feedback by ``node.realtime_bandwidth`` (docs/realtime.md).
+    """
+    from ehservo_ros.core.controllers import limit_bandwidth, REALTIME_BANDWIDTH
+    from ehservo_ros.core.sweep import config_for
+    given, bandwidth = {}, REALTIME_BANDWIDTH
+    for item in args.set:
+        name, _, value = item.partition('=')
+        node, _, key = name.partition(':')
+        if node != 'controller_node' or key == 'kind':
+            continue
+        if key == 'node.realtime_bandwidth':
+            bandwidth = float(yaml.safe_load(value))
+        elif not key.startswith('node.'):
+            given[key] = yaml.safe_load(value)
+    config = config_for(args.controller, None, **given)
+    return config, limit_bandwidth(config, bandwidth)
+
+
 def tracking(summary, args):
     """
     Return the tracking keys of one round (module text) from its bag.
@@ -221,15 +246,21 @@ def tracking(summary, args):
     sig = Sine(amplitude=math.radians(args.amplitude_deg), frequency=args.frequency)
     x0 = trajectory_state(plant, sig.evaluate(0.0))
 
-    def offline(**kw):
-        res = simulate(plant, args.controller, sig, args.duration, x0=x0, **kw)
+    given, law = live_law(args)
+
+    def offline(config=law, **kw):
+        res = simulate(plant, config, sig, args.duration, x0=x0, **kw)
         fit = tracking_error_at(res.t, res.r[0], res.theta[0], args.frequency,
                                 settle_time=0.5)
         return float(fit.amplitude_error_pct), float(fit.phase_error_deg)
+    # the lockstep run of the controller as it ran live, and as configured beside it
     lock = offline()
+    conf = lock if given == law else offline(given)
     out = {'amplitude_error_pct': float(tr.amplitude_error_pct),
            'phase_error_deg': float(tr.phase_error_deg),
-           'lockstep_amplitude_error_pct': lock[0], 'lockstep_phase_error_deg': lock[1]}
+           'lockstep_amplitude_error_pct': lock[0], 'lockstep_phase_error_deg': lock[1],
+           'lockstep_configured_amplitude_error_pct': conf[0],
+           'lockstep_configured_phase_error_deg': conf[1]}
     try:
         fitted = fit_latencies(command_latencies(data), STEP, seed=1)
         kw = {'timing': TimingModel(fitted, STEP), 'hold': args.hold}
@@ -238,7 +269,7 @@ def tracking(summary, args):
         return out
     if args.hold == 'horizon':
         hz = HorizonParams()  # the nodes' defaults: the horizon as the plant receives it
-        kw['horizon'] = CommandHorizon(args.controller, plant, dt=STEP, steps=hz.steps,
+        kw['horizon'] = CommandHorizon(law, plant, dt=STEP, steps=hz.steps,
                                        every=hz.every, knot=hz.knot, tolerance=hz.tolerance)
     pred = offline(**kw)
     out.update(offline_amplitude_error_pct=pred[0], offline_phase_error_deg=pred[1],

@@ -3,8 +3,9 @@
 import math
 from pathlib import Path
 
-from ehservo_ros.core.controllers import (ControllerConfig, CONTROLLERS, load_controller_config,
-                                          make_controller, ModelTerms, PidController,
+from ehservo_ros.core.controllers import (ControllerConfig, CONTROLLERS, limit_bandwidth,
+                                          load_controller_config, make_controller, ModelTerms,
+                                          PidController, scale_bandwidth,
                                           SlidingModeController)
 from ehservo_ros.core.friction import friction_torque
 from ehservo_ros.core.paramspec import flat_specs, from_mapping, ParameterError, to_flat
@@ -131,3 +132,42 @@ def test_acceleration_estimate_is_the_torque_balance():
     assert m.acceleration(meas) == pytest.approx(true, rel=1e-12)
     no_fric = m.acceleration(meas, friction_model=False)
     assert no_fric - true == pytest.approx(friction_torque(0.3, PLANT.friction) / hyd.inertia)
+
+
+@pytest.mark.parametrize('kind', ['smc_plus', 'smc_paper'])
+def test_scale_bandwidth_moves_the_sliding_surface_roots_and_the_reaching_rate(kind):
+    config = ControllerConfig(kind=kind)
+    slow = scale_bandwidth(config, 0.5)
+    g, h = config.group(), slow.group()
+    # s = e'' + c2 e' + c1 e: its roots at half their configured values, k1 halved
+    np.testing.assert_allclose(np.sort(np.roots([1.0, h.c2, h.c1])),
+                               0.5 * np.sort(np.roots([1.0, g.c2, g.c1])), rtol=1e-12)
+    assert h.k1 == 0.5 * g.k1
+    # nothing else changes: the feed-forward, k2, the boundary layer, the other groups
+    changed = {k for k, v in to_flat(slow).items() if to_flat(config)[k] != v}
+    assert changed == {f'{kind}.c1', f'{kind}.c2', f'{kind}.k1'}
+    assert scale_bandwidth(config, 1.0) == config
+
+
+def test_scale_bandwidth_leaves_the_pid_kinds_and_refuses_a_bad_factor():
+    for kind in ('pid', 'pid_ff', 'pid_tuned'):
+        config = ControllerConfig(kind=kind)
+        assert scale_bandwidth(config, 0.5) == config
+    for bad in (0.0, -0.5, 1.5, float('nan')):
+        with pytest.raises(ParameterError, match='allowed'):
+            scale_bandwidth(ControllerConfig(), bad)
+
+
+def test_limit_bandwidth_slows_only_a_surface_faster_than_the_limit():
+    plus = ControllerConfig(kind='smc_plus')
+    slow = limit_bandwidth(plus, 100.0).smc_plus
+    # (p + 200)^2 -> (p + 100)^2, k1 300 -> 150
+    assert (slow.c1, slow.c2, slow.k1) == (10000.0, 200.0, 150.0)
+    assert limit_bandwidth(plus, 0.0) == plus and limit_bandwidth(plus, 500.0) == plus
+    # the paper's surface (roots 1.4 and 58.6 1/s) is slower than 100 rad/s already
+    paper = ControllerConfig(kind='smc_paper')
+    assert limit_bandwidth(paper, 100.0) == paper
+    fastest = max(abs(np.roots([1.0, paper.smc_paper.c2, paper.smc_paper.c1])))
+    slowed = limit_bandwidth(paper, 30.0).smc_paper
+    assert max(abs(np.roots([1.0, slowed.c2, slowed.c1]))) == pytest.approx(30.0)
+    assert slowed.k1 == pytest.approx(paper.smc_paper.k1 * 30.0 / fastest)

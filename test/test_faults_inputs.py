@@ -243,3 +243,31 @@ def test_realtime_controller_takes_batches_and_refuses_a_bad_one_whole(peer, chi
         feed(0.6)
         assert diag().get('stale') == 'none' and peer.commands[-1].data > 1.0, diag()
     assert int(diag()['reference_invalid']) > 0
+
+
+@pytest.mark.parametrize('bandwidth, c1', [(None, '10000'), ('0.0', None)])
+def test_realtime_controller_slows_the_smc_feedback(peer, children, tmp_path, bandwidth, c1):
+    # real time slows the composite+ SMC to node.realtime_bandwidth (100 rad/s, half its
+    # configured surface): said in the log and on /diagnostics; 0 keeps the gains
+    extra = () if bandwidth is None else ('-p', f'node.realtime_bandwidth:={bandwidth}')
+    ctrl = children.start('controller_node', 'controller.yaml', '-p', 'node.mode:=realtime',
+                          '-p', 'node.trigger:=timer', '-p', 'node.diagnostics_period:=0.1',
+                          *extra)
+    states, refs = controller_inputs(peer)
+    clock = peer.node.get_clock()
+    deadline = time.monotonic() + 1.0
+    while time.monotonic() < deadline:
+        now = clock.now().nanoseconds
+        states.publish(joint_state(now))
+        refs.publish(reference(now, r=0.001))
+        peer.spin(0.002)
+    diag = peer.last_diag('controller_node')
+    assert diag.get('controller') == 'smc_plus' and peer.commands, diag
+    assert float(diag['bandwidth_factor']) == (0.5 if bandwidth is None else 1.0), diag
+    ctrl.stop()
+    log = ctrl.output()
+    if c1 is None:
+        assert 'realtime_bandwidth' not in log, log
+    else:
+        assert f'c1 {c1}, c2 200, k1 150' in log, log
+

@@ -36,7 +36,9 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from ehservo_ros.core.controllers import ControllerConfig, make_controller
+from ehservo_ros.core.controllers import (bandwidth_factor, ControllerConfig,
+                                          limit_bandwidth, make_controller,
+                                          REALTIME_BANDWIDTH)
 from ehservo_ros.core.paramspec import nested, param, ParameterError
 from ehservo_ros.core.plant import Measurement
 from ehservo_ros.core.plant_params import load_plant_params
@@ -87,6 +89,11 @@ class ControllerNodeParams(LoopNodeParams):
     estimator_window: int = param(8, 'samples of the position-only derivative estimator',
                                   '-', low=4, high=1000)
     # issue 14: late commands in real time (core/timing.py)
+    realtime_bandwidth: float = param(
+        REALTIME_BANDWIDTH, "realtime: the SMC kinds' feedback slowed so that the fastest "
+        'root of the sliding surface is at most this (c1 x f^2, c2 and k1 x f; 0: as '
+        'configured; PID kinds: as configured): late commands need slower feedback '
+        '(docs/realtime.md)', 'rad/s', low=0.0, high=1e6)
     horizon: HorizonParams = nested(HorizonParams, 'real time: the command horizon')
     inject_delay: float = param(0.0, 'tests: stall the real-time loop this long every '
                                 'inject_delay_every (0: never)', 's', low=0.0, high=10.0)
@@ -101,7 +108,7 @@ class ControllerNode(LoopNode):
         super().__init__('controller_node', ControllerNodeParams,
                          read_only=('mode', 'trigger', 'plant_file', 'joint_name',
                                     'state_topic', 'reference_topic', 'command_topic',
-                                    'horizon.', 'inject_delay'),
+                                    'horizon.', 'inject_delay', 'realtime_bandwidth'),
                          **kwargs)
         cfg = self.cfg
         self.model = load_plant_params(cfg.plant_file or None, 'plant_node',
@@ -117,7 +124,7 @@ class ControllerNode(LoopNode):
         self.check_overrides()
         # the following-error trip (CiA 402 window and time-out) lives where r and theta meet
         self.trips = TripMonitor(self.safety)
-        self.controller = make_controller(self.config, self.model, dt=self.dt)
+        self.controller = make_controller(self.law(self.config), self.model, dt=self.dt)
         self.controller.reset()
         self.estimator = PositionOnlyEstimator(self.dt, cfg.estimator_window)
         self.refs = {}
@@ -160,27 +167,42 @@ class ControllerNode(LoopNode):
         if cfg.mode == 'lockstep':
             self.create_timer(0.05, self._lockstep_stale_watch, clock=self.steady)
         self.get_logger().info(f'controller_node: {self.config.kind}, {cfg.mode}, '
-                               f'period {self.dt * 1e3:g} ms')
+                               f'period {self.dt * 1e3:g} ms{self._gains_note()}')
+
+    def _gains_note(self):
+        """Say how real time changed the gains (empty when it did not)."""
+        law = self.law(self.config)
+        if law == self.config:
+            return ''
+        g = law.group()
+        return (f'; feedback slowed to {self.cfg.realtime_bandwidth:g} rad/s '
+                f'(node.realtime_bandwidth): c1 {g.c1:g}, c2 {g.c2:g}, k1 {g.k1:g}')
+
+    def law(self, config):
+        """Return the configuration the control law runs: real time slows the SMC's feedback."""
+        if self.cfg.mode != 'realtime':
+            return config
+        return limit_bandwidth(config, self.cfg.realtime_bandwidth)
 
     def _predictor(self, config):
         """Return the horizon's predictor for ``config`` (None: no horizons, lockstep)."""
         hz = self.cfg.horizon
         if self.cfg.mode != 'realtime' or hz.steps == 0:
             return None
-        return CommandHorizon(config, self.model, dt=self.dt, steps=hz.steps,
+        return CommandHorizon(self.law(config), self.model, dt=self.dt, steps=hz.steps,
                               every=min(hz.every, hz.steps), knot=hz.knot,
                               tolerance=hz.tolerance)
 
     def _config_check(self, new, old):
         """Refuse a configuration the controller cannot be built with."""
         try:
-            make_controller(new, self.model, dt=self.dt)
+            make_controller(self.law(new), self.model, dt=self.dt)
         except (ValueError, TypeError) as exc:
             raise ParameterError(str(exc)) from None
 
     def _config_changed(self, new, old):
         """Rebuild the controller with the accepted configuration (its state restarts)."""
-        controller = make_controller(new, self.model, dt=self.dt)
+        controller = make_controller(self.law(new), self.model, dt=self.dt)
         controller.reset()
         self.controller = controller
         # the horizon runs the new control law
@@ -445,6 +467,9 @@ class ControllerNode(LoopNode):
     def status(self, s):
         """Report the controller, its inputs, a pending state, trips and staleness."""
         s.extra['controller'] = self.config.kind
+        # the factor real time slowed the SMC's feedback by (1: as configured)
+        s.extra['bandwidth_factor'] = 1.0 if self.cfg.mode != 'realtime' else \
+            bandwidth_factor(self.config, self.cfg.realtime_bandwidth)
         for key, value in self.ref_kinds.items():
             s.extra[f'reference_{key}'] = value
         s.extra['pending_references'] = len(self.refs)

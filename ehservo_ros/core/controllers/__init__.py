@@ -10,8 +10,10 @@ from pathlib import Path
 from typing import Any, Optional, Sequence, Union
 
 from .base import Controller
-from .config import (ControllerConfig, CONTROLLERS, EstimatorParams, FrictionFfParams,
-                     PidFfParams, PidParams, PidTunedParams, SmcParams, SmcPlusParams)
+from .config import (bandwidth_factor, ControllerConfig, CONTROLLERS, EstimatorParams,
+                     FrictionFfParams, limit_bandwidth, PidFfParams, PidParams,
+                     PidTunedParams, REALTIME_BANDWIDTH, scale_bandwidth, SMC_KINDS,
+                     SmcParams, SmcPlusParams)
 from .model import ModelTerms
 from .pid import PidController
 from .smc import SlidingModeController, SmcTerms
@@ -28,12 +30,17 @@ __all__ = [
     'PidFfParams',
     'PidParams',
     'PidTunedParams',
+    'REALTIME_BANDWIDTH',
+    'SMC_KINDS',
     'SlidingModeController',
     'SmcParams',
     'SmcPlusParams',
     'SmcTerms',
+    'bandwidth_factor',
+    'limit_bandwidth',
     'load_controller_config',
     'make_controller',
+    'scale_bandwidth',
 ]
 
 

@@ -19,9 +19,10 @@ user can build e.g. ``smc_paper`` with a boundary layer by setting
 """
 
 from dataclasses import dataclass
+import math
 from typing import Any
 
-from ..paramspec import nested, param
+from ..paramspec import nested, param, ParameterError, update
 
 __all__ = [
     'CONTROLLERS',
@@ -33,9 +34,19 @@ __all__ = [
     'FrictionFfParams',
     'EstimatorParams',
     'ControllerConfig',
+    'REALTIME_BANDWIDTH',
+    'SMC_KINDS',
+    'bandwidth_factor',
+    'limit_bandwidth',
+    'scale_bandwidth',
 ]
 
 CONTROLLERS = ('pid', 'pid_ff', 'pid_tuned', 'smc_paper', 'smc_plus')
+# the kinds whose gains are a bandwidth (see :func:`scale_bandwidth`)
+SMC_KINDS = ('smc_paper', 'smc_plus')
+# controller_node's default node.realtime_bandwidth [rad/s]: the fastest root of the SMC's
+# sliding surface in real time (docs/realtime.md, "Slower feedback in real time")
+REALTIME_BANDWIDTH = 100.0
 
 
 @dataclass(frozen=True)
@@ -222,3 +233,59 @@ class ControllerConfig:
     def group(self) -> Any:
         """Return the parameter group of the selected kind."""
         return getattr(self, self.kind)
+
+
+def scale_bandwidth(config: ControllerConfig, factor: float) -> ControllerConfig:
+    """
+    Return ``config`` with the selected SMC's feedback slowed by ``factor`` (1: unchanged).
+
+    The sliding surface ``s = e'' + c2 e' + c1 e`` (seed eq. 28) has its roots at ``factor``
+    times their configured values when c1 is scaled by ``factor**2`` and c2 by ``factor``;
+    the reaching gain k1 (seed eq. 21), the rate at which ``s`` is driven to 0, by
+    ``factor``. Feed-forward, friction compensation, boundary layer and k2 are unchanged.
+    A loop whose commands come late needs slower feedback (docs/realtime.md;
+    :func:`limit_bandwidth`). The PID kinds have no such single bandwidth and are returned
+    unchanged.
+
+    Raises
+    ------
+    ParameterError
+        ``factor`` is not in (0, 1].
+
+    """
+    factor = float(factor)
+    if not 0.0 < factor <= 1.0:
+        raise ParameterError(f'bandwidth factor {factor!r} is out of range: allowed (0, 1]')
+    if factor == 1.0 or config.kind not in SMC_KINDS:
+        return config
+    group, kind = config.group(), config.kind
+    return update(config, {f'{kind}.c1': group.c1 * factor ** 2,
+                           f'{kind}.c2': group.c2 * factor, f'{kind}.k1': group.k1 * factor})
+
+
+def bandwidth_factor(config: ControllerConfig, bandwidth: float) -> float:
+    """
+    Return the factor that puts the selected SMC's fastest surface root at ``bandwidth``.
+
+    The roots of ``p**2 + c2 p + c1`` (seed eq. 28); 1 when they are no faster already, for
+    the PID kinds, and for ``bandwidth`` 0 (no limit).
+    """
+    if config.kind not in SMC_KINDS or bandwidth <= 0.0:
+        return 1.0
+    g = config.group()
+    disc = g.c2 * g.c2 - 4.0 * g.c1
+    # real roots: the larger magnitude; a complex pair: |p| = sqrt(c1)
+    fastest = (g.c2 + math.sqrt(disc)) / 2.0 if disc >= 0.0 else math.sqrt(g.c1)
+    return min(1.0, float(bandwidth) / fastest)
+
+
+def limit_bandwidth(config: ControllerConfig, bandwidth: float) -> ControllerConfig:
+    """
+    Return ``config`` with the SMC's feedback slowed to ``bandwidth`` [rad/s] at most.
+
+    :func:`scale_bandwidth` by :func:`bandwidth_factor`: the composite+ surface
+    ``(p + 200)**2`` becomes ``(p + 100)**2`` at 100 rad/s (c1 10000, c2 200, k1 150); the
+    paper's (roots 1.4 and 58.6 1/s) is left as it is. Real time uses it
+    (``controller_node``'s ``node.realtime_bandwidth``; 0: no limit).
+    """
+    return scale_bandwidth(config, bandwidth_factor(config, bandwidth))
