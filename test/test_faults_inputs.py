@@ -271,3 +271,32 @@ def test_realtime_controller_slows_the_smc_feedback(peer, children, tmp_path, ba
     else:
         assert f'c1 {c1}, c2 200, k1 150' in log, log
 
+
+@pytest.mark.parametrize('offset_s', [0.0, 5.0])
+def test_realtime_controller_samples_the_reference_by_stamp_unless_the_clocks_disagree(
+        peer, children, tmp_path, offset_s):
+    # references stamped on the states' clock are sampled at the states' instants; stamped
+    # 5 s off (another computer's clock) they are sampled by arrival, counted and warned
+    ctrl = children.start('controller_node', 'controller.yaml', '-p', 'kind:=pid', '-p',
+                          'node.mode:=realtime', '-p', 'node.trigger:=timer', '-p',
+                          'node.diagnostics_period:=0.1')
+    states, refs = controller_inputs(peer)
+    clock = peer.node.get_clock()
+    deadline, k = time.monotonic() + 1.0, 0
+    while time.monotonic() < deadline:
+        now = clock.now().nanoseconds
+        states.publish(joint_state(now))
+        if k % 10 == 0:
+            refs.publish(encode_batch(now + int(offset_s * 1e9), [0.01] * 31, [0.0] * 31,
+                                      [0.0] * 31, step_ns=MS))
+        k += 1
+        peer.spin(0.002)
+    diag = peer.last_diag('controller_node')
+    assert diag.get('stale') == 'none' and peer.commands[-1].data > 1.0, diag
+    mismatches = int(diag['reference_clock_mismatches'])
+    ctrl.stop()
+    if offset_s == 0.0:
+        assert mismatches == 0, diag
+    else:
+        assert mismatches > 100, diag
+        assert 'two clocks?' in ctrl.output()

@@ -4,7 +4,8 @@ import math
 
 from ehservo_ros.analysis.bagdata import _unbatch
 from ehservo_ros.core.paramspec import from_mapping, ParameterError
-from ehservo_ros.core.reference import Reference, ReferenceBatch
+from ehservo_ros.core.reference import (CLOCK_TOLERANCE, Reference, reference_time,
+                                        ReferenceBatch)
 from ehservo_ros.core.signals import make_signal, SetpointShaper
 from ehservo_ros.nodes.command_node import CommandNodeParams
 from ehservo_ros.nodes.common import ns_from_stamp
@@ -131,3 +132,42 @@ def test_bag_spreads_batches_up_to_the_next_message():
                  16_000_000, 17_000_000, 20_000_000]
     assert [x['r'] for x in out] == [0.0, 1.0, 2.0, 100.0, 101.0, 102.0, 103.0, 104.0, 7.0]
     assert log == [11, 11, 11, 14, 14, 14, 14, 14, 21]
+
+
+def test_batch_sample_carries_the_period_forward_exactly_for_shaped_setpoints():
+    refs = _shaped(41)
+    batch = ReferenceBatch.from_points([x.r for x in refs], [x.rd for x in refs],
+                                       [x.rdd for x in refs], H)
+    for i in (0, 3, 17, 38):
+        # the end of period i is the next point: the shaper's jerk is constant over it
+        end = batch.sample((i + 1) * H - 1e-12)
+        nxt = refs[i + 1]
+        assert end.r == pytest.approx(nxt.r, abs=1e-12)
+        assert end.rd == pytest.approx(nxt.rd, abs=1e-9)
+        assert end.rdd == pytest.approx(nxt.rdd, abs=1e-6)
+        # at the period's start it is the sample itself
+        assert batch.sample(i * H) == batch.refs[i]
+    # held at both ends, as at()
+    assert batch.sample(-1.0) is batch.refs[0] and batch.sample(1.0) is batch.refs[-1]
+
+
+def test_batch_sample_between_periods_is_closer_to_a_sine_than_the_period_sample():
+    w = 2 * math.pi * 5.0
+    t = np.arange(31) * H
+    a = math.radians(1.0)
+    batch = ReferenceBatch.from_points(a * np.sin(w * t), a * w * np.cos(w * t),
+                                       -a * w * w * np.sin(w * t), H)
+    tau = 10.7 * H
+    exact = a * math.sin(w * tau)
+    assert abs(batch.sample(tau).r - exact) < 1e-3 * abs(batch.at(tau).r - exact)
+
+
+def test_reference_time_takes_the_stamps_on_one_clock_and_arrival_on_two():
+    ms = 1_000_000
+    # one clock: a state stamped 7 ms after the batch, which arrived 4 ms ago
+    assert reference_time(107 * ms, 100 * ms, 0.004) == (pytest.approx(0.007), True)
+    # the stamps 5 s apart (another computer's clock): the time since arrival
+    assert reference_time(5_107 * ms, 100 * ms, 0.004) == (0.004, False)
+    assert reference_time(100 * ms, 5_100 * ms, 0.004) == (0.004, False)
+    late = 0.007 + CLOCK_TOLERANCE + 0.001
+    assert reference_time(107 * ms, 100 * ms, late)[1] is False

@@ -6,7 +6,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
-__all__ = ['Reference', 'ReferenceBatch', 'hermite_jerk']
+__all__ = ['CLOCK_TOLERANCE', 'Reference', 'ReferenceBatch', 'hermite_jerk', 'reference_time']
+
+# stamps of a state and of a reference batch that disagree with the batch's arrival by more
+# than this [s] are taken to be on two clocks (see :func:`reference_time`)
+CLOCK_TOLERANCE = 0.1
 
 
 @dataclass(frozen=True)
@@ -55,8 +59,9 @@ class ReferenceBatch:
 
     In real time the command node publishes, every few periods, the samples of the next
     periods (docs/interface.md, "Reference batches"); a single reference is a batch of one.
-    The controller takes the sample of the period it is in, counted from the message's
-    arrival on its own clock (the sender's stamps are another computer's clock).
+    The controller takes the reference at the time of the joint state it answers, from the
+    stamps when they share a clock (:func:`reference_time`, :meth:`sample`), else counted
+    from the message's arrival on its own clock (:meth:`at`).
 
     Attributes
     ----------
@@ -99,6 +104,23 @@ class ReferenceBatch:
         i = int(tau // self.h) if tau > 0.0 else 0
         return self.refs[min(i, len(self.refs) - 1)]
 
+    def sample(self, tau: float) -> Reference:
+        """
+        Return the reference ``tau`` [s] after the first instant.
+
+        The sample of the period ``i`` that ``tau`` falls in, carried forward by ``d = tau -
+        i h`` with its own derivatives (``r + r' d + r'' d^2 / 2 + r''' d^3 / 6``, r''' held
+        over the period: exact for the shaped setpoints, whose jerk is constant over each
+        period). Held at both ends, as :meth:`at`.
+        """
+        n = len(self.refs)
+        i = int(tau // self.h) if tau > 0.0 else 0
+        if i >= n or tau <= 0.0:
+            return self.refs[min(i, n - 1)]
+        s, d = self.refs[i], tau - i * self.h
+        return Reference(s.r + d * (s.rd + d * (s.rdd / 2.0 + d * s.rddd / 6.0)),
+                         s.rd + d * (s.rdd + d * s.rddd / 2.0), s.rdd + d * s.rddd, s.rddd)
+
     def stale(self, tau: float, timeout: float) -> bool:
         """
         Whether the batch is too old ``tau`` [s] after its first instant.
@@ -107,3 +129,23 @@ class ReferenceBatch:
         a batch of one is stale after ``timeout``, as a single reference always was.
         """
         return tau > max((len(self.refs) - 1) * self.h, timeout)
+
+
+def reference_time(state_ns: int, batch_ns: int, since_arrival: float, *,
+                   tolerance: float = CLOCK_TOLERANCE) -> 'tuple[float, bool]':
+    """
+    Return ``(tau, on_stamps)``: when, after a batch's first instant, a joint state was taken.
+
+    On one clock (one computer, or clocks kept together by chrony or PTP) that is the
+    stamps' difference: the state stamped ``state_ns`` gets the reference of its own
+    instant, as in lockstep, whatever the two messages' latencies. Sampling by arrival
+    instead lagged the reference by the batch's latency plus the controller's delay in
+    taking it: -6.9 and -7.3 deg at 5 Hz live against -0.8 deg by the stamps
+    (docs/realtime.md). When the stamps' difference and the time ``since_arrival`` [s]
+    differ by more than ``tolerance`` [s] they are taken to be on two clocks (or a stall
+    outlasted the tolerance), and ``since_arrival`` is returned with ``on_stamps`` False.
+    """
+    tau = (int(state_ns) - int(batch_ns)) * 1e-9
+    if abs(tau - since_arrival) > tolerance:
+        return float(since_arrival), False
+    return tau, True

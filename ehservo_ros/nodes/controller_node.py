@@ -42,7 +42,7 @@ from ehservo_ros.core.controllers import (bandwidth_factor, ControllerConfig,
 from ehservo_ros.core.paramspec import nested, param, ParameterError
 from ehservo_ros.core.plant import Measurement
 from ehservo_ros.core.plant_params import load_plant_params
-from ehservo_ros.core.reference import ReferenceBatch
+from ehservo_ros.core.reference import CLOCK_TOLERANCE, reference_time, ReferenceBatch
 from ehservo_ros.core.safety import SafetyParams, TripMonitor
 from ehservo_ros.core.timing import CommandHorizon, HorizonParams, HorizonSender, state_answer
 from ehservo_ros.core.validation import check_joint_sample, check_reference, Verdict
@@ -89,6 +89,11 @@ class ControllerNodeParams(LoopNodeParams):
     estimator_window: int = param(8, 'samples of the position-only derivative estimator',
                                   '-', low=4, high=1000)
     # issue 14: late commands in real time (core/timing.py)
+    reference_time: str = param(
+        'stamp', "realtime: the reference of a joint state: 'stamp' (the instant of its stamp "
+        'in the batch, as in lockstep; by arrival while the stamps disagree with it by more '
+        "than 0.1 s: two clocks) or 'arrival' (the period since the batch arrived)",
+        choices=('stamp', 'arrival'))
     realtime_bandwidth: float = param(
         REALTIME_BANDWIDTH, "realtime: the SMC kinds' feedback slowed so that the fastest "
         'root of the sliding surface is at most this (c1 x f^2, c2 and k1 x f; 0: as '
@@ -108,7 +113,8 @@ class ControllerNode(LoopNode):
         super().__init__('controller_node', ControllerNodeParams,
                          read_only=('mode', 'trigger', 'plant_file', 'joint_name',
                                     'state_topic', 'reference_topic', 'command_topic',
-                                    'horizon.', 'inject_delay', 'realtime_bandwidth'),
+                                    'horizon.', 'inject_delay', 'realtime_bandwidth',
+                                    'reference_time'),
                          **kwargs)
         cfg = self.cfg
         self.model = load_plant_params(cfg.plant_file or None, 'plant_node',
@@ -141,6 +147,8 @@ class ControllerNode(LoopNode):
         self.last_state_ns = None
         self.last_command = None
         self.late_states = 0
+        # real time: references sampled by arrival because the stamps disagreed with it
+        self.clock_mismatches = 0
         # why the commands are null for want of input: None, 'reference' or 'joint_state'
         self.stale = None
         self.ref_kinds = {}
@@ -448,9 +456,7 @@ class ControllerNode(LoopNode):
             return
         if self.stale is not None:
             self._stale_over()
-        # the sample of the period it is now, counted from the batch's arrival on this
-        # node's clock (the stamp is the command node's clock: another computer's, maybe)
-        ref = batch.at(now - self.latest_ref_wall)
+        ref = self._reference_of(stamp, batch, now - self.latest_ref_wall)
         self._command(stamp * 1e-9, meas, ref)
         self.sender.command(self.last_command)
         if self.trips.fault is None:
@@ -460,6 +466,22 @@ class ControllerNode(LoopNode):
                     stamp, ff, step_ns(self.dt), knots=self.sender.predictor.knots,
                     joint=self.cfg.joint_name, msg=self.horizon_msg))
                 self.count(self.cfg.horizon.topic)
+
+    def _reference_of(self, stamp, batch, since_arrival):
+        """Return the reference for the joint state stamped ``stamp`` from ``batch``."""
+        if self.cfg.reference_time == 'arrival':
+            # the sample of the period it is now, counted from the batch's arrival
+            return batch.at(since_arrival)
+        tau, on_stamps = reference_time(stamp, self.last_ref_ns, since_arrival)
+        if on_stamps:
+            return batch.sample(tau)
+        # two clocks (another computer's, not synchronised) or a long stall
+        self.clock_mismatches += 1
+        self.get_logger().warning(
+            f'reference time: the stamps of joint state and reference disagree with its '
+            f'arrival by more than {CLOCK_TOLERANCE:g} s (two clocks?): sampled by arrival',
+            throttle_duration_sec=5.0)
+        return batch.at(since_arrival)
 
     def _on_timer(self):
         self._realtime_command()
@@ -474,6 +496,7 @@ class ControllerNode(LoopNode):
             s.extra[f'reference_{key}'] = value
         s.extra['pending_references'] = len(self.refs)
         s.extra['late_states'] = self.late_states
+        s.extra['reference_clock_mismatches'] = self.clock_mismatches
         # plant time of the newest joint state taken: what a status says holds from there on
         s.extra['state_t_s'] = '' if self.last_state_ns is None else self.last_state_ns * 1e-9
         s.extra['injected_delays'] = self.injector.count
