@@ -270,14 +270,13 @@ def _stop_controller(net, fault):
 FAULTS = {'partition': (_partition, 0.95), 'sigstop': (_stop_controller, 0.28)}
 
 
-# Open issue 15 (and 14's CPU shortage): on this 2-core machine, idle, these failed in 4 of
-# 4 runs of the pair on 2026-12-17, on the session's starting commit too (the last CI had
-# passed them only on its rerun): a following_error trip in the recovery after the
-# partition, and a SIGSTOP's backlog answered with commands that are not null.
-# strict=False: a pass shows as XPASS; the checks themselves are unchanged.
-REALTIME_FAULTS_OPEN = pytest.mark.xfail(
-    strict=False, reason='issue 15: real-time recovery after a link or process fault is '
-    'not reliable here yet (following_error trips, backlog not nulled)')
+# These were xfail (strict=False) while issue 15 was open: on this 2-core machine, idle,
+# they failed in 4 of 4 runs of the pair on the morning of 2026-12-17 (a following_error
+# trip in the recovery after the partition, a SIGSTOP's backlog answered with commands
+# that are not null), and 75-85 % of the single tests passed later that day. With the
+# real-time controller's slower feedback and its reference taken at the state's stamp
+# (docs/realtime.md) the file passed 7 of 7 times (every test of it), so they are plain
+# tests again.
 
 
 @pytest.fixture(scope='module', params=sorted(FAULTS))
@@ -292,22 +291,17 @@ def faulted(request, tmp_path_factory):
                         inject) + (min_gap,)
 
 
-@REALTIME_FAULTS_OPEN
 def test_fault_nulls_the_valve_and_both_sides_resume(faulted):
     code, summary, fault, min_gap = faulted
     check_survived(code, summary, fault, min_gap=min_gap)
 
 
-@REALTIME_FAULTS_OPEN
 def test_fault_backlog_is_answered_with_null(faulted):
     code, summary, fault, _ = faulted
     assert code == 0, summary['failure']
     check_backlog_nulled(bag_of(summary), fault)
 
 
-@pytest.mark.xfail(strict=False, reason='issue 15: the p99 of one 16 Mbit/s run against one '
-                   'free run is within the noise here (3.9 vs 5.6 ms, 32 vs 30 ms in two '
-                   'failing runs on an idle machine, 2026-12-17)')
 def test_rate_limited_link_is_latency_not_instability(tmp_path):
     # about 250 bytes a packet, 3-5 Mbit/s each way at 1 kHz (measured on the veth):
     # 16 Mbit/s passes the average and queues the bursts (a state, its reference, the
