@@ -286,7 +286,8 @@ def test_realtime_controller_samples_the_reference_by_stamp_unless_the_clocks_di
     while time.monotonic() < deadline:
         now = clock.now().nanoseconds
         states.publish(joint_state(now))
-        if k % 10 == 0:
+        # a batch spans 30 ms: sent every 5 loops (>= 10 ms) it never goes stale here
+        if k % 5 == 0:
             refs.publish(encode_batch(now + int(offset_s * 1e9), [0.01] * 31, [0.0] * 31,
                                       [0.0] * 31, step_ns=MS))
         k += 1
