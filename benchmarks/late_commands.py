@@ -2,7 +2,7 @@
 Late commands, offline: which rule for a missing command keeps the loop stable.
 
 ``python benchmarks/late_commands.py [--json] [--seed N] [--controller KIND] [--every N]
-[--knot N] [--tolerance V] [--design NAME]``
+[--knot N] [--tolerance V] [--preview N] [--design NAME]``
 
 Runs the offline closed loop (:func:`ehservo_ros.core.closed_loop.simulate`) with the
 timing model of :mod:`ehservo_ros.core.timing` for five timing cases (a persistent latency
@@ -14,8 +14,9 @@ setpoint run at normal priority, 7 ms stalls 108 times a second) and every candi
 * ``null``: the valve to null on a missing command;
 * ``horizon_fbX``: the controller's predicted feed-forward
   (:class:`~ehservo_ros.core.timing.CommandHorizon`, 50 periods, every 5th, a point
-  every ``--knot`` periods as the nodes send it, default theirs) plus the last command's
-  feedback decaying by X per period;
+  every ``--knot`` periods as the nodes send it, default theirs; predicted on the next
+  ``--preview`` periods of the true reference, as the controller node predicts on its
+  reference batch, default 20) plus the last command's feedback decaying by X per period;
 * ``soft_last``: the last command held, with the SMC's gains reduced (c1 10000, c2 200,
   k1 100) -- a real-time-mode gain reduction;
 * ``horizon_fb0.5_bw100``: the real-time default, the horizon with the SMC's feedback
@@ -47,6 +48,9 @@ from ehservo_ros.core.timing import (CommandHorizon, first_trip, HorizonParams, 
 import numpy as np  # noqa: E402
 
 DT = 1e-3
+# the controller node predicts its horizon on the batch's future: at least batch_span -
+# batch (30 - 10, config/command.yaml) periods of it
+PREVIEW = 20
 CASES = {
     'latency_2.5ms': {'latency': 2.5e-3, 'jitter': 0.3},
     'stalls_6ms_20/s': {'latency': 1.2e-3, 'jitter': 0.3, 'stall_rate': 20.0,
@@ -95,7 +99,8 @@ def sine_run(plant, ctl, timing=None, *, frequency=5.0, duration=3.0, **kw):
 
 
 def designs(plant, kind, every=5, knot=HorizonParams().knot,
-            tolerance=HorizonParams().tolerance, steps=HorizonParams().steps):
+            tolerance=HorizonParams().tolerance, steps=HorizonParams().steps,
+            preview=PREVIEW):
     """Return ``{name: (controller config, simulate keywords factory)}``."""
     cfg = config_for(kind)
     soft = config_for(kind, None, **{f'{kind}.c1': 10000.0, f'{kind}.c2': 200.0,
@@ -104,7 +109,8 @@ def designs(plant, kind, every=5, knot=HorizonParams().knot,
     def horizon(fb):
         return lambda: {'hold': 'horizon', 'feedback': fb,
                         'horizon': CommandHorizon(cfg, plant, dt=DT, every=every, knot=knot,
-                                                  tolerance=tolerance, steps=steps)}
+                                                  tolerance=tolerance, steps=steps,
+                                                  preview=preview)}
     out = {'last': (cfg, lambda: {'hold': 'last'}),
            'null': (cfg, lambda: {'hold': 'null'})}
     for fb in (0.0, 0.5, 0.8, 1.0):
@@ -116,7 +122,7 @@ def designs(plant, kind, every=5, knot=HorizonParams().knot,
     out[f'horizon_fb0.5_bw{REALTIME_BANDWIDTH:g}'] = (slow, lambda: {
         'hold': 'horizon', 'feedback': 0.5,
         'horizon': CommandHorizon(slow, plant, dt=DT, every=every, knot=knot,
-                                  tolerance=tolerance, steps=steps)})
+                                  tolerance=tolerance, steps=steps, preview=preview)})
     return out
 
 
@@ -135,6 +141,9 @@ def main(argv=None):
                         '(node.horizon.tolerance)')
     parser.add_argument('--steps', type=int, default=HorizonParams().steps,
                         help='periods of a horizon (node.horizon.steps)')
+    parser.add_argument('--preview', type=int, default=PREVIEW,
+                        help='periods of the true reference a horizon is predicted on (the '
+                        "command node's batch_span - batch; 0: one sample extrapolated)")
     parser.add_argument('--long', action='store_true',
                         help='the long-stall cases (a busy core at normal priority) instead')
     parser.add_argument('--design', action='append', default=None,
@@ -142,9 +151,10 @@ def main(argv=None):
     args = parser.parse_args(argv)
     plant = PlantParams()
     out = {'controller': args.controller, 'seed': args.seed, 'every': args.every,
-           'knot': args.knot, 'tolerance': args.tolerance, 'steps': args.steps, 'cases': {}}
+           'knot': args.knot, 'tolerance': args.tolerance, 'steps': args.steps,
+           'preview': args.preview, 'cases': {}}
     table = designs(plant, args.controller, args.every, args.knot, args.tolerance,
-                    args.steps)
+                    args.steps, args.preview)
     # each design against the lockstep run of its own gains
     lock = {}
     for name, (cfg, _) in table.items():

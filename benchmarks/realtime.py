@@ -269,7 +269,9 @@ def tracking(summary, args):
         return out
     if args.hold == 'horizon':
         hz = HorizonParams()  # the nodes' defaults: the horizon as the plant receives it
-        kw['horizon'] = CommandHorizon(law, plant, dt=STEP, steps=hz.steps,
+        # the controller predicts on the batch's future: at least batch_span - batch
+        # (30 - 10) periods of it
+        kw['horizon'] = CommandHorizon(law, plant, dt=STEP, steps=hz.steps, preview=20,
                                        every=hz.every, knot=hz.knot, tolerance=hz.tolerance)
     pred = offline(**kw)
     out.update(offline_amplitude_error_pct=pred[0], offline_phase_error_deg=pred[1],

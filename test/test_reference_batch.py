@@ -171,3 +171,18 @@ def test_reference_time_takes_the_stamps_on_one_clock_and_arrival_on_two():
     assert reference_time(100 * ms, 5_100 * ms, 0.004) == (0.004, False)
     late = 0.007 + CLOCK_TOLERANCE + 0.001
     assert reference_time(107 * ms, 100 * ms, late)[1] is False
+
+
+def test_batch_ahead_is_sample_at_each_later_period_up_to_its_end():
+    refs = _shaped(31)
+    batch = ReferenceBatch.from_points([x.r for x in refs], [x.rd for x in refs],
+                                       [x.rdd for x in refs], H)
+    tau = 7.4 * H
+    ahead = batch.ahead(tau, 100)
+    assert len(ahead.r) == 30 - 7                # up to the batch's last sample
+    for i in (0, 5, 22):
+        one = batch.sample(tau + i * H)
+        assert ahead.r[i] == pytest.approx(one.r, abs=1e-15)
+        assert ahead.rd[i] == pytest.approx(one.rd, abs=1e-12)
+    assert len(batch.ahead(tau, 4).r) == 4
+    assert batch.ahead(29.5 * H, 10) is None      # one sample left: nothing to preview

@@ -253,3 +253,50 @@ def test_sweep_cli_takes_timing_and_refuses_a_bad_value():
     with contextlib.redirect_stdout(buf):
         code = main(['sweep', '--f-min', '5', '--f-max', '5', '--timing', 'jitter=-1'])
     assert code == 2 and 'jitter' in buf.getvalue()
+
+
+def test_horizon_uses_the_future_it_is_given_and_extrapolates_beyond():
+    sig = Sine(amplitude=math.radians(1.0), frequency=5.0)
+    hz = CommandHorizon('smc_plus', PlantParams(), dt=DT, steps=50, every=5)
+    t = 0.0123
+    ref = sig.evaluate(t)
+    m = 20
+    fut = [sig.evaluate(t + i * DT) for i in range(m)]
+    fields = ('r', 'rd', 'rdd', 'rddd')
+    future = Reference(*(np.array([getattr(x, f) for x in fut]) for f in fields))
+    got = hz.future_reference(ref, future)
+    # the given samples as they are, then the last carried ahead with its jerk held
+    np.testing.assert_array_equal(got.r[:m - 1], future.r[:m - 1])
+    tail = extrapolate(fut[-1], hz.lead[m - 1:] - hz.lead[m - 1], jerk_time=hz.jerk_time)
+    np.testing.assert_allclose(got.r[m - 1:], tail.r, rtol=0, atol=1e-15)
+    # far closer to the sine than one sample extrapolated (its error grows with the lead)
+    exact = np.array([sig.evaluate(t + i * DT).r for i in range(51)])
+    plain = hz.future_reference(ref)
+    assert np.abs(got.r[:m] - exact[:m]).max() < 1e-15
+    assert np.abs(got.r - exact).max() < 0.2 * np.abs(plain.r - exact).max()
+    # none or one sample: the extrapolation of the current one, unchanged
+    one = Reference(*(np.array([v]) for v in (ref.r, ref.rd, ref.rdd, ref.rddd)))
+    for f in (None, one):
+        np.testing.assert_array_equal(hz.future_reference(ref, f).r, plain.r)
+
+
+@pytest.mark.parametrize('seed', [1, 2, 3])
+def test_horizon_on_the_future_cuts_the_sine_amplitude_error_under_stalls(seed):
+    # the model fitted to a live run at normal priority (7 ms stalls 108 times a second):
+    # extrapolated from one sample the horizon overshot the 5 Hz sine by 2-5 points
+    from ehservo_ros.core.controllers import limit_bandwidth
+    from ehservo_ros.core.metrics import tracking_error_at
+    from ehservo_ros.core.sweep import config_for
+    plant = PlantParams()
+    cfg = limit_bandwidth(config_for('smc_plus'), 100.0)
+    live = TimingParams(latency=6.1e-4, jitter=0.21, stall_rate=107.6, stall_mean=6.9e-3,
+                        stall_max=0.31, seed=seed)
+    sig = Sine(amplitude=math.radians(1.0), frequency=5.0)
+    errors = []
+    for preview in (0, 20):
+        res = simulate(plant, cfg, sig, 2.5, timing=TimingModel(live, DT), hold='horizon',
+                       horizon=CommandHorizon(cfg, plant, dt=DT, steps=50, every=5, knot=5,
+                                              preview=preview))
+        fit = tracking_error_at(res.t, res.r[0], res.theta[0], 5.0, settle_time=0.5)
+        errors.append(abs(float(fit.amplitude_error_pct)))
+    assert errors[1] < 0.5 * errors[0], errors

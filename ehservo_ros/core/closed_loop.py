@@ -209,10 +209,22 @@ class ClosedLoop:
             return self._sent.missing(k), None
         u = self.controller.update(t, meas, ref)
         self._sent.command(k, u)
-        hz = None if self.horizon is None else self.horizon.predict(k, t, ref)
+        hz = None
+        if self.horizon is not None:
+            hz = self.horizon.predict(k, t, ref, self._future(k, t))
         if hz is not None:
             self._sent.set_horizon(k, hz)
         return u, hz
+
+    def _future(self, k, t):
+        """Return the signal's next ``horizon.preview`` references when a horizon is due."""
+        n = getattr(self.horizon, 'preview', 0)
+        due = getattr(self.horizon, 'due', None)
+        if not n or isinstance(self.signal, (list, tuple)) or (due is not None and not due(k)):
+            return None
+        refs = [reference_at(self.signal, t + i * self.dt) for i in range(n)]
+        return Reference(*(np.array([getattr(x, f) for x in refs], dtype=float)
+                           for f in ('r', 'rd', 'rdd', 'rddd')))
 
     def _applied(self, k, t, u, hz):
         """Deliver what has arrived by the next tick; return the command over period k."""

@@ -2,7 +2,7 @@
 
 from dataclasses import dataclass
 import math
-from typing import Any, Sequence
+from typing import Any, Optional, Sequence
 
 import numpy as np
 
@@ -120,6 +120,23 @@ class ReferenceBatch:
         s, d = self.refs[i], tau - i * self.h
         return Reference(s.r + d * (s.rd + d * (s.rdd / 2.0 + d * s.rddd / 6.0)),
                          s.rd + d * (s.rdd + d * s.rddd / 2.0), s.rdd + d * s.rddd, s.rddd)
+
+    def ahead(self, tau: float, n: int) -> Optional[Reference]:
+        """
+        Return the references at ``tau + i h``, i = 0 .. n - 1, that the batch still holds.
+
+        As :meth:`sample` (fields as arrays), ending with the batch's last sample; None when
+        fewer than two are left.
+        """
+        i0 = int(tau // self.h) if tau > 0.0 else 0
+        d = tau - i0 * self.h if tau > 0.0 else 0.0
+        refs = self.refs[i0:i0 + int(n)]
+        if len(refs) < 2:
+            return None
+        r, rd, rdd, j = (np.array([getattr(x, f) for x in refs], dtype=float)
+                         for f in ('r', 'rd', 'rdd', 'rddd'))
+        return Reference(r + d * (rd + d * (rdd / 2.0 + d * j / 6.0)),
+                         rd + d * (rdd + d * j / 2.0), rdd + d * j, j)
 
     def stale(self, tau: float, timeout: float) -> bool:
         """

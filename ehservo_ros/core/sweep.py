@@ -93,8 +93,12 @@ class ColumnGroups:
         for c in self.controllers:
             c.reset()
 
-    def predict(self, k: int, t: float, ref: Any) -> Optional[np.ndarray]:
-        """Return the blocks' horizons (:class:`~.timing.CommandHorizon`) side by side."""
+    def predict(self, k: int, t: float, ref: Any, future: Any = None) -> Optional[np.ndarray]:
+        """
+        Return the blocks' horizons (:class:`~.timing.CommandHorizon`) side by side.
+
+        ``future`` is ignored: a batch of plants has no scalar reference to preview.
+        """
         out = []
         for c, sl in zip(self.controllers, self.slices):
             r = type(ref)(r=ref.r[sl], rd=ref.rd[sl], rdd=ref.rdd[sl], rddd=ref.rddd[sl])

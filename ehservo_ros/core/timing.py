@@ -432,12 +432,17 @@ class CommandHorizon:
         Columns of a batch (the prediction then has shape (steps + 1, batch)).
     jerk_time : float
         The reference's jerk is held this long [s] in the extrapolation (:func:`extrapolate`).
+    preview : int
+        Periods of the true future reference an offline caller passes to :meth:`predict`
+        (``future``; the closed-loop runner evaluates its signal): what a reference batch
+        gives the controller node (20 for batches of 30 sent every 10 periods). 0: none.
 
     """
 
     def __init__(self, config: Any, plant_params: Any, *, dt: float, steps: int = 50,
                  every: int = 5, knot: int = 1, tolerance: float = 0.001,
-                 batch: Optional[int] = None, jerk_time: float = 0.01) -> None:
+                 batch: Optional[int] = None, jerk_time: float = 0.01,
+                 preview: int = 0) -> None:
         from .controllers import make_controller
         from .controllers.model import ModelTerms
         if not 1 <= int(steps) <= 1000:
@@ -455,6 +460,7 @@ class CommandHorizon:
                                           batch=(self.steps + 1) * (batch or 1))
         self.lead = np.arange(self.steps + 1) * self.dt
         self.jerk_time = float(jerk_time)
+        self.preview = max(0, min(int(preview), self.steps + 1))
         self.tolerance = float(tolerance)
         # the extrapolated jerk ends after jerk_time: the prediction jumps there
         self.base_knots = horizon_knots(self.steps, knot,
@@ -471,15 +477,38 @@ class CommandHorizon:
         """Whether a prediction is due at state ``k``."""
         return self.last_k is None or k - self.last_k >= self.every or k < self.last_k
 
-    def feedforward(self, t: float, ref: Reference) -> np.ndarray:
+    def future_reference(self, ref: Reference, future: Optional[Reference] = None
+                         ) -> Reference:
+        """
+        Return the reference for ``t + i dt``, i = 0 .. steps.
+
+        ``future`` (scalar fields as arrays of m <= steps + 1 samples, for i = 0 .. m - 1:
+        the reference a batch carries) is used as it is; beyond it, and without it, the
+        last known sample is carried ahead with its jerk held (:func:`extrapolate`). A
+        5 Hz sine extrapolated from one sample overshot in amplitude by 4-6 points under
+        the live timing offline (docs/realtime.md, "The horizon on the batch's future").
+        """
+        m = 0 if future is None or np.ndim(ref.r) else min(len(future.r), self.steps + 1)
+        if m < 2:
+            return extrapolate(ref, self.lead, jerk_time=self.jerk_time)
+        last = Reference(*(float(np.asarray(v)[m - 1]) for v in
+                           (future.r, future.rd, future.rdd, future.rddd)))
+        ext = extrapolate(last, self.lead[m - 1:] - self.lead[m - 1], jerk_time=self.jerk_time)
+        return Reference(*(np.concatenate([np.asarray(f, dtype=float)[:m - 1], e])
+                           for f, e in zip((future.r, future.rd, future.rdd, future.rddd),
+                                           (ext.r, ext.rd, ext.rdd, ext.rddd))))
+
+    def feedforward(self, t: float, ref: Reference,
+                    future: Optional[Reference] = None) -> np.ndarray:
         """
         Return the feed-forward predicted for ``t + i dt``, i = 0 .. steps (one row each).
 
-        With ``knot`` > 1 the result is linear between knots (:func:`refine_knots`; those of
-        the last scalar call in :attr:`knots`): what the plant makes of the message.
+        On the reference of :meth:`future_reference`. With ``knot`` > 1 the result is
+        linear between knots (:func:`refine_knots`; those of the last scalar call in
+        :attr:`knots`): what the plant makes of the message.
         """
         from .plant import Measurement
-        fut = extrapolate(ref, self.lead, jerk_time=self.jerk_time)
+        fut = self.future_reference(ref, future)
         shape = fut.r.shape
         fut = Reference(*(np.ravel(v) for v in (fut.r, fut.rd, fut.rdd, fut.rddd)))
         m = self.model
@@ -498,12 +527,13 @@ class CommandHorizon:
         return np.stack([expand_horizon(k, c[k]) for c in u.T
                          for k in [refine_knots(c, self.base_knots, self.tolerance)]], axis=1)
 
-    def predict(self, k: int, t: float, ref: Reference) -> Optional[np.ndarray]:
+    def predict(self, k: int, t: float, ref: Reference,
+                future: Optional[Reference] = None) -> Optional[np.ndarray]:
         """Return the prediction after state ``k`` at ``t`` when one is due, else None."""
         if not self.due(k):
             return None
         self.last_k = k
-        return self.feedforward(t, ref)
+        return self.feedforward(t, ref, future)
 
 
 def first_trip(result: Any, safety: Any = None, *, column: int = 0) -> Any:
@@ -627,11 +657,12 @@ class HorizonSender:
         self.index += 1
         return float(self.rule.missing(self.index))
 
-    def predict(self, t: float, ref: Reference) -> Optional[np.ndarray]:
+    def predict(self, t: float, ref: Reference,
+                future: Optional[Reference] = None) -> Optional[np.ndarray]:
         """Return the horizon after the last command when one is due, else None."""
         if self.predictor is None:
             return None
-        ff = self.predictor.predict(self.index, t, ref)
+        ff = self.predictor.predict(self.index, t, ref, future)
         if ff is not None:
             self.rule.set_horizon(self.index, ff)
         return ff

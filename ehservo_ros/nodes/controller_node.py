@@ -456,32 +456,36 @@ class ControllerNode(LoopNode):
             return
         if self.stale is not None:
             self._stale_over()
-        ref = self._reference_of(stamp, batch, now - self.latest_ref_wall)
+        tau = self._batch_time(stamp, now - self.latest_ref_wall)
+        ref = batch.sample(tau) if self.cfg.reference_time == 'stamp' else batch.at(tau)
         self._command(stamp * 1e-9, meas, ref)
         self.sender.command(self.last_command)
         if self.trips.fault is None:
-            ff = self.sender.predict(stamp * 1e-9, ref)
+            predictor = self.sender.predictor
+            # the horizon on the batch's own future, extrapolated only beyond it
+            future = batch.ahead(tau, predictor.steps + 1) if predictor is not None and \
+                predictor.due(self.sender.index) else None
+            ff = self.sender.predict(stamp * 1e-9, ref, future)
             if ff is not None:
                 self.horizon_pub.publish(encode_horizon(
                     stamp, ff, step_ns(self.dt), knots=self.sender.predictor.knots,
                     joint=self.cfg.joint_name, msg=self.horizon_msg))
                 self.count(self.cfg.horizon.topic)
 
-    def _reference_of(self, stamp, batch, since_arrival):
-        """Return the reference for the joint state stamped ``stamp`` from ``batch``."""
+    def _batch_time(self, stamp, since_arrival):
+        """Return when, after the newest batch's first instant, the state stamped ``stamp`` is."""
         if self.cfg.reference_time == 'arrival':
-            # the sample of the period it is now, counted from the batch's arrival
-            return batch.at(since_arrival)
+            # the period it is now, counted from the batch's arrival
+            return since_arrival
         tau, on_stamps = reference_time(stamp, self.last_ref_ns, since_arrival)
-        if on_stamps:
-            return batch.sample(tau)
-        # two clocks (another computer's, not synchronised) or a long stall
-        self.clock_mismatches += 1
-        self.get_logger().warning(
-            f'reference time: the stamps of joint state and reference disagree with its '
-            f'arrival by more than {CLOCK_TOLERANCE:g} s (two clocks?): sampled by arrival',
-            throttle_duration_sec=5.0)
-        return batch.at(since_arrival)
+        if not on_stamps:
+            # two clocks (another computer's, not synchronised) or a long stall
+            self.clock_mismatches += 1
+            self.get_logger().warning(
+                f'reference time: the stamps of joint state and reference disagree with its '
+                f'arrival by more than {CLOCK_TOLERANCE:g} s (two clocks?): sampled by '
+                'arrival', throttle_duration_sec=5.0)
+        return tau
 
     def _on_timer(self):
         self._realtime_command()
