@@ -489,7 +489,7 @@ class CommandHorizon:
         the live timing offline (docs/realtime.md, "The horizon on the batch's future").
         """
         m = 0 if future is None or np.ndim(ref.r) else min(len(future.r), self.steps + 1)
-        if m < 2:
+        if future is None or m < 2:
             return extrapolate(ref, self.lead, jerk_time=self.jerk_time)
         last = Reference(*(float(np.asarray(v)[m - 1]) for v in
                            (future.r, future.rd, future.rdd, future.rddd)))
