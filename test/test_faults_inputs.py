@@ -224,7 +224,8 @@ def test_realtime_controller_takes_batches_and_refuses_a_bad_one_whole(peer, chi
         while time.monotonic() < deadline:
             now = clock.now().nanoseconds
             states.publish(joint_state(now))
-            if k % 10 == 0:
+            # a batch spans 30 ms: sent every 5 loops (>= 10 ms) it never goes stale here
+            if k % 5 == 0:
                 refs.publish(batch(now, bad))
             k += 1
             peer.spin(0.002)
