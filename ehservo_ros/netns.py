@@ -282,6 +282,22 @@ class TwoHosts:
         for name in self.netns:
             _run(['tc', '-n', name, 'qdisc', 'del', 'dev', name, 'root'], check=False)
 
+    def shaping(self):
+        """
+        Return ``{netns: {'packets', 'drops', 'overlimits', 'backlog'}}`` of each end's root qdisc.
+
+        ``overlimits`` counts the times the token bucket was empty with a packet to send: the
+        packets the shaping made wait (queueing delay), or dropped (``drops``).
+        """
+        out = {}
+        for name in self.netns:
+            rows = json.loads(_run(['tc', '-n', name, '-s', '-j', 'qdisc', 'show', 'dev',
+                                    name]) or '[]')
+            root = next((q for q in rows if q.get('root')), {})
+            out[name] = {key: int(root.get(key, 0))
+                         for key in ('packets', 'drops', 'overlimits', 'backlog')}
+        return out
+
     def counters(self):
         """
         Return ``{netns: {'tx_packets', 'rx_packets', 'tx_bytes', 'rx_bytes'}}`` of each end.
@@ -338,12 +354,14 @@ def run_split(data, out, net=None, *, during=None, log=None):
     return code, summary
 
 
-def wait_for_traffic(net, *, packets_per_s=700.0, seconds=1.0, timeout=60.0):
+def wait_for_traffic(net, *, packets_per_s=300.0, seconds=1.0, timeout=60.0):
     """
     Wait until host a sends ``packets_per_s`` over the veth for ``seconds``: the loop runs.
 
     At 1 kHz the plant alone sends a joint state per millisecond; discovery sends bursts at
-    start-up, hence the sustained rate. Raises ``TimeoutError``.
+    start-up, hence the sustained rate. Not 1000: a plant on a busy 2-core machine made 700
+    steps/s (the missed periods caught up in bursts), and at 700 the wait once lasted until
+    the end of an 8 s run. Raises ``TimeoutError``.
     """
     deadline = time.monotonic() + timeout
     window = 0.25
