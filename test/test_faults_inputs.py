@@ -220,14 +220,14 @@ def test_realtime_controller_takes_batches_and_refuses_a_bad_one_whole(peer, chi
         return encode_batch(now, r, rd, rdd, step_ns=1000 * MS if bad == 'spacing' else MS)
 
     def feed(seconds, bad=None):
-        deadline, k = time.monotonic() + seconds, 0
+        deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
             now = clock.now().nanoseconds
             states.publish(joint_state(now))
-            # a batch spans 30 ms: sent every 5 loops (>= 10 ms) it never goes stale here
-            if k % 5 == 0:
-                refs.publish(batch(now, bad))
-            k += 1
+            # a batch spans 30 ms: sent with every state, as the loop here can take far
+            # longer than its 2 ms spin on a loaded machine (every 5 loops went stale in a
+            # full run, every 10 alone)
+            refs.publish(batch(now, bad))
             peer.spin(0.002)
 
     def diag():
@@ -283,15 +283,14 @@ def test_realtime_controller_samples_the_reference_by_stamp_unless_the_clocks_di
                           'node.diagnostics_period:=0.1')
     states, refs = controller_inputs(peer)
     clock = peer.node.get_clock()
-    deadline, k = time.monotonic() + 1.0, 0
+    deadline = time.monotonic() + 1.0
     while time.monotonic() < deadline:
         now = clock.now().nanoseconds
         states.publish(joint_state(now))
-        # a batch spans 30 ms: sent every 5 loops (>= 10 ms) it never goes stale here
-        if k % 5 == 0:
-            refs.publish(encode_batch(now + int(offset_s * 1e9), [0.01] * 31, [0.0] * 31,
-                                      [0.0] * 31, step_ns=MS))
-        k += 1
+        # a batch spans 30 ms: sent with every state, so that a slow loop here cannot let
+        # it go stale (as in the batch test above)
+        refs.publish(encode_batch(now + int(offset_s * 1e9), [0.01] * 31, [0.0] * 31,
+                                  [0.0] * 31, step_ns=MS))
         peer.spin(0.002)
     diag = peer.last_diag('controller_node')
     assert diag.get('stale') == 'none' and peer.commands[-1].data > 1.0, diag

@@ -85,12 +85,22 @@ def _param_value(value):
     return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value)
 
 
-def call(executor, client, request, timeout=10.0):
-    """Call a service and spin until the answer arrives."""
+def call(executor, client, request, timeout=10.0, attempts=3):
+    """
+    Call a service and spin until the answer arrives; ask again when none came.
+
+    A server drops its response when the client's response reader has not matched it
+    within 100 ms (rmw_fastrtps#390, #467), which a loaded machine's discovery can
+    exceed although ``wait_for_service`` returned: once in a full run here. The calls
+    made with it are idempotent (parameter sets and gets).
+    """
     assert client.wait_for_service(timeout_sec=timeout)
-    future = client.call_async(request)
-    assert spin_until(executor, future.done, timeout)
-    return future.result()
+    for _ in range(attempts):
+        future = client.call_async(request)
+        if spin_until(executor, future.done, timeout / attempts * 2):
+            return future.result()
+        client.remove_pending_request(future)
+    raise AssertionError(f'no answer from {client.service_name} in {attempts} calls')
 
 
 def test_runtime_parameter_set_and_refusal(ros, tmp_path):
