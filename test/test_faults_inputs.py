@@ -219,9 +219,12 @@ def test_realtime_controller_takes_batches_and_refuses_a_bad_one_whole(peer, chi
         # spaced 1 s apart, a batch would hold the reference for half a minute
         return encode_batch(now, r, rd, rdd, step_ns=1000 * MS if bad == 'spacing' else MS)
 
-    def feed(seconds, bad=None):
+    def feed(seconds, bad=None, until=None):
+        # at least `seconds`; then on until `until()` holds, for at most 5 s more: on a
+        # loaded machine this process's view of the diagnostics lags its own backlog
         deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline or (
+                until is not None and not until() and time.monotonic() < deadline + 5.0):
             now = clock.now().nanoseconds
             states.publish(joint_state(now))
             # a batch spans 30 ms: sent with every state, as the loop here can take far
@@ -233,16 +236,20 @@ def test_realtime_controller_takes_batches_and_refuses_a_bad_one_whole(peer, chi
     def diag():
         return peer.last_diag('controller_node')
 
-    feed(1.0)
-    assert diag().get('stale') == 'none' and peer.commands[-1].data > 1.0, diag()
+    def tracking():
+        return diag().get('stale') == 'none' and peer.commands[-1].data > 1.0
+
+    feed(1.0, until=tracking)
+    assert tracking(), diag()
     assert int(diag()['reference_batch']) > 0
     for bad, reason in (('nan', 'bad_batch'), ('absurd', 'absurd'), ('spacing', 'bad_batch')):
-        feed(0.6, bad)
-        assert diag().get('stale') == 'reference', diag()
-        assert int(diag().get(f'input_{reason}', 0)) > 0, diag()
+        feed(0.6, bad, until=lambda: diag().get('stale') == 'reference' and
+             int(diag().get(f'input_{reason}', 0)) > 0)
+        assert diag().get('stale') == 'reference', (bad, diag())
+        assert int(diag().get(f'input_{reason}', 0)) > 0, (bad, diag())
         assert all(c.data == 0.0 for c in peer.commands[-20:])
-        feed(0.6)
-        assert diag().get('stale') == 'none' and peer.commands[-1].data > 1.0, diag()
+        feed(0.6, until=tracking)
+        assert tracking(), (bad, diag())
     assert int(diag()['reference_invalid']) > 0
 
 
