@@ -16,7 +16,8 @@ setpoint run at normal priority, 7 ms stalls 108 times a second) and every candi
   (:class:`~ehservo_ros.core.timing.CommandHorizon`, 50 periods, every 5th, a point
   every ``--knot`` periods as the nodes send it, default theirs; predicted on the next
   ``--preview`` periods of the true reference, as the controller node predicts on its
-  reference batch, default 20) plus the last command's feedback decaying by X per period;
+  reference batch: by default the fewest that config/command.yaml's batches leave it, 21)
+  plus the last command's feedback decaying by X per period;
 * ``soft_last``: the last command held, with the SMC's gains reduced (c1 10000, c2 200,
   k1 100) -- a real-time-mode gain reduction;
 * ``horizon_fb0.5_bw100``: the real-time default, the horizon with the SMC's feedback
@@ -40,7 +41,9 @@ sys.path.insert(0, str(ROOT))
 from ehservo_ros.core.closed_loop import simulate  # noqa: E402
 from ehservo_ros.core.controllers import limit_bandwidth, REALTIME_BANDWIDTH  # noqa: E402
 from ehservo_ros.core.metrics import tracking_error_at  # noqa: E402
+from ehservo_ros.core.paramspec import load_ros_parameters  # noqa: E402
 from ehservo_ros.core.plant_params import PlantParams  # noqa: E402
+from ehservo_ros.core.reference import batch_preview  # noqa: E402
 from ehservo_ros.core.signals import ShapedSetpoints, Sine  # noqa: E402
 from ehservo_ros.core.sweep import config_for  # noqa: E402
 from ehservo_ros.core.timing import (CommandHorizon, first_trip, HorizonParams,  # noqa: E402
@@ -48,9 +51,10 @@ from ehservo_ros.core.timing import (CommandHorizon, first_trip, HorizonParams, 
 import numpy as np  # noqa: E402
 
 DT = 1e-3
-# the controller node predicts its horizon on the batch's future: at least batch_span -
-# batch (30 - 10, config/command.yaml) periods of it
-PREVIEW = 20
+# the controller node predicts its horizon on the batch's future: what the command node's
+# batches (config/command.yaml) leave it at least
+_BATCHING = load_ros_parameters(ROOT / 'config' / 'command.yaml', 'command_node')['node']
+PREVIEW = batch_preview(_BATCHING['batch'], _BATCHING['batch_span'])
 CASES = {
     'latency_2.5ms': {'latency': 2.5e-3, 'jitter': 0.3},
     'stalls_6ms_20/s': {'latency': 1.2e-3, 'jitter': 0.3, 'stall_rate': 20.0,
@@ -142,8 +146,9 @@ def main(argv=None):
     parser.add_argument('--steps', type=int, default=HorizonParams().steps,
                         help='periods of a horizon (node.horizon.steps)')
     parser.add_argument('--preview', type=int, default=PREVIEW,
-                        help='periods of the true reference a horizon is predicted on (the '
-                        "command node's batch_span - batch; 0: one sample extrapolated)")
+                        help='periods of the true reference a horizon is predicted on '
+                        '(default: batch_span - batch + 1 of config/command.yaml; 0: one '
+                        'sample extrapolated)')
     parser.add_argument('--long', action='store_true',
                         help='the long-stall cases (a busy core at normal priority) instead')
     parser.add_argument('--design', action='append', default=None,

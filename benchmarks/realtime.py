@@ -206,6 +206,23 @@ def live_law(args):
     return config, limit_bandwidth(config, bandwidth)
 
 
+def live_preview(args):
+    """
+    Return the periods of future reference the live controller had from its batches.
+
+    ``node.batch`` and ``node.batch_span`` of config/command.yaml, or of ``--set
+    command_node:...`` (:func:`~ehservo_ros.core.reference.batch_preview`).
+    """
+    from ehservo_ros.core.paramspec import load_ros_parameters
+    from ehservo_ros.core.reference import batch_preview
+    node = dict(load_ros_parameters(ROOT / 'config' / 'command.yaml', 'command_node')['node'])
+    for item in args.set:
+        name, _, value = item.partition('=')
+        if name in ('command_node:node.batch', 'command_node:node.batch_span'):
+            node[name.rpartition('.')[2]] = int(yaml.safe_load(value))
+    return batch_preview(node['batch'], node['batch_span'])
+
+
 def tracking(summary, args):
     """
     Return the tracking keys of one round (module text) from its bag.
@@ -269,10 +286,10 @@ def tracking(summary, args):
         return out
     if args.hold == 'horizon':
         hz = HorizonParams()  # the nodes' defaults: the horizon as the plant receives it
-        # the controller predicts on the batch's future: at least batch_span - batch
-        # (30 - 10) periods of it
-        kw['horizon'] = CommandHorizon(law, plant, dt=STEP, steps=hz.steps, preview=20,
-                                       every=hz.every, knot=hz.knot, tolerance=hz.tolerance)
+        # the controller predicts on the batch's future (docs/realtime.md)
+        kw['horizon'] = CommandHorizon(law, plant, dt=STEP, steps=hz.steps,
+                                       preview=live_preview(args), every=hz.every,
+                                       knot=hz.knot, tolerance=hz.tolerance)
     pred = offline(**kw)
     out.update(offline_amplitude_error_pct=pred[0], offline_phase_error_deg=pred[1],
                timing_fit={k: getattr(fitted, k) for k in fitted.__dataclass_fields__})

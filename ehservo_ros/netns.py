@@ -359,9 +359,10 @@ def wait_for_traffic(net, *, packets_per_s=300.0, seconds=1.0, timeout=60.0):
     Wait until host a sends ``packets_per_s`` over the veth for ``seconds``: the loop runs.
 
     At 1 kHz the plant alone sends a joint state per millisecond; discovery sends bursts at
-    start-up, hence the sustained rate. Not 1000: a plant on a busy 2-core machine made 700
-    steps/s (the missed periods caught up in bursts), and at 700 the wait once lasted until
-    the end of an 8 s run. Raises ``TimeoutError``.
+    start-up, hence the sustained rate. Not near 1000: the plant's mean period was 1.1-1.8
+    ms in the real-time benchmark runs of 2026-12-20 (``period_mean_us`` of
+    benchmarks/realtime.py), and at 700 packets/s the wait once lasted until the end of an
+    8 s run of test_two_hosts.py. Raises ``TimeoutError``.
     """
     deadline = time.monotonic() + timeout
     window = 0.25

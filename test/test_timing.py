@@ -5,7 +5,7 @@ import math
 from ehservo_ros.core.closed_loop import simulate
 from ehservo_ros.core.paramspec import ParameterError
 from ehservo_ros.core.plant_params import PlantParams
-from ehservo_ros.core.reference import Reference
+from ehservo_ros.core.reference import Reference, stack_references
 from ehservo_ros.core.signals import ShapedSetpoints, Sine
 from ehservo_ros.core.timing import (CommandHorizon, extrapolate, first_trip, fit_latencies,
                                      MissingCommandRule, TimingEvents, TimingModel,
@@ -262,8 +262,7 @@ def test_horizon_uses_the_future_it_is_given_and_extrapolates_beyond():
     ref = sig.evaluate(t)
     m = 20
     fut = [sig.evaluate(t + i * DT) for i in range(m)]
-    fields = ('r', 'rd', 'rdd', 'rddd')
-    future = Reference(*(np.array([getattr(x, f) for x in fut]) for f in fields))
+    future = stack_references(fut)
     got = hz.future_reference(ref, future)
     # the given samples as they are, then the last carried ahead with its jerk held
     np.testing.assert_array_equal(got.r[:m - 1], future.r[:m - 1])
@@ -283,7 +282,8 @@ def test_horizon_uses_the_future_it_is_given_and_extrapolates_beyond():
 @pytest.mark.parametrize('seed', [1, 2, 3])
 def test_horizon_on_the_future_cuts_the_sine_amplitude_error_under_stalls(seed):
     # the model fitted to a live run at normal priority (7 ms stalls 108 times a second):
-    # extrapolated from one sample the horizon overshot the 5 Hz sine by 2-5 points
+    # extrapolated from one sample the horizon overshot the 5 Hz sine by 2.3-5.5 points
+    # over these seeds, 0.4-1.1 on 20 periods of its future (2.5 s runs)
     from ehservo_ros.core.controllers import limit_bandwidth
     from ehservo_ros.core.metrics import tracking_error_at
     from ehservo_ros.core.sweep import config_for
@@ -300,3 +300,15 @@ def test_horizon_on_the_future_cuts_the_sine_amplitude_error_under_stalls(seed):
         fit = tracking_error_at(res.t, res.r[0], res.theta[0], 5.0, settle_time=0.5)
         errors.append(abs(float(fit.amplitude_error_pct)))
     assert errors[1] < 0.5 * errors[0], errors
+
+
+def test_batch_preview_is_what_the_last_period_before_the_next_batch_holds():
+    from ehservo_ros.core.reference import batch_preview, ReferenceBatch
+    assert batch_preview(10, 30) == 21 and batch_preview(1, 30) == 30
+    # the controller's view in the last period before the next batch: tau = (batch - 1) h
+    refs = [Reference(0.001 * i, 0.0) for i in range(30)]
+    batch = ReferenceBatch(tuple(refs), DT)
+    assert len(batch.ahead(9 * DT, 100).r) == batch_preview(10, 30)
+    for bad in ((0, 30), (31, 30)):
+        with pytest.raises(ValueError, match='batch_span'):
+            batch_preview(*bad)

@@ -37,7 +37,7 @@ from .controllers import make_controller
 from .controllers.config import ControllerConfig
 from .paramspec import ParameterError, update
 from .plant import PlantSimulator
-from .reference import Reference
+from .reference import Reference, stack_references
 from .safety import CommandWatchdog
 from .timing import MissingCommandRule, TimingModel
 
@@ -52,11 +52,7 @@ def reference_at(signal: Any, t: float) -> Reference:
     arrays of N), or a sequence of such objects, one per plant of a batch (fields stacked).
     """
     if isinstance(signal, (list, tuple)):
-        refs = [s.evaluate(t) for s in signal]
-        return Reference(r=np.array([x.r for x in refs], dtype=float),
-                         rd=np.array([x.rd for x in refs], dtype=float),
-                         rdd=np.array([x.rdd for x in refs], dtype=float),
-                         rddd=np.array([x.rddd for x in refs], dtype=float))
+        return stack_references([s.evaluate(t) for s in signal])
     return signal.evaluate(t)
 
 
@@ -222,9 +218,7 @@ class ClosedLoop:
         due = getattr(self.horizon, 'due', None)
         if not n or isinstance(self.signal, (list, tuple)) or (due is not None and not due(k)):
             return None
-        refs = [reference_at(self.signal, t + i * self.dt) for i in range(n)]
-        return Reference(*(np.array([getattr(x, f) for x in refs], dtype=float)
-                           for f in ('r', 'rd', 'rdd', 'rddd')))
+        return stack_references([reference_at(self.signal, t + i * self.dt) for i in range(n)])
 
     def _applied(self, k, t, u, hz):
         """Deliver what has arrived by the next tick; return the command over period k."""

@@ -6,7 +6,8 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-__all__ = ['CLOCK_TOLERANCE', 'Reference', 'ReferenceBatch', 'hermite_jerk', 'reference_time']
+__all__ = ['CLOCK_TOLERANCE', 'Reference', 'ReferenceBatch', 'batch_preview', 'hermite_jerk',
+           'reference_time', 'stack_references']
 
 # stamps of a state and of a reference batch that disagree with the batch's arrival by more
 # than this [s] are taken to be on two clocks (see :func:`reference_time`)
@@ -37,6 +38,37 @@ class Reference:
     rd: Any = 0.0
     rdd: Any = 0.0
     rddd: Any = 0.0
+
+    def carried(self, d: Any) -> 'Reference':
+        """
+        Return the reference ``d`` [s] later, its jerk held (``r + r' d + r'' d^2 / 2 + ...``).
+
+        Exact for the shaped setpoints, whose jerk is constant over each period; fields and
+        ``d`` may be arrays (broadcast).
+        """
+        return Reference(self.r + d * (self.rd + d * (self.rdd / 2.0 + d * self.rddd / 6.0)),
+                         self.rd + d * (self.rdd + d * self.rddd / 2.0),
+                         self.rdd + d * self.rddd, self.rddd)
+
+
+def stack_references(refs: Sequence[Reference]) -> Reference:
+    """Return one :class:`Reference` whose fields are the arrays of ``refs``' fields."""
+    return Reference(*(np.array([getattr(x, f) for x in refs], dtype=float)
+                       for f in ('r', 'rd', 'rdd', 'rddd')))
+
+
+def batch_preview(batch: int, batch_span: int) -> int:
+    """
+    Return the fewest periods of future reference a controller holds from batches on time.
+
+    A batch of ``batch_span`` periods sent every ``batch`` periods (command node's
+    ``node.batch``, ``node.batch_span``): in its last period before the next one arrives the
+    controller has ``batch_span - batch + 1`` of its samples left (21 for the defaults 10
+    and 30).
+    """
+    if not 1 <= int(batch) <= int(batch_span):
+        raise ValueError(f'batch = {batch!r} must be >= 1 and <= batch_span = {batch_span!r}')
+    return int(batch_span) - int(batch) + 1
 
 
 def hermite_jerk(p0: Any, v0: Any, a0: Any, p1: Any, v1: Any, a1: Any, h: float) -> Any:
@@ -117,9 +149,7 @@ class ReferenceBatch:
         i = int(tau // self.h) if tau > 0.0 else 0
         if i >= n or tau <= 0.0:
             return self.refs[min(i, n - 1)]
-        s, d = self.refs[i], tau - i * self.h
-        return Reference(s.r + d * (s.rd + d * (s.rdd / 2.0 + d * s.rddd / 6.0)),
-                         s.rd + d * (s.rdd + d * s.rddd / 2.0), s.rdd + d * s.rddd, s.rddd)
+        return self.refs[i].carried(tau - i * self.h)
 
     def ahead(self, tau: float, n: int) -> Optional[Reference]:
         """
@@ -133,10 +163,7 @@ class ReferenceBatch:
         refs = self.refs[i0:i0 + int(n)]
         if len(refs) < 2:
             return None
-        r, rd, rdd, j = (np.array([getattr(x, f) for x in refs], dtype=float)
-                         for f in ('r', 'rd', 'rdd', 'rddd'))
-        return Reference(r + d * (rd + d * (rdd / 2.0 + d * j / 6.0)),
-                         rd + d * (rdd + d * j / 2.0), rdd + d * j, j)
+        return stack_references(refs).carried(d)
 
     def stale(self, tau: float, timeout: float) -> bool:
         """

@@ -435,7 +435,8 @@ class CommandHorizon:
     preview : int
         Periods of the true future reference an offline caller passes to :meth:`predict`
         (``future``; the closed-loop runner evaluates its signal): what a reference batch
-        gives the controller node (20 for batches of 30 sent every 10 periods). 0: none.
+        gives the controller node (at least :func:`~.reference.batch_preview`: 21 for
+        batches of 30 periods sent every 10). 0: none.
 
     """
 
@@ -484,9 +485,12 @@ class CommandHorizon:
 
         ``future`` (scalar fields as arrays of m <= steps + 1 samples, for i = 0 .. m - 1:
         the reference a batch carries) is used as it is; beyond it, and without it, the
-        last known sample is carried ahead with its jerk held (:func:`extrapolate`). A
-        5 Hz sine extrapolated from one sample overshot in amplitude by 4-6 points under
-        the live timing offline (docs/realtime.md, "The horizon on the batch's future").
+        last known sample is carried ahead with its jerk held (:func:`extrapolate`).
+        Extrapolated from one sample, a 5 Hz sine's horizon ran past its peaks: offline,
+        up to 5.9 points of amplitude error over lockstep, at most 1.0 with the batch's
+        future (``python benchmarks/late_commands.py --design horizon_fb0.5_bw100
+        --preview 0``, against the default; docs/realtime.md, "The horizon on the batch's
+        future").
         """
         m = 0 if future is None or np.ndim(ref.r) else min(len(future.r), self.steps + 1)
         if future is None or m < 2:
