@@ -256,7 +256,8 @@ def _profiled(name):
         yield
         return
     import cProfile
-    profile = cProfile.Profile()
+    # CPU time of this thread (the callbacks run in it): a wait or a preemption is not a cost
+    profile = cProfile.Profile(time.thread_time)
     profile.enable()
     try:
         yield
