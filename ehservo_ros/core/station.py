@@ -39,7 +39,7 @@ from ehservo_ros.core.plant_model import OMEGA, P_L, THETA, XV
 from ehservo_ros.core.plant_params import PlantParams
 from ehservo_ros.core.safety import CommandWatchdog, Fault, SafetyParams, TripMonitor
 from ehservo_ros.core.timing import MissingCommandRule
-from ehservo_ros.core.validation import check_command, InputCounters, Verdict
+from ehservo_ros.core.validation import check_command, check_commands, InputCounters, Verdict
 
 __all__ = ['Log', 'PlantStation', 'quiet', 'stop_step']
 
@@ -191,22 +191,23 @@ class PlantStation:
             else self.k - waiting
         self.rule.command(k, u)
 
-    def set_horizon(self, stamp_ns: int, ff: Optional[Sequence[float]]) -> bool:
+    def set_horizon(self, stamp_ns: Optional[int], ff: Optional[Sequence[float]]) -> bool:
         """
         Take a horizon ``ff`` [V] predicted after the state stamped ``stamp_ns``.
 
         Returns whether it was taken: refused (and counted) when ``ff`` is None (an invalid
-        message), names no state this station published recently, or holds a value a
-        command would be refused for (non-finite, absurd: :func:`check_command`); values
-        beyond the command limit are clamped to it, as a command is.
+        message; ``stamp_ns`` too when the message was no trajectory at all), names no state
+        this station published recently, or holds a value a command would be refused for
+        (non-finite, absurd: :func:`check_command`); values beyond the command limit are
+        clamped to it, as a command is.
         """
-        k = self._steps_of.get(int(stamp_ns))
-        verdicts = [] if ff is None else [
-            check_command(v, limit=self.params.hydraulics.command_limit) for v in ff]
-        if ff is None or k is None or not verdicts or not all(v.accepted for v in verdicts):
+        k = None if stamp_ns is None else self._steps_of.get(int(stamp_ns))
+        verdict = None if ff is None else check_commands(
+            ff, limit=self.params.hydraulics.command_limit)
+        if k is None or verdict is None or not verdict.accepted:
             self.horizons_rejected += 1
             return False
-        self.rule.set_horizon(k, [v.value for v in verdicts])
+        self.rule.set_horizon(k, verdict.value.tolist())
         self.horizons_received += 1
         return True
 

@@ -25,12 +25,16 @@ from dataclasses import dataclass
 import math
 from typing import Any, Optional, Sequence
 
+import numpy as np
+
 __all__ = [
     'REASONS',
     'Verdict',
     'check_command',
+    'check_commands',
     'check_joint_sample',
     'check_reference',
+    'check_references',
     'check_setpoint',
     'InputCounters',
 ]
@@ -82,6 +86,30 @@ def check_command(u: Any, *, limit: float, absurd_factor: float = 100.0) -> 'Ver
     if abs(u) > limit:
         return Verdict(True, math.copysign(limit, u), 'clamped')
     return Verdict(True, u, 'ok')
+
+
+def check_commands(values: Any, *, limit: float, absurd_factor: float = 100.0) -> 'Verdict':
+    """
+    Judge valve commands ``values`` [V] at once, as :func:`check_command` judges each.
+
+    Returns
+    -------
+    Verdict
+        Accepted when every value is (``'clamped'`` if one was), with the array to apply;
+        rejected with the reason of the worst (``'non_finite'``, then ``'absurd'``) and
+        value None. An empty or non-numeric input is ``'non_finite'``.
+
+    """
+    try:
+        u = np.asarray(values, dtype=float).ravel()
+    except (TypeError, ValueError):
+        return Verdict(False, None, 'non_finite')
+    if not u.size or not np.all(np.isfinite(u)):
+        return Verdict(False, None, 'non_finite')
+    if np.any(np.abs(u) > absurd_factor * limit):
+        return Verdict(False, None, 'absurd')
+    clamped = np.clip(u, -limit, limit)
+    return Verdict(True, clamped, 'clamped' if np.any(clamped != u) else 'ok')
 
 
 def check_joint_sample(names: Sequence[str], position: Sequence[float],
@@ -141,6 +169,28 @@ def check_reference(values: Sequence[float], *, max_abs: float = 1e9) -> 'Verdic
     if any(abs(v) > max_abs for v in values):
         return Verdict(False, None, 'absurd')
     return Verdict(True, values, 'ok')
+
+
+def check_references(rows: Any, *, max_abs: float = 1e9) -> 'Verdict':
+    """
+    Judge reference samples ``(r, rd, rdd, rddd)``, one per row, as :func:`check_reference`.
+
+    Returns
+    -------
+    Verdict
+        Accepted with the last sample's values (a tuple) when every one is; else the reason
+        of the first failing check over all of them (``'non_finite'``, then ``'absurd'``).
+
+    """
+    try:
+        a = np.asarray(rows, dtype=float).reshape(-1, 4)
+    except (TypeError, ValueError):
+        return Verdict(False, None, 'non_finite')
+    if not len(a) or not np.all(np.isfinite(a)):
+        return Verdict(False, None, 'non_finite')
+    if np.any(np.abs(a) > max_abs):
+        return Verdict(False, None, 'absurd')
+    return Verdict(True, tuple(float(v) for v in a[-1]), 'ok')
 
 
 def check_setpoint(target: Any, *, max_abs: float) -> 'Verdict':

@@ -162,7 +162,6 @@ class CommandNode(LoopNode):
                                              data_qos(cfg.qos_depth, transient_local=True))
         self.create_subscription(Float64, cfg.setpoint_topic, self._on_setpoint,
                                  data_qos(cfg.qos_depth))
-        self.msg = JointTrajectory()
         # (profile, source) of the reference being published
         self._active = self._build()
         if cfg.mode == 'lockstep':
@@ -237,9 +236,9 @@ class CommandNode(LoopNode):
         self.stats.tick(start)
         ref, preview = self._reference(k)
         self.last_ref = ref
-        encode_reference(stamp_ns, ref, joint=cfg.joint_name, horizon_ns=self.dt_ns,
-                         preview=preview, position_only=cfg.position_only, msg=self.msg)
-        self.ref_pub.publish(self.msg)
+        self.ref_pub.publish(encode_reference(
+            stamp_ns, ref, joint=cfg.joint_name, horizon_ns=self.dt_ns, preview=preview,
+            position_only=cfg.position_only, raw=True))
         self.count(cfg.reference_topic)
         self.stats.computed(start)
 
@@ -268,9 +267,8 @@ class CommandNode(LoopNode):
         start = time.perf_counter()
         self.stats.tick(start)
         r, rd, rdd = self._batch(k)
-        encode_batch(stamp_ns, r, rd, rdd, joint=cfg.joint_name, step_ns=self.dt_ns,
-                     msg=self.msg)
-        self.ref_pub.publish(self.msg)
+        self.ref_pub.publish(encode_batch(stamp_ns, r, rd, rdd, joint=cfg.joint_name,
+                                          step_ns=self.dt_ns, raw=True))
         self.count(cfg.reference_topic)
         self.stats.computed(start)
 

@@ -45,7 +45,8 @@ from ehservo_ros.core.plant_params import load_plant_params
 from ehservo_ros.core.reference import CLOCK_TOLERANCE, reference_time, ReferenceBatch
 from ehservo_ros.core.safety import SafetyParams, TripMonitor
 from ehservo_ros.core.timing import CommandHorizon, HorizonParams, HorizonSender, state_answer
-from ehservo_ros.core.validation import check_joint_sample, check_reference, Verdict
+from ehservo_ros.core.validation import check_joint_sample, check_references, Verdict
+from ehservo_ros.nodes.cdr import CdrError, trajectory_arrays
 from ehservo_ros.nodes.common import (data_qos, LoopNodeParams, MODES, ns_from_stamp, run_node,
                                       step_ns)
 from ehservo_ros.nodes.horizon import DelayInjector, encode_horizon
@@ -160,7 +161,7 @@ class ControllerNode(LoopNode):
         self.create_subscription(JointState, cfg.state_topic, self._on_state, qos)
         self.ref_sub = self.create_subscription(
             JointTrajectory, cfg.reference_topic, self._on_reference,
-            data_qos(cfg.qos_depth, transient_local=True))
+            data_qos(cfg.qos_depth, transient_local=True), raw=True)
         self.cmd = Float64()
         # issue 14: the controller's side of the late-command rule, its horizons, and stalls
         # injected for tests (real time only)
@@ -168,7 +169,6 @@ class ControllerNode(LoopNode):
         self.horizon_pub = None
         if cfg.mode == 'realtime':
             self.horizon_pub = self.create_publisher(JointTrajectory, cfg.horizon.topic, qos)
-        self.horizon_msg = JointTrajectory()
         self.injector = DelayInjector(cfg.inject_delay, cfg.inject_delay_every)
         if cfg.mode == 'realtime' and cfg.trigger == 'timer':
             self.create_timer(self.dt, self._on_timer, clock=self.steady)
@@ -220,9 +220,17 @@ class ControllerNode(LoopNode):
     # -- inputs ------------------------------------------------------------------------------
     def _on_reference(self, msg):
         cfg = self.cfg
+        try:
+            # raw bytes (the subscription is raw: docs/realtime.md, "The trajectories as
+            # bytes"), read once for both decoders below
+            msg = trajectory_arrays(msg)
+        except CdrError:
+            # points with different numbers of values (or bytes that are no trajectory)
+            self._reject('reference', Verdict(False, None, 'bad_length'))
+            return
         stamp, ref, kind = decode_reference(msg, cfg.joint_name)
         batch = None
-        if ref is not None and kind == 'full' and len(msg.points) > 2 and \
+        if ref is not None and kind == 'full' and msg.points > 2 and \
                 cfg.mode == 'realtime':
             # a batch (docs/interface.md): every sample is judged below, and one bad sample
             # refuses the whole batch
@@ -236,8 +244,8 @@ class ControllerNode(LoopNode):
             kind, ref = ('invalid', None) if batch is None else ('batch', ref)
         self.ref_kinds[kind] = self.ref_kinds.get(kind, 0) + 1
         if ref is None:
-            reason = 'wrong_joint' if list(msg.joint_names) != [cfg.joint_name] \
-                else 'bad_length' if len(msg.points) <= 2 else 'bad_batch'
+            reason = 'wrong_joint' if msg.joint_names != (cfg.joint_name,) \
+                else 'bad_length' if msg.points <= 2 else 'bad_batch'
             self._reject('reference', Verdict(False, None, reason))
             return
         if self.last_ref_ns is not None and stamp <= self.last_ref_ns:
@@ -247,11 +255,10 @@ class ControllerNode(LoopNode):
             ref = self.estimator.update(ref.r)
         if batch is None:
             batch = ReferenceBatch((ref,), self.dt)
-        for sample in batch.refs:
-            verdict = check_reference((sample.r, sample.rd, sample.rdd, sample.rddd))
-            if not verdict.accepted:
-                self._reject('reference', verdict)
-                return
+        verdict = check_references([(s.r, s.rd, s.rdd, s.rddd) for s in batch.refs])
+        if not verdict.accepted:
+            self._reject('reference', verdict)
+            return
         self.inputs.add(verdict)
         self.latest_batch = batch
         self.last_ref_ns = stamp
@@ -469,7 +476,7 @@ class ControllerNode(LoopNode):
             if ff is not None:
                 self.horizon_pub.publish(encode_horizon(
                     stamp, ff, step_ns(self.dt), knots=self.sender.predictor.knots,
-                    joint=self.cfg.joint_name, msg=self.horizon_msg))
+                    joint=self.cfg.joint_name, raw=True))
                 self.count(self.cfg.horizon.topic)
 
     def _batch_time(self, stamp, since_arrival):

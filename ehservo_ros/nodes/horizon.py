@@ -22,59 +22,56 @@ module only carries it over ROS:
 ``node.inject_delay_every`` seconds), for tests of exactly this.
 """
 
-import math
 import time
 
 from ehservo_ros.core.timing import expand_horizon, HorizonParams
-from ehservo_ros.nodes.common import ns_from_stamp, stamp_from_ns
-from ehservo_ros.nodes.refmsg import _duration
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from ehservo_ros.nodes.cdr import CdrError, encode_trajectory, trajectory_arrays
+from ehservo_ros.nodes.refmsg import as_message
+import numpy as np
 
 __all__ = ['HorizonParams', 'DelayInjector', 'encode_horizon', 'decode_horizon']
 
 
-def encode_horizon(stamp_ns, ff, dt_ns, *, knots=None, joint='axis', msg=None):
+def encode_horizon(stamp_ns, ff, dt_ns, *, knots=None, joint='axis', raw=False):
     """
     Return the horizon message of ``ff[i]`` for ``stamp + i dt`` (the convention above).
 
     ``knots`` (periods, :func:`~ehservo_ros.core.timing.horizon_knots`) sends those points
-    only; default every period.
+    only; default every period. ``raw``: the serialised message (``bytes``, what the
+    controller publishes) instead of a message object.
     """
-    msg = JointTrajectory() if msg is None else msg
-    msg.header.stamp = stamp_from_ns(stamp_ns)
-    msg.joint_names = [joint]
-    index = range(len(ff)) if knots is None else knots
-    msg.points = [JointTrajectoryPoint(effort=[float(ff[i])],
-                                       time_from_start=_duration(int(i) * int(dt_ns)))
-                  for i in index]
-    return msg
+    ff = np.asarray(ff, dtype=float)
+    index = np.arange(ff.size) if knots is None else np.asarray(knots, dtype=np.int64)
+    return as_message(encode_trajectory(stamp_ns, [joint], time_ns=index * int(dt_ns),
+                                        effort=ff[index]), raw)
 
 
 def decode_horizon(msg, dt_ns, joint='axis', *, max_periods=1000):
     """
     Return ``(stamp_ns, ff)`` of a horizon message, or ``(stamp_ns, None)`` if invalid.
 
-    ``ff`` has one value per period ``0 .. last point``, linear between the points
-    (:func:`~ehservo_ros.core.timing.expand_horizon`). Invalid: another joint, no point, a
-    point without exactly one finite effort, a first point not at 0, times not increasing or
-    not whole periods of ``dt_ns``, or a last point beyond ``max_periods`` (the largest
-    ``horizon.steps``: a message must not make the plant expand a huge array).
+    ``msg`` is a message, its serialised bytes or :class:`~ehservo_ros.nodes.cdr.
+    TrajectoryArrays`. ``ff`` has one value per period ``0 .. last point``, linear between
+    the points (:func:`~ehservo_ros.core.timing.expand_horizon`). Invalid: another joint,
+    no point, points without exactly one finite effort each, a first point not at 0, times
+    not increasing or not whole periods of ``dt_ns``, a last point beyond ``max_periods``
+    (the largest ``horizon.steps``: a message must not make the plant expand a huge
+    array), or bytes that are not a trajectory (``stamp_ns`` None).
     """
-    stamp = ns_from_stamp(msg.header.stamp)
-    if list(msg.joint_names) != [joint] or not msg.points:
+    try:
+        t = trajectory_arrays(msg)
+    except CdrError:
+        return None, None
+    stamp = t.stamp_ns
+    if t.joint_names != (joint,) or not t.points or t.effort.shape[1] != 1:
         return stamp, None
-    index, values = [], []
-    for p in msg.points:
-        if len(p.effort) != 1 or not math.isfinite(p.effort[0]):
-            return stamp, None
-        period, rest = divmod(ns_from_stamp(p.time_from_start), int(dt_ns))
-        if rest or (index and period <= index[-1]) or (not index and period != 0) \
-                or period > max_periods:
-            return stamp, None
-        index.append(period)
-        values.append(float(p.effort[0]))
+    values = t.effort[:, 0]
+    index, rest = np.divmod(t.time_ns, int(dt_ns))
+    if not np.all(np.isfinite(values)) or np.any(rest) or index[0] != 0 \
+            or np.any(np.diff(index) <= 0) or index[-1] > max_periods:
+        return stamp, None
     if len(index) == index[-1] + 1:
-        return stamp, values
+        return stamp, values.tolist()
     return stamp, expand_horizon(index, values).tolist()
 
 

@@ -142,7 +142,9 @@ class PlantNode(LoopNode):
             Float64, cfg.command_topic, callback, qos)
         if cfg.mode == 'realtime':
             # issue 14: the controller's horizons, for the late-command rule
-            self.create_subscription(JointTrajectory, cfg.horizon.topic, self._on_horizon, qos)
+            # raw: decoded with numpy (docs/realtime.md, "The trajectories as bytes")
+            self.create_subscription(JointTrajectory, cfg.horizon.topic, self._on_horizon, qos,
+                                     raw=True)
         self.state_msg = JointState()
         self.state_msg.name = [cfg.joint_name]
         self.coast_timer = None

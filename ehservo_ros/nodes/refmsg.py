@@ -32,14 +32,15 @@ Convention (docs/interface.md, "Reference"):
 No other field is used; ``effort`` stays empty.
 """
 
-from builtin_interfaces.msg import Duration
 from ehservo_ros.core.reference import hermite_jerk, Reference, ReferenceBatch
-from ehservo_ros.nodes.common import ns_from_stamp, stamp_from_ns
+from ehservo_ros.nodes.cdr import CdrError, encode_trajectory, trajectory_arrays
 import numpy as np
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from rclpy.serialization import deserialize_message
+from trajectory_msgs.msg import JointTrajectory
 
 __all__ = [
     'PREVIEWS',
+    'as_message',
     'encode_reference',
     'decode_reference',
     'encode_batch',
@@ -52,9 +53,9 @@ __all__ = [
 PREVIEWS = ('taylor', 'sampled')
 
 
-def _duration(ns):
-    ns = int(ns)
-    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+def as_message(data, raw):
+    """Return serialised trajectory ``data`` as it is (``raw``) or as a ``JointTrajectory``."""
+    return data if raw else deserialize_message(data, JointTrajectory)
 
 
 def taylor_preview(ref, h):
@@ -66,7 +67,7 @@ def taylor_preview(ref, h):
 
 
 def encode_reference(stamp_ns, ref, *, joint='axis', horizon_ns=1_000_000, preview=None,
-                     position_only=False, msg=None):
+                     position_only=False, raw=False):
     """
     Return a ``JointTrajectory`` carrying ``ref`` for time ``stamp_ns``.
 
@@ -84,80 +85,77 @@ def encode_reference(stamp_ns, ref, *, joint='axis', horizon_ns=1_000_000, previ
         ``(r, r', r'')`` at t_k + h (the ``'sampled'`` preview); default the Taylor preview.
     position_only : bool
         Send only ``positions = [r]`` (one point).
-    msg : JointTrajectory, optional
-        A message to fill in place (saves allocations in the loop).
+    raw : bool
+        Return the serialised message (``bytes``, what the nodes publish) instead of a
+        message object.
 
     """
-    msg = JointTrajectory() if msg is None else msg
-    msg.header.stamp = stamp_from_ns(stamp_ns)
-    msg.joint_names = [joint]
-    p0 = JointTrajectoryPoint(positions=[float(ref.r)])
     if position_only:
-        msg.points = [p0]
-        return msg
-    p0.velocities = [float(ref.rd)]
-    p0.accelerations = [float(ref.rdd)]
+        return as_message(encode_trajectory(stamp_ns, [joint], time_ns=[0],
+                                            positions=[float(ref.r)]), raw)
     h = horizon_ns / 1e9
     r1, v1, a1 = taylor_preview(ref, h) if preview is None else preview
-    p1 = JointTrajectoryPoint(positions=[float(r1)], velocities=[float(v1)],
-                              accelerations=[float(a1)], time_from_start=_duration(horizon_ns))
-    msg.points = [p0, p1]
-    return msg
+    return as_message(encode_trajectory(
+        stamp_ns, [joint], time_ns=[0, int(horizon_ns)], positions=[float(ref.r), float(r1)],
+        velocities=[float(ref.rd), float(v1)], accelerations=[float(ref.rdd), float(a1)]), raw)
 
 
-def encode_batch(stamp_ns, r, rd, rdd, *, joint='axis', step_ns=1_000_000, msg=None):
+def encode_batch(stamp_ns, r, rd, rdd, *, joint='axis', step_ns=1_000_000, raw=False):
     """
     Return a ``JointTrajectory`` carrying the reference batch ``(r, rd, rdd)`` from ``stamp_ns``.
 
     Point i (of n + 1 >= 2) is at ``time_from_start = i step_ns``, with ``positions = [r[i]]``,
-    ``velocities = [rd[i]]`` and ``accelerations = [rdd[i]]``. ``msg`` is filled in place.
+    ``velocities = [rd[i]]`` and ``accelerations = [rdd[i]]``. ``raw``: the serialised
+    message (``bytes``).
     """
     if len(r) < 2 or not len(r) == len(rd) == len(rdd):
         raise ValueError(f'a reference batch needs >= 2 points with r, rd and rdd each (got '
                          f'{len(r)}, {len(rd)}, {len(rdd)})')
-    msg = JointTrajectory() if msg is None else msg
-    msg.header.stamp = stamp_from_ns(stamp_ns)
-    msg.joint_names = [joint]
-    msg.points = [JointTrajectoryPoint(positions=[float(a)], velocities=[float(b)],
-                                       accelerations=[float(c)],
-                                       time_from_start=_duration(i * step_ns))
-                  for i, (a, b, c) in enumerate(zip(r, rd, rdd))]
-    return msg
+    return as_message(encode_trajectory(
+        stamp_ns, [joint], time_ns=np.arange(len(r), dtype=np.int64) * int(step_ns),
+        positions=r, velocities=rd, accelerations=rdd), raw)
+
+
+def _arrays(msg, joint):
+    """Return ``(stamp_ns, arrays)``: arrays None unless ``msg`` is a trajectory of ``joint``."""
+    try:
+        t = trajectory_arrays(msg)
+    except CdrError:
+        return None, None
+    return t.stamp_ns, (t if t.joint_names == (joint,) else None)
 
 
 def decode_batch(msg, joint='axis'):
     """
     Read a full reference (two or more points at a constant spacing) as a batch.
 
+    ``msg`` is a message, its serialised bytes or :class:`~ehservo_ros.nodes.cdr.
+    TrajectoryArrays`.
+
     Returns
     -------
     tuple
         ``(stamp_ns, ReferenceBatch or None)``: None when the message is not a full
         reference of the joint, its points are not evenly spaced from 0, or a value is not
-        finite (the caller judges the samples with ``check_reference``).
+        finite (the caller judges the samples with ``check_reference``). ``stamp_ns`` is
+        None when the bytes are not a trajectory at all.
 
     """
-    stamp = ns_from_stamp(msg.header.stamp)
-    points = msg.points
-    if list(msg.joint_names) != [joint] or len(points) < 2:
+    stamp, t = _arrays(msg, joint)
+    if t is None or t.points < 2 or any(
+            getattr(t, f).shape[1] != 1 for f in ('positions', 'velocities', 'accelerations')):
         return stamp, None
-    step = ns_from_stamp(points[1].time_from_start)
-    r, rd, rdd = [], [], []
-    for i, p in enumerate(points):
-        if (len(p.positions) != 1 or len(p.velocities) != 1 or len(p.accelerations) != 1
-                or ns_from_stamp(p.time_from_start) != i * step):
-            return stamp, None
-        r.append(p.positions[0])
-        rd.append(p.velocities[0])
-        rdd.append(p.accelerations[0])
-    if step <= 0 or not np.all(np.isfinite([r, rd, rdd])):
+    step = int(t.time_ns[1])
+    r, rd, rdd = t.positions[:, 0], t.velocities[:, 0], t.accelerations[:, 0]
+    if step <= 0 or not np.array_equal(t.time_ns, np.arange(t.points) * step) \
+            or not np.all(np.isfinite([r, rd, rdd])):
         return stamp, None
     return stamp, ReferenceBatch.from_points(r, rd, rdd, step / 1e9)
 
 
 def decode_reference(msg, joint='axis'):
     """
-    Read a reference message.
+    Read a reference: a message object, its serialised bytes or trajectory arrays.
 
     Returns
     -------
@@ -165,32 +163,28 @@ def decode_reference(msg, joint='axis'):
         ``(stamp_ns, Reference or None, kind)`` with kind ``'full'`` (r''' from the Hermite
         segment), ``'no_preview'`` (one point with r, r', r''; r''' = 0),
         ``'position'`` (positions only; the Reference holds r and zero derivatives, for an
-        estimator to complete) or ``'invalid'`` (wrong joint or array lengths; Reference None).
+        estimator to complete) or ``'invalid'`` (wrong joint or array lengths, points not
+        alike; Reference None; ``stamp_ns`` None for bytes that are no trajectory).
 
     """
-    stamp = ns_from_stamp(msg.header.stamp)
-    names = list(msg.joint_names)
-    if names != [joint] or not msg.points:
+    stamp, t = _arrays(msg, joint)
+    if t is None or not t.points or t.positions.shape[1] != 1:
         return stamp, None, 'invalid'
-    p0 = msg.points[0]
-    if len(p0.positions) != 1:
+    r = float(t.positions[0, 0])
+    kv, ka = t.velocities.shape[1], t.accelerations.shape[1]
+    if kv == ka == 0:
+        return stamp, Reference(r, 0.0, 0.0, 0.0), 'position'
+    if kv != 1 or ka != 1:
         return stamp, None, 'invalid'
-    r = p0.positions[0]
-    if not len(p0.velocities) and not len(p0.accelerations):
-        return stamp, Reference(float(r), 0.0, 0.0, 0.0), 'position'
-    if len(p0.velocities) != 1 or len(p0.accelerations) != 1:
+    rd, rdd = float(t.velocities[0, 0]), float(t.accelerations[0, 0])
+    if t.points < 2:
+        return stamp, Reference(r, rd, rdd, 0.0), 'no_preview'
+    h_ns = int(t.time_ns[1] - t.time_ns[0])
+    if h_ns <= 0:
         return stamp, None, 'invalid'
-    rd, rdd = float(p0.velocities[0]), float(p0.accelerations[0])
-    if len(msg.points) < 2:
-        return stamp, Reference(float(r), rd, rdd, 0.0), 'no_preview'
-    p1 = msg.points[1]
-    h_ns = ns_from_stamp(p1.time_from_start) - ns_from_stamp(p0.time_from_start)
-    if (len(p1.positions) != 1 or len(p1.velocities) != 1 or len(p1.accelerations) != 1
-            or h_ns <= 0):
-        return stamp, None, 'invalid'
-    rddd = hermite_jerk(float(r), rd, rdd, float(p1.positions[0]), float(p1.velocities[0]),
-                        float(p1.accelerations[0]), h_ns / 1e9)
-    return stamp, Reference(float(r), rd, rdd, float(rddd)), 'full'
+    rddd = hermite_jerk(r, rd, rdd, float(t.positions[1, 0]), float(t.velocities[1, 0]),
+                        float(t.accelerations[1, 0]), h_ns / 1e9)
+    return stamp, Reference(r, rd, rdd, float(rddd)), 'full'
 
 
 class PositionOnlyEstimator:
