@@ -1,14 +1,15 @@
-"""The trajectory codec against rclpy's own serialisation, both ways (nodes/cdr.py)."""
+"""The loop's byte codecs against rclpy's own serialisation, both ways (nodes/cdr.py)."""
 
 from builtin_interfaces.msg import Duration
 from ehservo_ros.core.validation import check_commands, check_references
 from ehservo_ros.nodes.cdr import CdrError, decode_trajectory, encode_trajectory, FIELDS, \
-    trajectory_arrays
+    JointStateCodec, JointStateData, trajectory_arrays
 from ehservo_ros.nodes.horizon import decode_horizon, encode_horizon
 from ehservo_ros.nodes.refmsg import decode_batch, decode_reference, encode_batch
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 NS = 1_000_000_000
@@ -112,3 +113,30 @@ def test_vector_checks_judge_as_the_scalar_ones():
     assert check_references(rows + [(0.0, float('inf'), 0.0, 0.0)]).reason == 'non_finite'
     assert check_references(rows + [(0.0, 2e9, 0.0, 0.0)]).reason == 'absurd'
     assert not check_references([]).accepted
+
+
+def test_joint_state_codec_matches_rclpy_both_ways_and_reads_any_joint_state():
+    codec = JointStateCodec(['axis'])
+    data = codec.encode(5_123_456_789, [1.5], [-2.0], [3.25])
+    msg = deserialize_message(data, JointState)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == \
+        (5, 123_456_789, '')
+    assert (list(msg.name), list(msg.position), list(msg.velocity), list(msg.effort)) == \
+        (['axis'], [1.5], [-2.0], [3.25])
+    want = JointStateData(5_123_456_789, '', ('axis',), (1.5,), (-2.0,), (3.25,))
+    # rclpy's own bytes (its padding is left unset) and the codec's read the same
+    assert codec.decode(serialize_message(msg)) == want == codec.decode(data)
+    # other names, lengths and frame ids are read field by field, as they are
+    other = JointState(name=['a', 'axis'], position=[1.0, 2.0], velocity=[0.5], effort=[])
+    other.header.frame_id = 'base'
+    other.header.stamp.sec = 7
+    assert codec.decode(serialize_message(other)) == JointStateData(
+        7 * NS, 'base', ('a', 'axis'), (1.0, 2.0), (0.5,), ())
+    two = JointStateCodec(['a', 'axis'], 'base')
+    assert deserialize_message(two.encode(7 * NS, [1.0, 2.0], [0.5, 0.0], [0.0, 1.0]),
+                               JointState).name == ['a', 'axis']
+    for cut in (0, 6, 20, len(data) - 8):
+        with pytest.raises(CdrError):
+            codec.decode(data[:cut])
+    with pytest.raises(CdrError, match='int32'):
+        codec.encode(2 ** 31 * NS, [0.0], [0.0], [0.0])

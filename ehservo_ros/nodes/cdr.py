@@ -1,5 +1,5 @@
 """
-``trajectory_msgs/JointTrajectory`` as serialised CDR bytes and numpy arrays.
+The loop's messages as serialised CDR bytes: trajectories as numpy arrays, joint states.
 
 rclpy builds one Python object per trajectory point (and one per ``time_from_start``) to
 publish a ``JointTrajectory`` and again to hand one to a subscriber: about 0.5 ms at each
@@ -40,6 +40,8 @@ __all__ = [
     'encode_trajectory',
     'decode_trajectory',
     'trajectory_arrays',
+    'JointStateData',
+    'JointStateCodec',
 ]
 
 # plain CDR, little-endian (RTPS encapsulation identifier CDR_LE, options 0)
@@ -314,3 +316,98 @@ def trajectory_arrays(msg) -> TrajectoryArrays:
     stamp = msg.header.stamp
     return TrajectoryArrays(stamp.sec * _NS + stamp.nanosec, str(msg.header.frame_id),
                             tuple(msg.joint_names), *values, times)
+
+
+class JointStateData(NamedTuple):
+    """A ``sensor_msgs/JointState``: its stamp [ns] and fields."""
+
+    stamp_ns: int
+    frame_id: str
+    name: Tuple[str, ...]
+    position: Tuple[float, ...]
+    velocity: Tuple[float, ...]
+    effort: Tuple[float, ...]
+
+
+def _doubles(r):
+    """Read a sequence of doubles at the reader's position."""
+    n = r.count(8)
+    if not n:
+        return ()
+    r.pos += -r.pos % 8
+    if r.pos + 8 * n > r.size:
+        raise CdrError(f'{n} doubles at {r.pos} do not fit in the {r.size}-byte message')
+    values = struct.unpack_from(f'<{n}d', r.data, _HEAD + r.pos)
+    r.pos += 8 * n
+    return values
+
+
+class JointStateCodec:
+    """
+    ``sensor_msgs/JointState`` as bytes, quick for one set of joint names (the plant's state).
+
+    :meth:`encode` writes the names and ``frame_id`` given here; :meth:`decode` reads any
+    joint state: at fixed offsets when its frame id, names and lengths are these (a few
+    byte comparisons; padding is not compared, rmw_fastrtps leaves it unset), else field
+    by field. rclpy's message object costs about 20 us at each end of the 1 kHz state
+    topic, these 2-4 us.
+
+    Parameters
+    ----------
+    names : sequence of str
+        ``name`` (one position, velocity and effort each).
+    frame_id : str
+        ``header.frame_id``.
+
+    """
+
+    def __init__(self, names: Sequence[str], frame_id: str = '') -> None:
+        self.names = tuple(str(x) for x in names)
+        self.frame_id = str(frame_id)
+        n = len(self.names)
+        buf = bytearray(ENCAPSULATION + bytes(8))
+        # the bytes a matching message has as they are: (offset, bytes), no padding
+        self._same = []
+
+        def put(data, align=4):
+            buf.extend(bytes(-(len(buf) - _HEAD) % align))
+            self._same.append((len(buf), bytes(data)))
+            buf.extend(data)
+
+        frame = _string(frame_id)
+        put(_U32.pack(len(frame)) + frame)
+        put(_U32.pack(n))
+        for name in (_string(x) for x in self.names):
+            put(_U32.pack(len(name)) + name)
+        self._at = []
+        for _ in range(3):
+            put(_U32.pack(n))
+            if n:
+                buf.extend(bytes(-(len(buf) - _HEAD) % 8))
+                self._at.append(len(buf))
+                buf.extend(bytes(8 * n))
+        self._template = bytes(buf)
+        self._values = struct.Struct(f'<{n}d')
+
+    def encode(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
+               effort: Sequence[float]) -> bytes:
+        """Return the serialised joint state (one value per name in each sequence)."""
+        buf = bytearray(self._template)
+        _TIME.pack_into(buf, _HEAD, *_split_ns(stamp_ns))
+        for at, values in zip(self._at, (position, velocity, effort)):
+            self._values.pack_into(buf, at, *values)
+        return bytes(buf)
+
+    def decode(self, data: bytes) -> JointStateData:
+        """Return the joint state in ``data`` (:class:`CdrError` if it is none)."""
+        if len(data) >= len(self._template) and data[:2] == ENCAPSULATION[:2] and all(
+                data[at:at + len(part)] == part for at, part in self._same):
+            sec, nsec = _TIME.unpack_from(data, _HEAD)
+            values = [self._values.unpack_from(data, at) for at in self._at] or [(), (), ()]
+            return JointStateData(sec * _NS + nsec, self.frame_id, self.names, *values)
+        r = _Reader(data)
+        sec, nsec = r.take(_TIME)
+        frame_id = r.string()
+        names = tuple(r.string() for _ in range(r.count(5)))
+        return JointStateData(sec * _NS + nsec, frame_id, names, _doubles(r), _doubles(r),
+                              _doubles(r))

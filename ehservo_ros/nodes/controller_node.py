@@ -46,8 +46,8 @@ from ehservo_ros.core.reference import CLOCK_TOLERANCE, reference_time, Referenc
 from ehservo_ros.core.safety import SafetyParams, TripMonitor
 from ehservo_ros.core.timing import CommandHorizon, HorizonParams, HorizonSender, state_answer
 from ehservo_ros.core.validation import check_joint_sample, check_references, Verdict
-from ehservo_ros.nodes.cdr import CdrError, trajectory_arrays
-from ehservo_ros.nodes.common import (data_qos, LoopNodeParams, MODES, ns_from_stamp, run_node,
+from ehservo_ros.nodes.cdr import CdrError, JointStateCodec, trajectory_arrays
+from ehservo_ros.nodes.common import (data_qos, LoopNodeParams, MODES, run_node,
                                       step_ns)
 from ehservo_ros.nodes.horizon import DelayInjector, encode_horizon
 from ehservo_ros.nodes.loopnode import LoopNode
@@ -158,7 +158,8 @@ class ControllerNode(LoopNode):
         qos = data_qos(cfg.qos_depth)
         self.cmd_pub = self.create_publisher(Float64, cfg.command_topic,
                                              data_qos(cfg.qos_depth, transient_local=True))
-        self.create_subscription(JointState, cfg.state_topic, self._on_state, qos)
+        self.create_subscription(JointState, cfg.state_topic, self._on_state, qos, raw=True)
+        self.state_codec = JointStateCodec([cfg.joint_name])
         self.ref_sub = self.create_subscription(
             JointTrajectory, cfg.reference_topic, self._on_reference,
             data_qos(cfg.qos_depth, transient_local=True), raw=True)
@@ -272,7 +273,13 @@ class ControllerNode(LoopNode):
 
     def _on_state(self, msg):
         cfg = self.cfg
-        stamp = ns_from_stamp(msg.header.stamp)
+        try:
+            # raw bytes: a message object cost several times more (nodes/cdr.py)
+            msg = self.state_codec.decode(msg)
+        except CdrError:
+            self._reject('joint state', Verdict(False, None, 'bad_length'))
+            return
+        stamp = msg.stamp_ns
         verdict = check_joint_sample(
             msg.name, msg.position, msg.velocity, msg.effort, joint=cfg.joint_name,
             stamp_ns=stamp, last_stamp_ns=self.last_state_ns)

@@ -36,6 +36,7 @@ from ehservo_ros.core.plant_params import PlantParams
 from ehservo_ros.core.safety import SafetyParams
 from ehservo_ros.core.station import PlantStation, stop_step
 from ehservo_ros.core.timing import HorizonParams
+from ehservo_ros.nodes.cdr import JointStateCodec
 from ehservo_ros.nodes.common import (data_qos, LoopNodeParams, MODES, run_node, stamp_from_ns,
                                       step_ns)
 from ehservo_ros.nodes.horizon import decode_horizon
@@ -145,8 +146,7 @@ class PlantNode(LoopNode):
             # raw: decoded with numpy (docs/realtime.md, "The trajectories as bytes")
             self.create_subscription(JointTrajectory, cfg.horizon.topic, self._on_horizon, qos,
                                      raw=True)
-        self.state_msg = JointState()
-        self.state_msg.name = [cfg.joint_name]
+        self.state_codec = JointStateCodec([cfg.joint_name])
         self.coast_timer = None
         self.lockstep = None
         self._ready_since = None
@@ -240,20 +240,16 @@ class PlantNode(LoopNode):
     def _publish_state(self, stamp_ns):
         """Publish the measurement of the current state stamped ``stamp_ns``."""
         meas = self.station.measure()
-        msg = self.state_msg
-        msg.header.stamp = stamp_from_ns(stamp_ns)
-        msg.position = [float(meas.angle)]
-        msg.velocity = [float(meas.speed)]
-        msg.effort = [float(meas.torque)]
-        self.state_pub.publish(msg)
+        # as bytes: a message object cost several times more (nodes/cdr.py)
+        self.state_pub.publish(self.state_codec.encode(
+            stamp_ns, (float(meas.angle),), (float(meas.speed),), (float(meas.torque),)))
         self.count(self.cfg.state_topic)
-        return msg.header.stamp
 
     def _publish_step(self, k, clock):
         """Lockstep: publish the state of step k, then /clock = t_k when ``clock``."""
-        stamp = self._publish_state(k * self.dt_ns)
+        self._publish_state(k * self.dt_ns)
         if clock:
-            self.clock_pub.publish(ClockMsg(clock=stamp))
+            self.clock_pub.publish(ClockMsg(clock=stamp_from_ns(k * self.dt_ns)))
             self.count('/clock')
 
     # -- the start gate ----------------------------------------------------------------------
