@@ -1,22 +1,24 @@
 """
-What the loop's trajectories cost to write and read: rclpy's message objects or bytes.
+What the loop's messages cost to write and read: rclpy's message objects or bytes.
 
 ``python benchmarks/trajectory_codec.py [--json] [--count N]``
 
-The two ``trajectory_msgs/JointTrajectory`` messages of the real-time loop, as the nodes
-send them: the command node's reference batch (``node.batch_span`` + 1 points, every
-``node.batch`` periods; config/command.yaml) and the controller's command horizon (the
+The messages of the real-time loop that the nodes write and read as bytes: the command
+node's reference batch (``trajectory_msgs/JointTrajectory``, ``node.batch_span`` + 1 points,
+every ``node.batch`` periods; config/command.yaml), the controller's command horizon (the
 default ``node.horizon`` of the 1 deg 5 Hz sine at t = 0.6 s, every ``horizon.every``
-periods). Each is written and read both ways in one run, interleaved: as rclpy message
-objects (``encode_*`` then ``rclpy.serialization.serialize_message`` at the writer,
-``deserialize_message`` then ``decode_*`` at the reader: what the nodes did before
-2026-12-23) and as bytes (``raw=True`` and the raw subscription's bytes:
+periods) and the plant's joint state (every period). Each is written and read both ways in
+one run, interleaved: as rclpy message objects (the message filled in, then
+``rclpy.serialization.serialize_message`` at the writer; ``deserialize_message`` and its
+reading at the reader: what the nodes did before 2026-12-23) and as bytes (``raw=True``,
+:class:`~ehservo_ros.nodes.cdr.JointStateCodec`, and the raw subscription's bytes:
 :mod:`ehservo_ros.nodes.cdr`). CPU time per message from the process clock; JSON
 ``{"batch": {"points", "objects_write_us", "objects_read_us", "bytes_write_us",
-"bytes_read_us", "ratio_objects_vs_bytes", "every"}, "horizon": {...},
-"saved_pct_of_a_core": {"command_node", "controller_node", "plant_node"}}``, the last
-being what bytes save each node at 1 kHz (the controller reads batches and writes
-horizons; a ratio of CPU to wall time, like ``cpu_pct`` of ``benchmarks/realtime.py``).
+"bytes_read_us", "ratio_objects_vs_bytes", "every"}, "horizon": {...}, "joint_state":
+{...}, "saved_pct_of_a_core": {"command_node", "controller_node", "plant_node"}}``, the last
+being what bytes save each node at 1 kHz (the controller reads batches and joint states
+and writes horizons; a ratio of CPU to wall time, like ``cpu_pct`` of
+``benchmarks/realtime.py``).
 """
 
 import argparse
@@ -29,14 +31,17 @@ import time
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from builtin_interfaces.msg import Time  # noqa: E402
 from ehservo_ros.core.paramspec import load_ros_parameters  # noqa: E402
 from ehservo_ros.core.plant_params import PlantParams  # noqa: E402
 from ehservo_ros.core.signals import Sine  # noqa: E402
 from ehservo_ros.core.timing import CommandHorizon, HorizonParams  # noqa: E402
+from ehservo_ros.nodes.cdr import JointStateCodec  # noqa: E402
 from ehservo_ros.nodes.horizon import decode_horizon, encode_horizon  # noqa: E402
 from ehservo_ros.nodes.refmsg import decode_batch, encode_batch  # noqa: E402
 import numpy as np  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 DT_NS = 1_000_000
@@ -49,14 +54,13 @@ def _cpu_us(fn, count):
     return 1e6 * (time.process_time() - start) / count
 
 
-def _both_ways(write, read, count):
+def _both_ways(write, read, count, kind=JointTrajectory):
     """Return the four costs of ``write(raw)`` -> data and ``read(data)`` [us of CPU]."""
     as_object, as_bytes = write(False), write(True)
     wire = serialize_message(as_object)
     return {
         'objects_write_us': _cpu_us(lambda: serialize_message(write(False)), count),
-        'objects_read_us': _cpu_us(
-            lambda: read(deserialize_message(wire, JointTrajectory)), count),
+        'objects_read_us': _cpu_us(lambda: read(deserialize_message(wire, kind)), count),
         'bytes_write_us': _cpu_us(lambda: write(True), count),
         'bytes_read_us': _cpu_us(lambda: read(as_bytes), count),
     }
@@ -80,8 +84,23 @@ def measure(count):
     horizon = _both_ways(lambda raw: encode_horizon(1, ff, DT_NS, knots=knots, raw=raw),
                          lambda data: decode_horizon(data, DT_NS), count)
     horizon.update(points=len(knots), every=hz.every)
-    out = {'batch': batch, 'horizon': horizon}
-    for r in out.values():
+    codec, msg = JointStateCodec(['axis']), JointState(name=['axis'])
+
+    def write_state(raw):
+        if raw:
+            return codec.encode(5_000_000_123, (0.1,), (0.2,), (0.3,))
+        msg.header.stamp = Time(sec=5, nanosec=123)
+        msg.position, msg.velocity, msg.effort = [0.1], [0.2], [0.3]
+        return msg
+
+    def read_state(data):
+        state = codec.decode(data) if isinstance(data, bytes) else data
+        return state.name, state.position, state.velocity, state.effort
+
+    state = _both_ways(write_state, read_state, count, JointState)
+    state.update(points=1, every=1)
+    out = {'batch': batch, 'horizon': horizon, 'joint_state': state}
+    for r in list(out.values()):
         r['ratio_objects_vs_bytes'] = ((r['objects_write_us'] + r['objects_read_us'])
                                        / (r['bytes_write_us'] + r['bytes_read_us']))
 
@@ -91,8 +110,9 @@ def measure(count):
 
     out['saved_pct_of_a_core'] = {
         'command_node': saved('batch', 'write'),
-        'controller_node': saved('batch', 'read') + saved('horizon', 'write'),
-        'plant_node': saved('horizon', 'read'),
+        'controller_node': (saved('batch', 'read') + saved('horizon', 'write')
+                            + saved('joint_state', 'read')),
+        'plant_node': saved('horizon', 'read') + saved('joint_state', 'write'),
     }
     return out
 
@@ -109,7 +129,7 @@ def main(argv=None):
     if args.json:
         print(json.dumps(out))
         return 0
-    for name in ('batch', 'horizon'):
+    for name in ('batch', 'horizon', 'joint_state'):
         r = out[name]
         print(f'{name} ({r["points"]} points, every {r["every"]} periods): objects write '
               f'{r["objects_write_us"]:.0f} / read {r["objects_read_us"]:.0f} us, bytes write '

@@ -5,7 +5,7 @@ rclpy builds one Python object per trajectory point (and one per ``time_from_sta
 publish a ``JointTrajectory`` and again to hand one to a subscriber: about 0.5 ms at each
 end for the 31 points of a reference batch, 0.2-0.3 ms for a 12-point command horizon, 3 to
 7 times what the bytes cost (``python benchmarks/trajectory_codec.py``; docs/realtime.md,
-"The trajectories as bytes"). The loop sends one batch every tenth
+"The messages as bytes"). The loop sends one batch every tenth
 period and one horizon every fifth, so those objects took several percent of a core in
 the command node, the controller and the plant each. rclpy publishes ``bytes`` as they are
 (``Publisher.publish``) and gives a ``raw=True`` subscription the bytes it got: the nodes
@@ -349,8 +349,8 @@ class JointStateCodec:
     :meth:`encode` writes the names and ``frame_id`` given here; :meth:`decode` reads any
     joint state: at fixed offsets when its frame id, names and lengths are these (a few
     byte comparisons; padding is not compared, rmw_fastrtps leaves it unset), else field
-    by field. rclpy's message object costs about 20 us at each end of the 1 kHz state
-    topic, these 2-4 us.
+    by field. Filling and serialising rclpy's message object costs about 11 us, reading one
+    18 us; these 2 and 3 us (``python benchmarks/trajectory_codec.py``, ``joint_state``).
 
     Parameters
     ----------

@@ -143,7 +143,7 @@ class PlantNode(LoopNode):
             Float64, cfg.command_topic, callback, qos)
         if cfg.mode == 'realtime':
             # issue 14: the controller's horizons, for the late-command rule
-            # raw: decoded with numpy (docs/realtime.md, "The trajectories as bytes")
+            # raw: decoded with numpy (docs/realtime.md, "The messages as bytes")
             self.create_subscription(JointTrajectory, cfg.horizon.topic, self._on_horizon, qos,
                                      raw=True)
         self.state_codec = JointStateCodec([cfg.joint_name])
