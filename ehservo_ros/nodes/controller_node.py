@@ -222,11 +222,12 @@ class ControllerNode(LoopNode):
     def _on_reference(self, msg):
         cfg = self.cfg
         try:
-            # raw bytes (the subscription is raw: docs/realtime.md, "The trajectories as
+            # raw bytes (the subscription is raw: docs/realtime.md, "The messages as
             # bytes"), read once for both decoders below
             msg = trajectory_arrays(msg)
         except CdrError:
             # points with different numbers of values (or bytes that are no trajectory)
+            self.ref_kinds['invalid'] = self.ref_kinds.get('invalid', 0) + 1
             self._reject('reference', Verdict(False, None, 'bad_length'))
             return
         stamp, ref, kind = decode_reference(msg, cfg.joint_name)

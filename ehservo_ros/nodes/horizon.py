@@ -56,7 +56,8 @@ def decode_horizon(msg, dt_ns, joint='axis', *, max_periods=1000):
     no point, points without exactly one finite effort each, a first point not at 0, times
     not increasing or not whole periods of ``dt_ns``, a last point beyond ``max_periods``
     (the largest ``horizon.steps``: a message must not make the plant expand a huge
-    array), or bytes that are not a trajectory (``stamp_ns`` None).
+    array), or points with different numbers of values or bytes that are not a trajectory
+    (then ``stamp_ns`` is None too).
     """
     try:
         t = trajectory_arrays(msg)
