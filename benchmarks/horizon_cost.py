@@ -4,12 +4,15 @@ What one command horizon costs in Python: every period a point, or a point every
 ``python benchmarks/horizon_cost.py [--json] [--count N]``
 
 For ``node.horizon.knot`` 1 and the default, on the 1 deg 5 Hz sine: the prediction
-(:meth:`~ehservo_ros.core.timing.CommandHorizon.feedforward`), building and serialising the
-message (:func:`~ehservo_ros.nodes.horizon.encode_horizon`, ``rclpy.serialization``), and
-deserialising and decoding it as the plant does. CPU time per horizon from the process
-clock, the two cases interleaved in one run; JSON ``{"knot_1": {...}, "knot_5": {...},
-"ratio_full_vs_sparse"}`` with ``points`` (median and 90th percentile over 0.2-1.2 s of the
-sine) and ``predict_us``, ``encode_us``, ``decode_us`` per case.
+(:meth:`~ehservo_ros.core.timing.CommandHorizon.feedforward`), writing the message as the
+controller does and reading it as the plant does (as bytes since 2026-12-23:
+:func:`~ehservo_ros.nodes.horizon.encode_horizon` with ``raw=True``,
+:func:`~ehservo_ros.nodes.horizon.decode_horizon`; before, rclpy message objects and
+``rclpy.serialization``, which ``benchmarks/trajectory_codec.py`` still measures). CPU
+time per horizon from the process clock, the two cases interleaved in one run; JSON
+``{"knot_1": {...}, "knot_5": {...}, "ratio_full_vs_sparse"}`` with ``points`` (median and
+90th percentile over 0.2-1.2 s of the sine) and ``predict_us``, ``encode_us``,
+``decode_us`` per case.
 """
 
 import argparse
@@ -27,25 +30,30 @@ from ehservo_ros.core.signals import Sine  # noqa: E402
 from ehservo_ros.core.timing import CommandHorizon, HorizonParams  # noqa: E402
 from ehservo_ros.nodes.horizon import decode_horizon, encode_horizon  # noqa: E402
 import numpy as np  # noqa: E402
-from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 DT_NS = 1_000_000
 
 
-def _cpu_us(fn, count):
+def cpu_us(fn, count):
+    """Return the CPU time of one call of ``fn`` [us], the mean of ``count`` calls."""
     start = time.process_time()
     for _ in range(count):
         fn()
     return 1e6 * (time.process_time() - start) / count
 
 
-def measure(knot, count):
-    """Return the costs of one horizon with ``knot`` [us of CPU] and its point counts."""
+def sine_predictor(knot=None):
+    """Return the default horizon's predictor with ``knot`` (None: the default) and the sine."""
     hz = HorizonParams()
     pred = CommandHorizon('smc_plus', PlantParams(), dt=DT_NS / 1e9, steps=hz.steps,
-                          every=hz.every, knot=knot, tolerance=hz.tolerance)
-    sig = Sine(amplitude=math.radians(1.0), frequency=5.0)
+                          every=hz.every, knot=hz.knot if knot is None else knot,
+                          tolerance=hz.tolerance)
+    return pred, Sine(amplitude=math.radians(1.0), frequency=5.0)
+
+
+def measure(knot, count):
+    """Return the costs of one horizon with ``knot`` [us of CPU] and its point counts."""
+    pred, sig = sine_predictor(knot)
     points = []
     for t in np.arange(0.2, 1.2, 0.005):
         pred.feedforward(t, sig.evaluate(t))
@@ -53,15 +61,14 @@ def measure(knot, count):
     ref = sig.evaluate(0.6)
     ff = pred.feedforward(0.6, ref)
     knots = pred.knots
-    data = serialize_message(encode_horizon(1, ff, DT_NS, knots=knots))
+    data = encode_horizon(1, ff, DT_NS, knots=knots, raw=True)
     return {
         'points_median': float(np.median(points)),
         'points_p90': float(np.percentile(points, 90)),
-        'predict_us': _cpu_us(lambda: pred.feedforward(0.6, ref), count),
-        'encode_us': _cpu_us(lambda: serialize_message(
-            encode_horizon(1, ff, DT_NS, knots=knots)), count),
-        'decode_us': _cpu_us(lambda: decode_horizon(
-            deserialize_message(data, JointTrajectory), DT_NS), count),
+        'predict_us': cpu_us(lambda: pred.feedforward(0.6, ref), count),
+        'encode_us': cpu_us(lambda: encode_horizon(1, ff, DT_NS, knots=knots, raw=True),
+                            count),
+        'decode_us': cpu_us(lambda: decode_horizon(data, DT_NS), count),
     }
 
 

@@ -8,9 +8,10 @@ node's reference batch (``trajectory_msgs/JointTrajectory``, ``node.batch_span``
 every ``node.batch`` periods; config/command.yaml), the controller's command horizon (the
 default ``node.horizon`` of the 1 deg 5 Hz sine at t = 0.6 s, every ``horizon.every``
 periods) and the plant's joint state (every period). Each is written and read both ways in
-one run, interleaved: as rclpy message objects (the message filled in, then
-``rclpy.serialization.serialize_message`` at the writer; ``deserialize_message`` and its
-reading at the reader: what the nodes did before 2026-12-23) and as bytes (``raw=True``,
+one run, interleaved: as rclpy message objects (built point by point and filled in, then
+``rclpy.serialization.serialize_message`` at the writer, as the nodes did before
+2026-12-23; ``deserialize_message`` and the same decoder at the reader, which then reads
+the object's fields in Python as the old decoders did) and as bytes (``raw=True``,
 :class:`~ehservo_ros.nodes.cdr.JointStateCodec`, and the raw subscription's bytes:
 :mod:`ehservo_ros.nodes.cdr`). CPU time per message from the process clock; JSON
 ``{"batch": {"points", "objects_write_us", "objects_read_us", "bytes_write_us",
@@ -26,32 +27,32 @@ import json
 import math
 from pathlib import Path
 import sys
-import time
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from builtin_interfaces.msg import Time  # noqa: E402
+from builtin_interfaces.msg import Duration, Time  # noqa: E402
 from ehservo_ros.core.paramspec import load_ros_parameters  # noqa: E402
-from ehservo_ros.core.plant_params import PlantParams  # noqa: E402
 from ehservo_ros.core.signals import Sine  # noqa: E402
-from ehservo_ros.core.timing import CommandHorizon, HorizonParams  # noqa: E402
-from ehservo_ros.nodes.cdr import JointStateCodec  # noqa: E402
+from ehservo_ros.nodes.cdr import FIELDS, JointStateCodec  # noqa: E402
 from ehservo_ros.nodes.horizon import decode_horizon, encode_horizon  # noqa: E402
 from ehservo_ros.nodes.refmsg import decode_batch, encode_batch  # noqa: E402
+from horizon_cost import cpu_us, DT_NS, sine_predictor  # noqa: E402
 import numpy as np  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory  # noqa: E402
-
-DT_NS = 1_000_000
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 
-def _cpu_us(fn, count):
-    start = time.process_time()
-    for _ in range(count):
-        fn()
-    return 1e6 * (time.process_time() - start) / count
+def _as_objects(stamp_ns, time_ns, **fields):
+    """Build the trajectory from rclpy objects, point by point, as the nodes did before."""
+    msg = JointTrajectory(joint_names=['axis'])
+    msg.header.stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+    msg.points = [JointTrajectoryPoint(
+        **{f: [float(fields[f][i])] for f in FIELDS if f in fields},
+        time_from_start=Duration(sec=int(t) // 1_000_000_000, nanosec=int(t) % 1_000_000_000))
+        for i, t in enumerate(time_ns)]
+    return msg
 
 
 def _both_ways(write, read, count, kind=JointTrajectory):
@@ -59,10 +60,10 @@ def _both_ways(write, read, count, kind=JointTrajectory):
     as_object, as_bytes = write(False), write(True)
     wire = serialize_message(as_object)
     return {
-        'objects_write_us': _cpu_us(lambda: serialize_message(write(False)), count),
-        'objects_read_us': _cpu_us(lambda: read(deserialize_message(wire, kind)), count),
-        'bytes_write_us': _cpu_us(lambda: write(True), count),
-        'bytes_read_us': _cpu_us(lambda: read(as_bytes), count),
+        'objects_write_us': cpu_us(lambda: serialize_message(write(False)), count),
+        'objects_read_us': cpu_us(lambda: read(deserialize_message(wire, kind)), count),
+        'bytes_write_us': cpu_us(lambda: write(True), count),
+        'bytes_read_us': cpu_us(lambda: read(as_bytes), count),
     }
 
 
@@ -73,17 +74,18 @@ def measure(count):
     sig = Sine(amplitude=math.radians(1.0), frequency=5.0)
     ref = sig.evaluate(t)
     r, rd, rdd = (np.asarray(v, dtype=float) for v in (ref.r, ref.rd, ref.rdd))
-    batch = _both_ways(lambda raw: encode_batch(1, r, rd, rdd, step_ns=DT_NS, raw=raw),
-                       decode_batch, count)
+    steps = np.arange(len(t)) * DT_NS
+    batch = _both_ways(lambda raw: encode_batch(1, r, rd, rdd, step_ns=DT_NS, raw=True) if raw
+                       else _as_objects(1, steps, positions=r, velocities=rd,
+                                        accelerations=rdd), decode_batch, count)
     batch.update(points=len(t), every=batching['batch'])
-    hz = HorizonParams()
-    pred = CommandHorizon('smc_plus', PlantParams(), dt=DT_NS / 1e9, steps=hz.steps,
-                          every=hz.every, knot=hz.knot, tolerance=hz.tolerance)
+    pred, _ = sine_predictor()
     ff = pred.feedforward(0.6, sig.evaluate(0.6))
     knots = pred.knots
-    horizon = _both_ways(lambda raw: encode_horizon(1, ff, DT_NS, knots=knots, raw=raw),
+    horizon = _both_ways(lambda raw: encode_horizon(1, ff, DT_NS, knots=knots, raw=True) if raw
+                         else _as_objects(1, knots * DT_NS, effort=ff[knots]),
                          lambda data: decode_horizon(data, DT_NS), count)
-    horizon.update(points=len(knots), every=hz.every)
+    horizon.update(points=len(knots), every=pred.every)
     codec, msg = JointStateCodec(['axis']), JointState(name=['axis'])
 
     def write_state(raw):

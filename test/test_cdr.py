@@ -140,3 +140,14 @@ def test_joint_state_codec_matches_rclpy_both_ways_and_reads_any_joint_state():
             codec.decode(data[:cut])
     with pytest.raises(CdrError, match='int32'):
         codec.encode(2 ** 31 * NS, [0.0], [0.0], [0.0])
+    with pytest.raises(CdrError, match='1 joints'):
+        codec.encode(0, [0.0, 1.0], [0.0], [0.0])
+
+
+def test_a_trajectory_without_points_is_written_from_flat_empty_values():
+    data = encode_trajectory(3, ['axis'], time_ns=[], positions=[], effort=[])
+    msg = deserialize_message(data, JointTrajectory)
+    assert (list(msg.joint_names), len(msg.points)) == (['axis'], 0)
+    assert decode_trajectory(data).points == 0
+    with pytest.raises(CdrError, match='2 points, time_ns 3'):
+        encode_trajectory(0, ['axis'], time_ns=[0, 1, 2], positions=[[0.0], [1.0]])

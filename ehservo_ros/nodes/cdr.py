@@ -2,8 +2,8 @@
 The loop's messages as serialised CDR bytes: trajectories as numpy arrays, joint states.
 
 rclpy builds one Python object per trajectory point (and one per ``time_from_start``) to
-publish a ``JointTrajectory`` and again to hand one to a subscriber: about 0.5 ms at each
-end for the 31 points of a reference batch, 0.2-0.3 ms for a 12-point command horizon, 3 to
+publish a ``JointTrajectory`` and again to hand one to a subscriber: 0.3-0.5 ms at each
+end for the 31 points of a reference batch, 0.1-0.2 ms for a 12-point command horizon, 3 to
 7 times what the bytes cost (``python benchmarks/trajectory_codec.py``; docs/realtime.md,
 "The messages as bytes"). The loop sends one batch every tenth
 period and one horizon every fifth, so those objects took several percent of a core in
@@ -188,7 +188,9 @@ def encode_trajectory(stamp_ns: int, joint_names: Sequence[str], *, time_ns: Seq
     values = []
     for name, v in zip(FIELDS, (positions, velocities, accelerations, effort)):
         a = np.zeros((n, 0)) if v is None else np.asarray(v, dtype='<f8')
-        a = a.reshape(n, -1) if a.ndim < 2 else a
+        if a.ndim < 2:
+            # one value per point; no point: no value either
+            a = a.reshape(n, -1) if a.size else np.zeros((n, 0))
         if a.shape[0] != n:
             raise CdrError(f'{name} has {a.shape[0]} points, time_ns {n}')
         values.append(a)
@@ -349,8 +351,9 @@ class JointStateCodec:
     :meth:`encode` writes the names and ``frame_id`` given here; :meth:`decode` reads any
     joint state: at fixed offsets when its frame id, names and lengths are these (a few
     byte comparisons; padding is not compared, rmw_fastrtps leaves it unset), else field
-    by field. Filling and serialising rclpy's message object costs about 11 us, reading one
-    18 us; these 2 and 3 us (``python benchmarks/trajectory_codec.py``, ``joint_state``).
+    by field. Filling and serialising rclpy's message object costs about 9 us, reading one
+    16-18 us; these 2 and 3-4 us (``python benchmarks/trajectory_codec.py``,
+    ``joint_state``).
 
     Parameters
     ----------
@@ -395,6 +398,9 @@ class JointStateCodec:
         buf = bytearray(self._template)
         _TIME.pack_into(buf, _HEAD, *_split_ns(stamp_ns))
         for at, values in zip(self._at, (position, velocity, effort)):
+            if len(values) != len(self.names):
+                raise CdrError(f'{len(values)} values for the {len(self.names)} joints '
+                               f'{self.names}')
             self._values.pack_into(buf, at, *values)
         return bytes(buf)
 
