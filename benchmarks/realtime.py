@@ -75,7 +75,8 @@ from ehservo_ros.rosenv import ensure_loopback  # noqa: E402
 ensure_loopback()
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 101))
 
-from ehservo_ros.cli.run import Experiment, recorder_available, run_experiment  # noqa: E402,I100
+from ehservo_ros.cli.run import (  # noqa: E402,I100
+    Experiment, plant_stepping, recorder_available, run_experiment)
 from ehservo_ros.nodes.pingpong import measure as pingpong  # noqa: E402
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
@@ -88,13 +89,6 @@ SETPOINTS = (0.5, -0.3, 0.0)
 SETPOINT_WAIT = 30.0
 
 
-def _plant_stepping(out):
-    """Whether the run's plant has logged its first real-time step."""
-    from ehservo_ros.nodes.plant_node import FIRST_STEP_LOG
-    log = Path(out) / 'logs' / 'plant_node.log'
-    return log.exists() and FIRST_STEP_LOG in log.read_text(errors='replace')
-
-
 def _send_setpoints(out, duration, stop):
     """Wait for the plant's first step, then send the setpoints every ``duration / 3``."""
     from ehservo_ros.cli.setpoint import publish_setpoint
@@ -102,7 +96,7 @@ def _send_setpoints(out, duration, stop):
     # moves the reference away from an axis that is not yet simulated (a step of the whole
     # move, tripping following_error at the first state: two runs did)
     deadline = time.monotonic() + 120
-    while not stop.is_set() and not _plant_stepping(out) and time.monotonic() < deadline:
+    while not stop.is_set() and not plant_stepping(out) and time.monotonic() < deadline:
         time.sleep(0.1)
     time.sleep(1.0)
     sent = []

@@ -362,7 +362,8 @@ def wait_for_traffic(net, *, packets_per_s=300.0, seconds=1.0, timeout=60.0):
     start-up, hence the sustained rate. Not near 1000: the plant's mean period was 1.1-1.8
     ms in the real-time benchmark runs of 2026-12-20 (``period_mean_us`` of
     benchmarks/realtime.py), and at 700 packets/s the wait once lasted until the end of an
-    8 s run of test_two_hosts.py. Raises ``TimeoutError``.
+    8 s run of test_two_hosts.py. Discovery alone can reach the rate before the plant's
+    first step: wait for that first (``cli.run.plant_stepping``). Raises ``TimeoutError``.
     """
     deadline = time.monotonic() + timeout
     window = 0.25

@@ -13,6 +13,7 @@ import os
 import signal
 import time
 
+from ehservo_ros.cli.run import plant_stepping
 from ehservo_ros.netns import netns_unavailable, run_split, TwoHosts, wait_for_traffic
 import numpy as np
 import pytest
@@ -110,15 +111,24 @@ class Fault:
 def realtime_run(tmp_path, name, inject, duration=8.0):
     """Run 8 s of real time split over two hosts; ``inject(net, fault)`` once the loop runs."""
     fault = Fault()
+    out = tmp_path / name
 
     def during(net):
+        # the plant's first step first: traffic alone is not the loop (discovery sent 300
+        # packets a second for a second while the plant still waited for the recorder, and
+        # a fresh clone's run had the fault 4.3 s before the first joint state, 2026-12-23)
+        deadline = time.monotonic() + 60.0
+        while not plant_stepping(out):
+            if time.monotonic() > deadline:
+                raise TimeoutError('the plant did not step within 60 s')
+            time.sleep(0.05)
         wait_for_traffic(net)
         time.sleep(1.5)
         inject(net, fault)
 
     with TwoHosts() as net:
-        code, summary = run_split(experiment(name, 'realtime', duration), tmp_path / name,
-                                  net, during=during)
+        code, summary = run_split(experiment(name, 'realtime', duration), out, net,
+                                  during=during)
     return code, summary, fault
 
 

@@ -21,7 +21,7 @@ from ehservo_ros.nodes.procs import NodeProcess, stop_all
 import yaml
 
 __all__ = ['CONFIG_HELP', 'Experiment', 'load_experiment', 'run_experiment', 'link_latest',
-           'add_parser']
+           'plant_stepping', 'add_parser']
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -183,6 +183,21 @@ def _write_params(path, node, values):
 def stats_path(out, node):
     """Return the file a loop node writes its final statistics to (``node.stats_file``)."""
     return Path(out) / 'stats' / f'{node}.json'
+
+
+def plant_stepping(out):
+    """
+    Return whether the plant of a run in ``out`` has logged its first real-time step.
+
+    Until then it waits for its peers and the recorder: traffic on the wire or a running
+    process does not say the loop runs (discovery alone sends hundreds of packets a second).
+    """
+    from ehservo_ros.nodes.plant_node import FIRST_STEP_LOG
+    log = Path(out) / 'logs' / 'plant_node.log'
+    try:
+        return FIRST_STEP_LOG in log.read_text(errors='replace')
+    except OSError:
+        return False
 
 
 def read_stats(out, node):
