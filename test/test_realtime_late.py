@@ -5,7 +5,9 @@ Plant, controller and command node in real time at normal scheduling priority, a
 process spinning on one core, the controller stalled 8 ms every 150 ms on purpose
 (``node.inject_delay``): the README's setpoints (0.5, -0.3, 0 rad) are reached within
 1 mrad each, no trip latches, and the plant did meet missed deadlines (the test tests the
-late-command rule, not a quiet machine).
+late-command rule, not a quiet machine). With longer stalls (0.3 s every second, no hog) the
+reference governor re-plans the moves the stalls interrupt, and the same run without it trips
+or misses a target.
 """
 
 from pathlib import Path
@@ -41,21 +43,20 @@ def _first_setpoint(value):
     assert proc.returncode == 0, proc.stderr
 
 
-# Issue 14 is open: on this 2-core machine the loop at normal priority with a hog still trips
-# at times (7 of 7 runs failed at load average 2-8 from other jobs, 1 of 1 passed on a quieter
-# machine, 2026-12-17): a known defect, reported by XFAIL/XPASS in every run, not hidden
-@pytest.mark.xfail(strict=False, reason='issue 14 open: a starved controller at normal '
-                   'priority with a CPU hog can still trip (following_error/overpressure)')
-def test_setpoints_reached_at_normal_priority_with_hog_and_injected_delays(peer, tmp_path):
+def _run_setpoints(peer, tmp_path, controller_args, *, hog):
+    """
+    Run plant, controller and command node in real time and send the README's setpoints.
+
+    Returns ``(reached, diagnostics, codes, logs)``: the angle at the end of each hold, the
+    last status of each node (``{node: values}``), the exit codes and the logs' tails.
+    """
     states = peer.record(JointState, '/joint_states')
-    hog = subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+    busy = subprocess.Popen([sys.executable, '-c', 'while True: pass']) if hog else None
     rt = ['-p', 'node.mode:=realtime', '-p', 'node.diagnostics_period:=0.5']
     procs = []
     try:
         procs.append(NodeProcess('controller_node', [CONFIG / 'controller.yaml'],
-                                 rt + ['-p', 'node.inject_delay:=0.008',
-                                       '-p', 'node.inject_delay_every:=0.15'],
-                                 log_dir=tmp_path))
+                                 rt + list(controller_args), log_dir=tmp_path))
         procs.append(NodeProcess('command_node', [CONFIG / 'command.yaml'],
                                  rt + ['-p', 'profile:=setpoint'], log_dir=tmp_path))
         procs.append(NodeProcess('plant_node', [CONFIG / 'plant.yaml'],
@@ -71,22 +72,70 @@ def test_setpoints_reached_at_normal_priority_with_hog_and_injected_delays(peer,
                 setpoint.publish(Float64(data=target))
             peer.spin(HOLD)
             reached.append(states[-1].position[0])
-        plant = peer.last_diag('plant_node')
-        ctl = peer.last_diag('controller_node')
+        diags = {node: peer.last_diag(node)
+                 for node in ('plant_node', 'controller_node', 'command_node')}
         assert all(p.poll() is None for p in procs), [p.output() for p in procs]
     finally:
-        hog.kill()
-        hog.wait()
+        if busy is not None:
+            busy.kill()
+            busy.wait()
         codes = [p.stop() for p in procs]
     logs = '\n'.join(p.output()[-3000:] for p in procs)
+    return reached, diags, codes, logs
+
+
+def _missed(reached):
+    """Return the targets missed by 1 mrad or more, with the angles reached."""
+    return [(t, a) for t, a in zip(TARGETS, reached) if not abs(a - t) < 1e-3]
+
+
+# Issue 14 is open: on this 2-core machine the loop at normal priority with a hog still trips
+# at times (7 of 7 runs failed at load average 2-8 from other jobs, 1 of 1 passed on a quieter
+# machine, 2026-12-17): a known defect, reported by XFAIL/XPASS in every run, not hidden
+@pytest.mark.xfail(strict=False, reason='issue 14 open: a starved controller at normal '
+                   'priority with a CPU hog can still trip (following_error/overpressure)')
+def test_setpoints_reached_at_normal_priority_with_hog_and_injected_delays(peer, tmp_path):
+    reached, diags, codes, logs = _run_setpoints(
+        peer, tmp_path, ['-p', 'node.inject_delay:=0.008', '-p', 'node.inject_delay_every:=0.15'],
+        hog=True)
+    plant, ctl = diags['plant_node'], diags['controller_node']
     assert codes == [0, 0, 0], logs
     assert plant.get('fault') == 'none' and ctl.get('fault') == 'none', (plant, ctl, logs)
-    for target, angle in zip(TARGETS, reached):
-        assert abs(angle - target) < 1e-3, (reached, plant, ctl)
+    assert not _missed(reached), (reached, plant, ctl)
     # the stalls happened and were late: the rule was exercised
     assert int(ctl['injected_delays']) > 10, ctl
     assert int(plant['missed_deadlines']) > 50, plant
     assert int(plant['horizons_received']) > 100, plant
+
+
+@pytest.mark.parametrize('governor', [True, False], ids=['governor', 'no_governor'])
+def test_stalls_during_moves_are_re_planned_not_tripped(peer, tmp_path, governor):
+    """
+    The controller stalled 0.3 s every second: every move but the shortest meets a stall.
+
+    The plant's watchdog nulls the valve and the axis stops while the reference moves on. With
+    the reference governor (core/governor.py, the default) the command node re-plans the move
+    from the axis and every target is reached within 1 mrad without a trip; without it
+    (``node.governor.window: 0``) the same stalls trip ``following_error`` or leave a target
+    missed (2026-12-23: tripped in the second move, 151 mrad short).
+    """
+    args = ['-p', 'node.inject_delay:=0.3', '-p', 'node.inject_delay_every:=1.0']
+    if not governor:
+        args += ['-p', 'node.governor.window:=0.0']
+    reached, diags, codes, logs = _run_setpoints(peer, tmp_path, args, hog=False)
+    plant, ctl, cmd = diags['plant_node'], diags['controller_node'], diags['command_node']
+    assert codes == [0, 0, 0], logs
+    assert int(ctl['injected_delays']) >= 10, ctl
+    assert int(plant['watchdog_expirations']) >= 1, plant
+    faults = (plant.get('fault'), ctl.get('fault'))
+    if governor:
+        assert faults == ('none', 'none'), (faults, reached, logs)
+        assert not _missed(reached), (reached, ctl, cmd)
+        assert int(ctl['replans_asked']) >= 1 and int(cmd['replans']) >= 1, (ctl, cmd)
+        assert int(cmd['replans']) == int(ctl['replans_asked']), (ctl, cmd)
+    else:
+        assert ctl.get('fault') == 'following_error' or _missed(reached), (faults, reached)
+        assert int(ctl['replans_asked']) == 0 and int(cmd['replans']) == 0, (ctl, cmd)
 
 
 def test_horizon_message_round_trip_and_invalid_ones():

@@ -565,6 +565,19 @@ class SetpointShaper:
         """Set a new target angle [rad] (any finite value); motion continues from here."""
         self.target = self._finite('target', angle)
 
+    def resync(self, angle: float, speed: float = 0.0) -> None:
+        """
+        Restart the motion from the axis: at ``angle`` [rad], ``speed`` [rad/s], no acceleration.
+
+        The target stays; the speed is clipped to ``max_speed``. The reference governor's
+        re-plan after a stall (:mod:`ehservo_ros.core.governor`): the move goes on from where
+        the axis is, inside the limits, instead of from where the wall clock took it.
+        """
+        angle = self._finite('angle', angle)
+        vmax = self.params.max_speed
+        speed = min(max(self._finite('speed', speed), -vmax), vmax)
+        self.p, self.v, self.a = angle, speed, 0.0
+
     @property
     def settled(self) -> bool:
         """Whether the reference rests at the target."""

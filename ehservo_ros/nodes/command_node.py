@@ -38,13 +38,14 @@ from ehservo_ros.core import signals as core_signals
 from ehservo_ros.core.experiment import PROFILES, SETPOINT
 from ehservo_ros.core.lockstep import references_due
 from ehservo_ros.core.paramspec import param, ParameterError
-from ehservo_ros.core.validation import check_setpoint, Verdict
+from ehservo_ros.core.validation import check_joint_sample, check_setpoint, Verdict
 from ehservo_ros.nodes.common import (data_qos, LoopNodeParams, MODES, ns_from_stamp, run_node,
                                       step_ns)
 from ehservo_ros.nodes.loopnode import LoopNode
 from ehservo_ros.nodes.refmsg import encode_batch, encode_reference, PREVIEWS
 import numpy as np
 from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
@@ -101,6 +102,9 @@ class CommandNodeParams(LoopNodeParams):
     reference_topic: str = param('/reference', 'reference topic (trajectory_msgs/'
                                  'JointTrajectory)')
     setpoint_topic: str = param('/setpoint', 'target angle topic (std_msgs/Float64, rad)')
+    replan_topic: str = param('/reference_replan', 'realtime: re-plan requests of the '
+                              "controller's reference governor (sensor_msgs/JointState: the "
+                              'setpoint move restarts from that axis state)')
     wait_subscribers: int = param(1, 'subscriptions on the reference topic required before '
                                   'the first reference is published', '-', low=0, high=100)
     batch: int = param(10, 'realtime: publish every batch periods the references of the next '
@@ -130,7 +134,8 @@ class CommandNode(LoopNode):
     def __init__(self, **kwargs):
         super().__init__('command_node', CommandNodeParams,
                          read_only=('mode', 'step', 'joint_name', 'reference_topic',
-                                    'setpoint_topic', 'position_only', 'batch', 'batch_span'),
+                                    'setpoint_topic', 'position_only', 'batch', 'batch_span',
+                                    'replan_topic'),
                          period=lambda cfg: 0.0 if cfg.mode == 'lockstep'
                          else cfg.step * cfg.periods_per_message,
                          **kwargs)
@@ -156,6 +161,9 @@ class CommandNode(LoopNode):
         self.origin_k = 0
         self.restart = True
         self.target = None
+        # re-plan requests taken (a setpoint move restarted) and ignored (a signal)
+        self.replans = {'taken': 0, 'ignored': 0}
+        self.last_replan_ns = None
         # real time: the wall time of the first reference [ns]
         self.t0_ns = None
         self.ref_pub = self.create_publisher(JointTrajectory, cfg.reference_topic,
@@ -171,6 +179,9 @@ class CommandNode(LoopNode):
         else:
             self.create_timer(cfg.step * cfg.periods_per_message, self._realtime_tick,
                               clock=self.steady)
+            # the reference governor (core/governor.py): real time only, where stalls happen
+            self.create_subscription(JointState, cfg.replan_topic, self._on_replan,
+                                     data_qos(cfg.qos_depth))
         self.get_logger().info(f'command_node: {cfg.mode}, profile '
                                f'{self.profile.profile!r} on {cfg.reference_topic}')
 
@@ -289,6 +300,34 @@ class CommandNode(LoopNode):
             source.set_target(self.target)
         self.get_logger().info(f'setpoint {self.target:g} rad')
 
+    def _on_replan(self, msg):
+        """Restart a setpoint move from the axis state a stalled loop left it at."""
+        stamp = ns_from_stamp(msg.header.stamp)
+        verdict = check_joint_sample(msg.name, msg.position, msg.velocity, msg.effort,
+                                     joint=self.cfg.joint_name, stamp_ns=stamp,
+                                     last_stamp_ns=self.last_replan_ns)
+        if not verdict.accepted:
+            self.inputs.add(verdict)
+            self.stats.rejected += 1
+            self.get_logger().warning(f're-plan request rejected ({verdict.reason})',
+                                      throttle_duration_sec=1.0)
+            return
+        self.inputs.add(verdict)
+        self.last_replan_ns = stamp
+        angle, speed, _ = verdict.value
+        profile, source = self._active
+        if profile != SETPOINT:
+            # a signal has no move to re-plan: the following-error trip stays the rule
+            self.replans['ignored'] += 1
+            self.get_logger().warning(f're-plan request ignored: profile {profile!r} is a '
+                                      'signal', throttle_duration_sec=5.0)
+            return
+        source.resync(angle, speed)
+        self.replans['taken'] += 1
+        self.get_logger().warning(f'setpoint move re-planned from the axis at {angle:.4f} rad, '
+                                  f'{speed:.3f} rad/s (a stalled loop; target '
+                                  f'{source.target:g} rad)')
+
     def _on_clock(self, msg):
         k = ns_from_stamp(msg.clock) // self.dt_ns
         if self.clock_k is not None and k < self.clock_k:
@@ -345,6 +384,8 @@ class CommandNode(LoopNode):
         """Report the references published and the profile."""
         s.extra['published'] = self.next_k
         s.extra['profile'] = self.profile.profile
+        s.extra['replans'] = self.replans['taken']
+        s.extra['replans_ignored'] = self.replans['ignored']
         s.message = f'profile {self.profile.profile}'
 
 

@@ -39,6 +39,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from ehservo_ros.core.controllers import (bandwidth_factor, ControllerConfig,
                                           limit_bandwidth, make_controller,
                                           REALTIME_BANDWIDTH)
+from ehservo_ros.core.governor import GovernorParams, ReferenceGovernor
 from ehservo_ros.core.paramspec import nested, param, ParameterError
 from ehservo_ros.core.plant import Measurement
 from ehservo_ros.core.plant_params import load_plant_params
@@ -47,7 +48,7 @@ from ehservo_ros.core.safety import SafetyParams, TripMonitor
 from ehservo_ros.core.timing import CommandHorizon, HorizonParams, HorizonSender, state_answer
 from ehservo_ros.core.validation import check_joint_sample, check_references, Verdict
 from ehservo_ros.nodes.cdr import CdrError, JointStateCodec, trajectory_arrays
-from ehservo_ros.nodes.common import (data_qos, LoopNodeParams, MODES, run_node,
+from ehservo_ros.nodes.common import (data_qos, LoopNodeParams, MODES, run_node, stamp_from_ns,
                                       step_ns)
 from ehservo_ros.nodes.horizon import DelayInjector, encode_horizon
 from ehservo_ros.nodes.loopnode import LoopNode
@@ -101,6 +102,8 @@ class ControllerNodeParams(LoopNodeParams):
         'configured; PID kinds: as configured): late commands need slower feedback '
         '(docs/realtime.md)', 'rad/s', low=0.0, high=1e6)
     horizon: HorizonParams = nested(HorizonParams, 'real time: the command horizon')
+    governor: GovernorParams = nested(GovernorParams, 'real time: the reference governor '
+                                      '(a setpoint move re-planned from a stalled axis)')
     inject_delay: float = param(0.0, 'tests: stall the real-time loop this long every '
                                 'inject_delay_every (0: never)', 's', low=0.0, high=10.0)
     inject_delay_every: float = param(0.0, 'tests: spacing of the injected stalls', 's',
@@ -115,7 +118,7 @@ class ControllerNode(LoopNode):
                          read_only=('mode', 'trigger', 'plant_file', 'joint_name',
                                     'state_topic', 'reference_topic', 'command_topic',
                                     'horizon.', 'inject_delay', 'realtime_bandwidth',
-                                    'reference_time'),
+                                    'reference_time', 'governor.'),
                          **kwargs)
         cfg = self.cfg
         self.model = load_plant_params(cfg.plant_file or None, 'plant_node',
@@ -171,12 +174,26 @@ class ControllerNode(LoopNode):
         if cfg.mode == 'realtime':
             self.horizon_pub = self.create_publisher(JointTrajectory, cfg.horizon.topic, qos)
         self.injector = DelayInjector(cfg.inject_delay, cfg.inject_delay_every)
+        # the reference governor (core/governor.py): real time only, where stalls happen
+        self.governor = self.replan_pub = None
+        if cfg.mode == 'realtime' and cfg.governor.window > 0.0:
+            self._check_governor()
+            self.governor = ReferenceGovernor(cfg.governor)
+            self.replan_pub = self.create_publisher(JointState, cfg.governor.topic, qos)
         if cfg.mode == 'realtime' and cfg.trigger == 'timer':
             self.create_timer(self.dt, self._on_timer, clock=self.steady)
         if cfg.mode == 'lockstep':
             self.create_timer(0.05, self._lockstep_stale_watch, clock=self.steady)
         self.get_logger().info(f'controller_node: {self.config.kind}, {cfg.mode}, '
                                f'period {self.dt * 1e3:g} ms{self._gains_note()}')
+
+    def _check_governor(self):
+        """Refuse a governor window that the following-error trip would not leave it."""
+        window, trip = self.cfg.governor.window, self.safety.following_error_window
+        if trip > 0.0 and window >= trip:
+            raise ParameterError(
+                f"parameter 'node.governor.window' = {window!r} is not allowed: it must be "
+                f"below 'safety.following_error_window' = {trip!r} (0: no governor)")
 
     def _gains_note(self):
         """Say how real time changed the gains (empty when it did not)."""
@@ -422,6 +439,8 @@ class ControllerNode(LoopNode):
         self.trips.reset()
         self.controller.reset()
         self.sender.reset()
+        if self.governor is not None:
+            self.governor.reset()
         return f'cleared {fault.kind}' if fault else 'no fault latched'
 
     def _command(self, t, meas, ref):
@@ -475,6 +494,8 @@ class ControllerNode(LoopNode):
         ref = batch.sample(tau) if self.cfg.reference_time == 'stamp' else batch.at(tau)
         self._command(stamp * 1e-9, meas, ref)
         self.sender.command(self.last_command)
+        if self.governor is not None and self.trips.fault is None:
+            self._govern(stamp, meas, ref)
         if self.trips.fault is None:
             predictor = self.sender.predictor
             # the horizon on the batch's own future, extrapolated only beyond it
@@ -486,6 +507,24 @@ class ControllerNode(LoopNode):
                     stamp, ff, step_ns(self.dt), knots=self.sender.predictor.knots,
                     joint=self.cfg.joint_name, raw=True))
                 self.count(self.cfg.horizon.topic)
+
+    def _govern(self, stamp, meas, ref):
+        """Ask the command node to re-plan from the axis when the governor says so."""
+        error = float(ref.r) - float(meas.angle)
+        if not self.governor.due(stamp * 1e-9, error):
+            return
+        msg = JointState()
+        msg.header.stamp = stamp_from_ns(stamp)
+        msg.name = [self.cfg.joint_name]
+        msg.position = [float(meas.angle)]
+        msg.velocity = [float(meas.speed)]
+        msg.effort = [float(meas.torque)]
+        self.replan_pub.publish(msg)
+        self.count(self.cfg.governor.topic)
+        self.get_logger().warning(
+            f'following error {error:.4f} rad beyond node.governor.window '
+            f'{self.cfg.governor.window:g} rad (a stall?): re-plan asked from the axis at '
+            f'{float(meas.angle):.4f} rad, {float(meas.speed):.3f} rad/s')
 
     def _batch_time(self, stamp, since_arrival):
         """Return when, after the newest batch's first instant, the state stamped ``stamp`` is."""
@@ -519,6 +558,7 @@ class ControllerNode(LoopNode):
         # plant time of the newest joint state taken: what a status says holds from there on
         s.extra['state_t_s'] = '' if self.last_state_ns is None else self.last_state_ns * 1e-9
         s.extra['injected_delays'] = self.injector.count
+        s.extra['replans_asked'] = 0 if self.governor is None else self.governor.count
         s.message, self.error = self.error, ''
         if self.pending is not None and time.monotonic() - self.pending_since > 1.0:
             s.message = (f'lockstep: joint state t = {self.pending[0] * 1e-9:.6f} s waits for '

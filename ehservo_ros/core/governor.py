@@ -1,0 +1,88 @@
+"""
+The reference governor of real time: a setpoint move re-planned from where a stalled axis is.
+
+On an ordinary Linux the loop can stall: the controller or the plant is not scheduled for
+tens or hundreds of milliseconds, the plant's watchdog nulls the valve and the axis stops,
+while the shaped reference moves on with the wall clock. After the stall the axis is behind
+by the stall times the move's speed (0.2 s at 1 rad/s: 0.2 rad), more than the
+following-error window (0.087 rad), and the controller's feedback, slowed for real time
+(docs/realtime.md), cannot catch up within the trip's time-out: ``following_error`` trips
+although nothing is unstable (issue 14: 3 of 14 setpoint runs beside a busy process,
+2026-12-23).
+
+The governor asks the reference's source to re-plan the move from the axis instead: when the
+following error ``r - theta`` leaves ``window``, the controller sends the axis state
+(docs/interface.md, "Reference re-plan") and the command node's setpoint shaper restarts
+from it toward the same target (:meth:`~ehservo_ros.core.signals.SetpointShaper.resync`).
+The move then ends later by about the stall, inside the shaper's limits, and the error is
+back near zero. A machine tool's "following error re-sync" does the same.
+
+Safety: a re-plan moves the reference to the axis, so it could hide a jammed or runaway axis
+from the following-error trip. At most one re-plan is asked per ``holdoff``: a jam lets the
+re-planned reference leave the axis again and the trip fires before the next re-plan may
+(with the shipped limits, 1 rad/s, 20 rad/s^2, the window 0.087 rad is left about 0.11 s
+after a re-plan, and the trip's time-out is 0.1 s: 0.21 s against the holdoff 0.5 s). A
+runaway is also caught by the plant's over-speed trip. Signals (a sine) are not re-planned:
+the command node counts the request and the trip stays the rule.
+"""
+
+from dataclasses import dataclass
+import math
+from typing import Optional
+
+from ehservo_ros.core.paramspec import param
+
+__all__ = ['GovernorParams', 'ReferenceGovernor']
+
+
+@dataclass(frozen=True)
+class GovernorParams:
+    """The reference governor (``node.governor.*`` of the controller, real time only)."""
+
+    window: float = param(0.03, 'real time: a following error |r - theta| beyond this asks '
+                          'the command node to re-plan its setpoint move from the axis '
+                          '(0: never; below the following-error window)', 'rad', low=0.0,
+                          high=10.0)
+    holdoff: float = param(0.5, 'real time: least time between two re-plans (a jammed or '
+                           'runaway axis still trips following_error)', 's', low=0.0,
+                           high=3600.0, low_open=True)
+    topic: str = param('/reference_replan', 'topic of the re-plan requests '
+                       '(sensor_msgs/JointState: the axis position and speed)')
+
+
+class ReferenceGovernor:
+    """
+    Decide when the reference should be re-planned from the axis (see the module docstring).
+
+    Parameters
+    ----------
+    params : GovernorParams
+        Window and holdoff.
+
+    """
+
+    def __init__(self, params: GovernorParams):
+        self.params = params
+        self.count = 0
+        self._last: Optional[float] = None
+
+    def reset(self) -> None:
+        """Forget the last re-plan (a reset of the loop)."""
+        self._last = None
+
+    def due(self, t: float, error: float) -> bool:
+        """
+        Return whether a re-plan is asked at time ``t`` [s] for the following error [rad].
+
+        True when the window is enabled, ``|error|`` is beyond it (finite: a non-finite
+        error is the trip's, never a re-plan) and no re-plan was asked in the last
+        ``holdoff`` seconds; the request is then counted.
+        """
+        p = self.params
+        if p.window <= 0.0 or not math.isfinite(error) or abs(error) <= p.window:
+            return False
+        if self._last is not None and t - self._last < p.holdoff:
+            return False
+        self._last = t
+        self.count += 1
+        return True
