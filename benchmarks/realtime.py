@@ -50,7 +50,8 @@ the other one is beside it under ``single``. Keys per executor:
 quotient), ``pingpong_p50_us``, ``pingpong_b2b_p50_us``, ``pingpong_b2b_p99_us``,
 ``state_age_p50_us``/``p99_us`` (joint state on arrival at the controller: the first half of
 the round trip), ``controller_compute_mean_us``, ``period_jitter_us``, ``steps``,
-``plant_faults``, ``controller_faults``, ``trips``, the tracking keys above,
+``plant_faults``, ``controller_faults``, ``trips``, ``replans`` (the reference governor's
+re-plan requests after stalls, core/governor.py), the tracking keys above,
 ``cpu_pct`` (per loop node, % of one core, from its own process clock over its life: every
 thread, whatever the machine's load) and ``loop_cpu_pct`` (their sum); top level also
 ``priority``, ``recorder``, ``controller``, ``executor``, ``hog``.
@@ -317,6 +318,8 @@ def measure(executor, args, tmp):
     # CPU per node [% of a core] from its own clock (every thread), independent of the load
     cpu = {node: (read_stats(Path(tmp) / executor, node) or {}).get('cpu_pct')
            for node in ('plant_node', 'controller_node', 'command_node')}
+    # the reference governor's re-plan requests (after stalls: core/governor.py)
+    sent = (read_stats(Path(tmp) / executor, 'controller_node') or {}).get('published', {})
     return {
         'cpu_pct': cpu,
         'loop_cpu_pct': sum(v for v in cpu.values() if v is not None),
@@ -341,6 +344,7 @@ def measure(executor, args, tmp):
         'state_age_p50_us': ctl.get('latency_p50_us'),
         'state_age_p99_us': ctl.get('latency_p99_us'),
         'commands_received': st.get('input_ok'),
+        'replans': sent.get('/reference_replan'),
     }
 
 
@@ -364,7 +368,7 @@ def combine(rounds):
     keys = ('deadline_miss_pct', 'loop_cpu_pct', 'latency_p99_us', 'pingpong_p99_us',
             'p99_ratio', 'plant_fault', 'controller_fault', 'amplitude_error_pct',
             'phase_error_deg', 'offline_amplitude_error_pct', 'offline_phase_error_deg',
-            'setpoint_errors_mrad', 'setpoints_lost')
+            'setpoint_errors_mrad', 'setpoints_lost', 'replans')
     out['rounds'] = [{k: r[k] for k in keys if k in r} for r in rounds]
     return out
 

@@ -4,11 +4,13 @@ recorder_node:
   ros__parameters:
     output_dir: bags              # the bag folder is created in here
     bag_name: ''                  # '' = rosbag2_YYYY_MM_DD-HH_MM_SS; an existing name gets _1, _2 ...
-    topics: [/joint_states, /valve_command, /reference, /setpoint, /clock, /diagnostics]
+    topics: [/joint_states, /valve_command, /reference, /setpoint, /clock, /diagnostics,
+             /reference_replan]
     # one type per topic; '' = the stack's type for a stack topic, else the ROS graph's
     types: [sensor_msgs/msg/JointState, std_msgs/msg/Float64,
             trajectory_msgs/msg/JointTrajectory, std_msgs/msg/Float64,
-            rosgraph_msgs/msg/Clock, diagnostic_msgs/msg/DiagnosticArray]
+            rosgraph_msgs/msg/Clock, diagnostic_msgs/msg/DiagnosticArray,
+            sensor_msgs/msg/JointState]
     chunk_size: 262144            # [bytes] ~1 s of the 1 kHz stack; kill -9 loses at most this
     compression: none             # none | zstd | lz4 (MCAP chunk compression)
     qos_depth: 1000               # reliable keep-last depth: 1 s of backlog at 1 kHz

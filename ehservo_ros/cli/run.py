@@ -225,7 +225,8 @@ def recorded_publishers(exp, mode):
 TRANSIENT_LOCAL_TOPICS = ('/joint_states', '/valve_command', '/reference')
 # who says how many messages of each checked topic it published (node.stats_file)
 PUBLISHED_BY = {'/joint_states': NODE_PLANT, '/clock': NODE_PLANT,
-                '/valve_command': NODE_CONTROLLER, '/reference': NODE_COMMAND}
+                '/valve_command': NODE_CONTROLLER, '/reference': NODE_COMMAND,
+                '/reference_replan': NODE_CONTROLLER}
 
 
 def check_completeness(out, bag, mode):
@@ -233,7 +234,8 @@ def check_completeness(out, bag, mode):
     Compare, per topic, what each publisher says it sent with what the bag holds.
 
     Returns ``(rows, problems)``: ``rows`` is ``{topic: {'published', 'recorded'}}`` for every
-    topic of :data:`PUBLISHED_BY` checked (``/clock`` in lockstep only); ``problems`` names
+    topic of :data:`PUBLISHED_BY` checked (``/clock`` in lockstep only, the governor's
+    ``/reference_replan`` in real time only); ``problems`` names
     each missing or short topic with both counts, or a publisher that wrote no count.
     """
     from ehservo_ros.bag import BagReader
@@ -244,7 +246,8 @@ def check_completeness(out, bag, mode):
         return {}, [f'bag unreadable: {exc}']
     rows, problems = {}, []
     for topic, node in PUBLISHED_BY.items():
-        if topic == '/clock' and mode != 'lockstep':
+        if topic == '/clock' and mode != 'lockstep' or \
+                topic == '/reference_replan' and mode != 'realtime':
             continue
         stats = read_stats(out, node)
         published = (stats or {}).get('published', {}).get(topic)

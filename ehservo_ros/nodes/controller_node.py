@@ -176,6 +176,10 @@ class ControllerNode(LoopNode):
         self.injector = DelayInjector(cfg.inject_delay, cfg.inject_delay_every)
         # the reference governor (core/governor.py): real time only, where stalls happen
         self.governor = self.replan_pub = None
+        if cfg.mode == 'realtime':
+            # counted from 0: a run's completeness check finds the topic whether or not a
+            # stall asked for a re-plan
+            self.count(cfg.governor.topic, 0)
         if cfg.mode == 'realtime' and cfg.governor.window > 0.0:
             self._check_governor()
             self.governor = ReferenceGovernor(cfg.governor)

@@ -63,6 +63,8 @@ DEFAULT_TOPICS = {
     '/setpoint': 'std_msgs/msg/Float64',
     '/clock': 'rosgraph_msgs/msg/Clock',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+    # the controller's re-plan requests (core/governor.py), real time only
+    '/reference_replan': 'sensor_msgs/msg/JointState',
 }
 
 
