@@ -20,8 +20,12 @@ setpoint run at normal priority, 7 ms stalls 108 times a second) and every candi
   plus the last command's feedback decaying by X per period;
 * ``soft_last``: the last command held, with the SMC's gains reduced (c1 10000, c2 200,
   k1 100) -- a real-time-mode gain reduction;
-* ``horizon_fb0.5_bw100``: the real-time default, the horizon with the SMC's feedback
-  slowed to 100 rad/s (composite+: c1 x 0.25, c2 and k1 x 0.5; ``node.realtime_bandwidth``).
+* ``horizon_fb0.5_bw100``: the horizon with the SMC's feedback slowed to 100 rad/s
+  (composite+: c1 x 0.25, c2 and k1 x 0.5; ``node.realtime_bandwidth``);
+* ``horizon_fb0.5_bw100_governor``: the real-time default, that and the reference governor
+  (:mod:`ehservo_ros.core.governor`: the setpoint move re-planned from the axis after a
+  stall, 10 periods after the controller asks; a sine is never re-planned, so its figures
+  are those of the design without it).
 
 Per case and design: the README's setpoint sequence (0.5, -0.3, 0 rad, 6 s apart) -- the
 first trip the nodes would latch, the largest load pressure and tracking error, the end
@@ -40,6 +44,8 @@ sys.path.insert(0, str(ROOT))
 
 from ehservo_ros.core.closed_loop import simulate  # noqa: E402
 from ehservo_ros.core.controllers import limit_bandwidth, REALTIME_BANDWIDTH  # noqa: E402
+from ehservo_ros.core.governor import (GovernedSetpoints, GovernorParams,  # noqa: E402
+                                       ReferenceGovernor)
 from ehservo_ros.core.metrics import tracking_error_at  # noqa: E402
 from ehservo_ros.core.paramspec import load_ros_parameters  # noqa: E402
 from ehservo_ros.core.plant_params import PlantParams  # noqa: E402
@@ -78,9 +84,13 @@ LONG_CASES = {
 TARGETS, TIMES, SEQ_DURATION = (0.5, -0.3, 0.0), (0.5, 6.5, 12.5), 18.0
 
 
-def setpoint_run(plant, ctl, timing=None, **kw):
+def setpoint_run(plant, ctl, timing=None, *, governed=False, **kw):
     """Return the setpoint-sequence figures of one run (trip, pressures, end errors)."""
-    sig = ShapedSetpoints(TARGETS, TIMES, SEQ_DURATION)
+    if governed:
+        sig = GovernedSetpoints(TARGETS, TIMES)
+        kw['governor'] = ReferenceGovernor(GovernorParams())
+    else:
+        sig = ShapedSetpoints(TARGETS, TIMES, SEQ_DURATION)
     res = simulate(plant, ctl, sig, SEQ_DURATION, timing=timing, **kw)
     fault = first_trip(res)
     ends = [float(res.theta[0, int(round(t / DT)) - 1] - target)
@@ -89,11 +99,12 @@ def setpoint_run(plant, ctl, timing=None, **kw):
             'max_pressure_mpa': float(np.max(np.abs(res.x[0, 2]))) / 1e6,
             'max_error_deg': math.degrees(float(np.max(np.abs(res.error[0])))),
             'end_error_mrad': [1e3 * e for e in ends],
-            'miss_pct': None if res.events is None else res.events.miss_pct}
+            'miss_pct': None if res.events is None else res.events.miss_pct,
+            'replans': sig.replans if governed else None}
 
 
-def sine_run(plant, ctl, timing=None, *, frequency=5.0, duration=3.0, **kw):
-    """Return (amplitude error [%], phase error [deg], trip) of a 1 deg sine."""
+def sine_run(plant, ctl, timing=None, *, frequency=5.0, duration=3.0, governed=False, **kw):
+    """Return (amplitude error [%], phase error [deg], trip) of a 1 deg sine (never governed)."""
     res = simulate(plant, ctl, Sine(amplitude=math.radians(1.0), frequency=frequency),
                    duration, timing=timing, **kw)
     tr = tracking_error_at(res.t, res.r[0], res.theta[0], frequency, settle_time=0.5)
@@ -120,13 +131,17 @@ def designs(plant, kind, every=5, knot=HorizonParams().knot,
     for fb in (0.0, 0.5, 0.8, 1.0):
         out[f'horizon_fb{fb:g}'] = (cfg, horizon(fb))
     out['soft_last'] = (soft, lambda: {'hold': 'last'})
-    # the real-time default: the horizon, and the feedback slowed to 100 rad/s
-    # (controller_node's node.realtime_bandwidth)
+    # the horizon and the feedback slowed to 100 rad/s (controller_node's
+    # node.realtime_bandwidth); with the reference governor, the real-time default
     slow = limit_bandwidth(cfg, REALTIME_BANDWIDTH)
-    out[f'horizon_fb0.5_bw{REALTIME_BANDWIDTH:g}'] = (slow, lambda: {
-        'hold': 'horizon', 'feedback': 0.5,
-        'horizon': CommandHorizon(slow, plant, dt=DT, every=every, knot=knot,
-                                  tolerance=tolerance, steps=steps, preview=preview)})
+
+    def slow_horizon(governed):
+        return lambda: {'hold': 'horizon', 'feedback': 0.5, 'governed': governed,
+                        'horizon': CommandHorizon(slow, plant, dt=DT, every=every, knot=knot,
+                                                  tolerance=tolerance, steps=steps,
+                                                  preview=preview)}
+    out[f'horizon_fb0.5_bw{REALTIME_BANDWIDTH:g}'] = (slow, slow_horizon(False))
+    out[f'horizon_fb0.5_bw{REALTIME_BANDWIDTH:g}_governor'] = (slow, slow_horizon(True))
     return out
 
 
@@ -190,7 +205,7 @@ def main(argv=None):
         print(f'[{case}] misses {next(iter(rows.values()))["miss_pct"]:.1f} %')
         for name, r in rows.items():
             ends = ' '.join(f'{e:+.3f}' for e in r['end_error_mrad'])
-            print(f'  {name:14s} trip={str(r["trip"]):28s} p_max={r["max_pressure_mpa"]:6.2f} '
+            print(f'  {name:28s} trip={str(r["trip"]):28s} p_max={r["max_pressure_mpa"]:6.2f} '
                   f'MPa e_max={r["max_error_deg"]:6.2f} deg ends[mrad]={ends}  sine '
                   f'{r["sine_amplitude_vs_lockstep_pt"]:+.2f} pt '
                   f'{r["sine_phase_vs_lockstep_deg"]:+.2f} deg {r["sine_trip"] or ""}')

@@ -84,3 +84,72 @@ def test_a_jammed_axis_still_trips_despite_re_plans():
             sh.resync(0.0, 0.0)
     assert tripped is not None and gov.count == 1, (tripped, gov.count)
     assert tripped < GovernorParams().holdoff
+
+
+def test_governed_setpoints_equal_the_shaped_ones_until_re_planned():
+    import numpy as np
+    from ehservo_ros.core.governor import GovernedSetpoints
+    from ehservo_ros.core.signals import ShapedSetpoints
+    targets, times = (0.5, -0.3), (0.1, 1.0)
+    shaped = ShapedSetpoints(targets, times, 2.0)
+    gov = GovernedSetpoints(targets, times)
+    t = np.arange(2001) * 1e-3
+    want = shaped.evaluate(t)
+    # asked out of order too (a horizon's look ahead first)
+    assert gov.evaluate(1.5).r == want.r[1500]
+    got = np.array([gov.evaluate(x).r for x in t])
+    assert np.array_equal(got, want.r)
+    # a re-plan at step 300 replaces what was computed beyond it, from the axis
+    before = gov.evaluate(0.299)
+    gov.resync(300, 0.1, 0.0)
+    assert gov.evaluate(0.299) == before and gov.replans == 1
+    after = gov.evaluate(0.3)
+    assert after.r == pytest.approx(0.1, abs=1e-6) and abs(after.rd) < 1e-3
+    assert gov.evaluate(0.9).r == pytest.approx(0.5)        # the move still ends at 0.5
+    gov.reset()
+    assert gov.replans == 0 and gov.evaluate(1.5).r == want.r[1500]
+
+
+def _stalled_setpoints(governed):
+    """Run the offline loop of ``late_commands.py --long``: 120 ms stalls 2/s, seed 1."""
+    from ehservo_ros.core.closed_loop import simulate
+    from ehservo_ros.core.controllers import limit_bandwidth, REALTIME_BANDWIDTH
+    from ehservo_ros.core.governor import GovernedSetpoints
+    from ehservo_ros.core.plant_params import PlantParams
+    from ehservo_ros.core.signals import ShapedSetpoints
+    from ehservo_ros.core.sweep import config_for
+    from ehservo_ros.core.timing import CommandHorizon, TimingModel, TimingParams
+    plant = PlantParams()
+    cfg = limit_bandwidth(config_for('smc_plus'), REALTIME_BANDWIDTH)
+    tp = TimingParams(latency=1.2e-3, jitter=0.5, stall_rate=2.0, stall_mean=0.12,
+                      stall_max=0.3, seed=1)
+    # the README's sequence (the timing events drawn depend on the run's length)
+    targets, times = (0.5, -0.3, 0.0), (0.5, 6.5, 12.5)
+    sig = GovernedSetpoints(targets, times) if governed else \
+        ShapedSetpoints(targets, times, 18.0)
+    kw = {'governor': ReferenceGovernor(GovernorParams())} if governed else {}
+    res = simulate(plant, cfg, sig, 18.0, timing=TimingModel(tp, 1e-3), hold='horizon',
+                   horizon=CommandHorizon(cfg, plant, dt=1e-3), **kw)
+    return res, sig
+
+
+def test_offline_a_long_stall_during_a_move_trips_without_the_governor_only():
+    """
+    The default real-time design offline, a 0.26 s stall in the move to -0.3 rad.
+
+    Without the governor the controller trips following_error once it judges states again;
+    with it the move is re-planned and both targets are reached within 1 mrad. Judged
+    during the stall (``every_state``), both would trip: no live controller checks then.
+    """
+    from ehservo_ros.core.timing import first_trip
+    plain, _ = _stalled_setpoints(False)
+    fault = first_trip(plain)
+    assert fault is not None and fault.kind == 'following_error', fault
+    assert 7.0 < fault.time < 7.6, fault
+    governed, sig = _stalled_setpoints(True)
+    assert first_trip(governed) is None
+    assert first_trip(governed, every_state=True) is not None
+    assert sig.replans >= 1
+    theta = governed.theta[0]
+    for k, target in ((6499, 0.5), (12499, -0.3), (17999, 0.0)):
+        assert abs(theta[k] - target) < 1e-3, (k, theta[k])

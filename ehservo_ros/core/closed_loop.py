@@ -25,6 +25,13 @@ controller got too late is answered without an update (``repeat``): with its pre
 command, or with what the rule predicts when the controller sends horizons. The same events for
 every column of a batch. ``u`` then records the command applied, ``u_sent`` what the
 controller sent. Without ``timing`` the loop is the lockstep oracle, unchanged.
+
+The reference governor (``governor=``, :mod:`ehservo_ros.core.governor`), with timing
+faults only (as in the nodes, real time only): where the controller updates on state k and
+the governor finds the following error beyond its window, a signal that can be re-planned
+(``resync``, e.g. :class:`~ehservo_ros.core.governor.GovernedSetpoints`) restarts from the
+measured angle and speed at step ``k + replan_delay`` (the command node's next batch);
+other signals are not re-planned, as the command node does not re-plan them.
 """
 
 import collections
@@ -156,13 +163,18 @@ class ClosedLoop:
         The rule's decay of the held feedback per period (:class:`MissingCommandRule`).
     cmd_timeout_steps : int
         The plant's command watchdog (``safety.cmd_timeout_steps``).
+    governor : ReferenceGovernor, optional
+        The reference governor (module text); a batch is never governed.
+    replan_delay : int
+        Steps from the governor's request to the re-planned reference.
 
     """
 
     def __init__(self, plant_params: Any, controller: Any, signal: Any, *,
                  batch: Optional[int] = None, x0: Optional[np.ndarray] = None,
                  timing: Any = None, steps: Optional[int] = None, hold: str = 'last',
-                 horizon: Any = None, feedback: float = 0.5, cmd_timeout_steps: int = 20):
+                 horizon: Any = None, feedback: float = 0.5, cmd_timeout_steps: int = 20,
+                 governor: Any = None, replan_delay: int = 10):
         if batch is None and isinstance(signal, (list, tuple)):
             batch = len(signal)
         self.dt = plant_params.integrator.step
@@ -181,6 +193,12 @@ class ClosedLoop:
         self._sent = MissingCommandRule('horizon' if horizon is not None else 'last', feedback)
         self.horizon = horizon
         self.watchdog = CommandWatchdog(cmd_timeout_steps)
+        self.governor = governor if batch is None and hasattr(signal, 'resync') and \
+            timing is not None else None
+        if replan_delay < 1:
+            raise ParameterError(f"parameter 'replan_delay' = {replan_delay!r} is out of "
+                                 'range: allowed 1 <= value')
+        self.replan_delay = int(replan_delay)
         self.reset()
 
     def reset(self) -> None:
@@ -194,6 +212,9 @@ class ClosedLoop:
         self._in_flight: collections.deque = collections.deque()
         if self.horizon is not None and hasattr(self.horizon, 'reset'):
             self.horizon.reset()
+        if self.governor is not None:
+            self.governor.reset()
+            self.signal.reset()
 
     def _send(self, k, t, meas, ref):
         """Return the command (and horizon) the controller sends for state k."""
@@ -204,6 +225,9 @@ class ClosedLoop:
             # the backlog rule: the controller answers with what the plant would apply
             return self._sent.missing(k), None
         u = self.controller.update(t, meas, ref)
+        if self.governor is not None and \
+                self.governor.due(t, float(ref.r) - float(meas.angle)):
+            self.signal.resync(k + self.replan_delay, float(meas.angle), float(meas.speed))
         self._sent.command(k, u)
         hz = None
         if self.horizon is not None:
@@ -266,7 +290,8 @@ def simulate(plant_params: Any, controller: Any, signal: Any, duration: float, *
              dt: Optional[float] = None, batch: Optional[int] = None,
              x0: Optional[np.ndarray] = None, timing: Any = None, hold: str = 'last',
              horizon: Any = None, feedback: float = 0.5,
-             cmd_timeout_steps: int = 20) -> 'ClosedLoopResult':
+             cmd_timeout_steps: int = 20, governor: Any = None,
+             replan_delay: int = 10) -> 'ClosedLoopResult':
     """
     Run the closed loop for ``duration`` [s] and return a :class:`ClosedLoopResult`.
 
@@ -288,6 +313,8 @@ def simulate(plant_params: Any, controller: Any, signal: Any, duration: float, *
         Initial plant state.
     timing, hold, horizon, feedback, cmd_timeout_steps
         Real-time timing faults, see :class:`ClosedLoop` (default: none, lockstep).
+    governor, replan_delay
+        The reference governor, see :class:`ClosedLoop` (default: none).
 
     """
     if dt is not None:
@@ -299,7 +326,8 @@ def simulate(plant_params: Any, controller: Any, signal: Any, duration: float, *
     n_steps = int(round(duration / dt))
     loop = ClosedLoop(plant_params, controller, signal, batch=batch, x0=x0, timing=timing,
                       steps=n_steps, hold=hold, horizon=horizon, feedback=feedback,
-                      cmd_timeout_steps=cmd_timeout_steps)
+                      cmd_timeout_steps=cmd_timeout_steps, governor=governor,
+                      replan_delay=replan_delay)
     n = 1 if loop.batch is None else loop.batch
     xs = np.empty((n, 5, n_steps))
     names = ['angle', 'speed', 'torque', 'r', 'rd', 'rdd', 'rddd', 'u']

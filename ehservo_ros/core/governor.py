@@ -28,11 +28,13 @@ the command node counts the request and the trip stays the rule.
 
 from dataclasses import dataclass
 import math
-from typing import Optional
+from typing import Optional, Sequence
 
-from ehservo_ros.core.paramspec import param
+from .paramspec import param, ParameterError
+from .reference import Reference
+from .signals import SetpointShaper, ShaperParams
 
-__all__ = ['GovernorParams', 'ReferenceGovernor']
+__all__ = ['GovernorParams', 'ReferenceGovernor', 'GovernedSetpoints']
 
 
 @dataclass(frozen=True)
@@ -86,3 +88,74 @@ class ReferenceGovernor:
         self._last = t
         self.count += 1
         return True
+
+
+class GovernedSetpoints:
+    """
+    A setpoint sequence that the governor can re-plan: the offline form of the command node.
+
+    As :class:`~ehservo_ros.core.signals.ShapedSetpoints` (target ``targets[i]`` set at
+    ``times[i]``, the reference of step k the shaper's k-th step), but computed as it is
+    asked for, so that :meth:`resync` can restart the move from the axis at a step (the
+    offline closed loop's ``governor=``). ``evaluate`` takes one time; a time beyond the
+    steps computed so far computes the steps up to it (a horizon's look ahead), which a
+    re-plan before them replaces, as the command node's next batch replaces its prediction.
+
+    Parameters
+    ----------
+    targets, times : sequence of float
+        Target angles [rad] and the times they are set [s] (ascending).
+    params : ShaperParams, optional
+        Limits and period (default: those of config/command.yaml).
+    initial : float
+        Angle at rest at t = 0 [rad].
+
+    """
+
+    name = 'governed_setpoints'
+
+    def __init__(self, targets: Sequence[float], times: Sequence[float], *,
+                 params: Optional[ShaperParams] = None, initial: float = 0.0) -> None:
+        params = ShaperParams() if params is None else params
+        if len(targets) != len(times) or list(times) != sorted(times):
+            raise ParameterError(f"parameter 'times' = {list(times)!r} is not allowed: one "
+                                 'ascending time per target')
+        self.dt = params.dt
+        self.targets, self.times = list(targets), list(times)
+        self.initial = initial
+        self.shaper = SetpointShaper.from_params(params)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every step computed and re-plan: the sequence starts again."""
+        self.shaper.reset(self.initial)
+        self.refs: list = []
+        self.replans = 0
+
+    def _extend(self, k: int) -> None:
+        while len(self.refs) <= k:
+            n = len(self.refs)
+            target = None
+            for tt, target_i in zip(self.times, self.targets):
+                if tt <= n * self.dt + 1e-12:
+                    target = target_i
+            if target is not None and target != self.shaper.target:
+                self.shaper.set_target(target)
+            self.refs.append(self.shaper.step())
+
+    def evaluate(self, t: float) -> Reference:
+        """Return the :class:`Reference` of the step at ``t`` [s] (one time, t >= 0)."""
+        k = max(0, int(round(float(t) / self.dt)))
+        self._extend(k)
+        return self.refs[k]
+
+    def resync(self, k: int, angle: float, speed: float) -> None:
+        """Restart the move from ``angle``, ``speed`` at the end of step ``k - 1``."""
+        k = max(1, int(k))
+        self._extend(k - 1)
+        prev = self.refs[k - 1]
+        # the shaper's state after step k - 1, then the axis in place of its position
+        self.shaper.p, self.shaper.v, self.shaper.a = prev.r, prev.rd, prev.rdd
+        self.shaper.resync(angle, speed)
+        del self.refs[k:]
+        self.replans += 1

@@ -540,13 +540,18 @@ class CommandHorizon:
         return self.feedforward(t, ref, future)
 
 
-def first_trip(result: Any, safety: Any = None, *, column: int = 0) -> Any:
+def first_trip(result: Any, safety: Any = None, *, column: int = 0,
+               every_state: bool = False) -> Any:
     """
     Return the first trip the nodes would latch on a closed-loop run, or None.
 
     The plant's checks (:meth:`~ehservo_ros.core.safety.TripMonitor.check_state`: speed,
-    load pressure) and the controller's following error on the true angle, step by step,
-    as the real-time nodes run them.
+    load pressure) at every step, and the controller's following error on the true angle at
+    the states it updates on, as the real-time nodes run them: a state that reached the
+    controller late (``events.repeat``: a backlog after a stall, answered without an update)
+    is not judged, because the node answers it without the check (``controller_node``,
+    ``state_answer``). ``every_state`` judges every state (the model before 2026-12-23,
+    which tripped during stalls longer than about 0.2 s, when no live controller checks).
 
     Parameters
     ----------
@@ -556,6 +561,8 @@ def first_trip(result: Any, safety: Any = None, *, column: int = 0) -> Any:
         The limits (default: the shipped ones).
     column : int
         The plant of a batch.
+    every_state : bool
+        Judge the following error at every state, updated or not.
 
     Returns
     -------
@@ -566,9 +573,12 @@ def first_trip(result: Any, safety: Any = None, *, column: int = 0) -> Any:
     plant = TripMonitor(SafetyParams() if safety is None else safety)
     ctl = TripMonitor(plant.params)
     x, err = result.x[column], result.error[column]
+    ev = result.events
+    judged = np.ones(len(result.t), dtype=bool) if ev is None or every_state else \
+        ~np.asarray(ev.repeat[:len(result.t)], dtype=bool)
     for k, t in enumerate(result.t):
         fault = plant.check_state(t, float(x[1, k]), float(x[2, k]), float(x[0, k])) or \
-            ctl.check_following(t, float(err[k]))
+            (ctl.check_following(t, float(err[k])) if judged[k] else None)
         if fault is not None:
             return fault
     return None
