@@ -353,12 +353,16 @@ def refine_knots(ff: Any, knots: Any, tolerance: float) -> np.ndarray:
     kept exactly, neither lost nor smeared over a knot interval.
     """
     ff = np.asarray(ff, dtype=float)
-    index = np.asarray(knots)
+    # a mask, not np.union1d: its first call imported numpy.ma (22 ms, the first horizon of
+    # every real-time run, 2026-12-23), and a mask is cheaper anyway
+    knot = np.zeros(len(ff), dtype=bool)
+    knot[np.asarray(knots)] = True
     while True:
+        index = np.flatnonzero(knot)
         bad = np.abs(expand_horizon(index, ff[index]) - ff) > tolerance
         if not bad.any():
             return index
-        index = np.union1d(index, np.flatnonzero(bad))
+        knot |= bad
 
 
 def expand_horizon(index: Any, values: Any) -> np.ndarray:
