@@ -153,3 +153,28 @@ def test_offline_a_long_stall_during_a_move_trips_without_the_governor_only():
     theta = governed.theta[0]
     for k, target in ((6499, 0.5), (12499, -0.3), (17999, 0.0)):
         assert abs(theta[k] - target) < 1e-3, (k, theta[k])
+
+
+def test_controller_refuses_a_governor_window_beyond_the_trip_window():
+    """A governor that acts only after the trip would re-plan nothing: refused at start."""
+    from pathlib import Path
+    from ehservo_ros.nodes.controller_node import ControllerNode
+    import rclpy
+    from rclpy.parameter import Parameter
+    yaml = Path(__file__).resolve().parents[1] / 'config' / 'controller.yaml'
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        with pytest.raises(ParameterError, match=r"'node.governor.window' = 0.1 is not "
+                           r"allowed: it must be below 'safety.following_error_window'"):
+            ControllerNode(context=context, cli_args=['--ros-args', '--params-file', str(yaml)],
+                           parameter_overrides=[Parameter('node.mode', value='realtime'),
+                                                Parameter('node.governor.window', value=0.1)])
+        node = ControllerNode(context=context, parameter_overrides=[
+            Parameter('node.mode', value='realtime'),
+            Parameter('node.governor.window', value=0.1),
+            Parameter('safety.following_error_window', value=0.0)])
+        assert node.governor is not None and node.published['/reference_replan'] == 0
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

@@ -192,7 +192,7 @@ class ControllerNode(LoopNode):
                                f'period {self.dt * 1e3:g} ms{self._gains_note()}')
 
     def _check_governor(self):
-        """Refuse a governor window that the following-error trip would not leave it."""
+        """Refuse a governor window at or beyond the following-error trip's window."""
         window, trip = self.cfg.governor.window, self.safety.following_error_window
         if trip > 0.0 and window >= trip:
             raise ParameterError(
