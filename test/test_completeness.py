@@ -48,7 +48,12 @@ def test_a_node_started_last_still_gives_a_complete_bag(tmp_path, late):
     out = _run_with_late(tmp_path, late)
     rows, problems = check_completeness(out, out / 'bag', 'lockstep')
     assert problems == []
-    assert rows['/joint_states'] == {'published': STEPS + 1, 'recorded': STEPS + 1}
+    # a state unanswered for node.lockstep.resend_timeout (1 s) is published again: with
+    # the controller 2 s late the plant resent state 0 in one run of a fresh clone's CI
+    # (2026-12-23), and the bag held that copy too
+    resends = json.loads(stats_path(out, NODE_PLANT).read_text())['resends']
+    states = STEPS + 1 + resends
+    assert rows['/joint_states'] == {'published': states, 'recorded': states}
     assert rows['/valve_command'] == {'published': STEPS + 1, 'recorded': STEPS + 1}
     assert rows['/reference']['recorded'] == rows['/reference']['published'] > STEPS
     assert rows['/clock']['recorded'] == rows['/clock']['published'] > 0
