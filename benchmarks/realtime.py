@@ -77,7 +77,7 @@ ensure_loopback()
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 101))
 
 from ehservo_ros.cli.run import (  # noqa: E402,I100
-    Experiment, plant_stepping, recorder_available, run_experiment)
+    Experiment, recorder_available, run_experiment, wait_for_first_step)
 from ehservo_ros.nodes.pingpong import measure as pingpong  # noqa: E402
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
@@ -96,9 +96,7 @@ def _send_setpoints(out, duration, stop):
     # not before the plant steps: it waits for the recorder, and a target sent before it
     # moves the reference away from an axis that is not yet simulated (a step of the whole
     # move, tripping following_error at the first state: two runs did)
-    deadline = time.monotonic() + 120
-    while not stop.is_set() and not plant_stepping(out) and time.monotonic() < deadline:
-        time.sleep(0.1)
+    wait_for_first_step(out, timeout=120, stop=stop, poll=0.1)
     time.sleep(1.0)
     sent = []
     start = time.monotonic()

@@ -178,3 +178,42 @@ def test_controller_refuses_a_governor_window_beyond_the_trip_window():
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+
+
+def test_command_node_refuses_bad_re_plan_requests_and_takes_a_good_one():
+    """NaN, another joint, an angle beyond setpoint.max_abs_target, an old stamp: refused."""
+    import math as m
+    from ehservo_ros.nodes.command_node import CommandNode
+    from ehservo_ros.nodes.common import stamp_from_ns
+    import rclpy
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+
+    def request(ns, angle, speed=0.0, name='axis'):
+        msg = JointState()
+        msg.header.stamp = stamp_from_ns(ns)
+        msg.name, msg.position, msg.velocity, msg.effort = [name], [angle], [speed], [0.0]
+        return msg
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = CommandNode(context=context, parameter_overrides=[
+            Parameter('node.mode', value='realtime'), Parameter('profile', value='setpoint'),
+            Parameter('setpoint.max_abs_target', value=10.0)])
+        shaper = node._active[1]
+        shaper.set_target(0.5)
+        for bad in (request(5, m.nan), request(5, 0.1, m.inf), request(5, 0.1, name='other'),
+                    request(5, 11.0)):
+            node._on_replan(bad)
+        assert node.replans == {'taken': 0, 'ignored': 0}
+        assert (shaper.p, shaper.v) == (0.0, 0.0) and node.stats.rejected == 4
+        assert node.inputs.counts['non_finite'] == 2 and node.inputs.counts['absurd'] == 1
+        node._on_replan(request(5, 0.2, 5.0))
+        assert node.replans['taken'] == 1
+        assert (shaper.p, shaper.v, shaper.a, shaper.target) == (0.2, 1.0, 0.0, 0.5)
+        node._on_replan(request(5, 0.3))                 # the same stamp again: out of order
+        assert node.replans['taken'] == 1 and node.inputs.counts['out_of_order'] == 1
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

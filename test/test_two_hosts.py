@@ -13,7 +13,7 @@ import os
 import signal
 import time
 
-from ehservo_ros.cli.run import plant_stepping
+from ehservo_ros.cli.run import wait_for_first_step
 from ehservo_ros.netns import netns_unavailable, run_split, TwoHosts, wait_for_traffic
 import numpy as np
 import pytest
@@ -114,14 +114,11 @@ def realtime_run(tmp_path, name, inject, duration=8.0):
     out = tmp_path / name
 
     def during(net):
-        # the plant's first step first: traffic alone is not the loop (discovery sent 300
-        # packets a second for a second while the plant still waited for the recorder, and
-        # a fresh clone's run had the fault 4.3 s before the first joint state, 2026-12-23)
-        deadline = time.monotonic() + 60.0
-        while not plant_stepping(out):
-            if time.monotonic() > deadline:
-                raise TimeoutError('the plant did not step within 60 s')
-            time.sleep(0.05)
+        # the plant's first step first: traffic alone is not the loop (in a fresh clone's
+        # run the traffic wait returned, and the fault came, 4.3 s before the first joint
+        # state: 300 packets a second without the plant stepping, 2026-12-23)
+        if not wait_for_first_step(out, timeout=60.0):
+            raise TimeoutError('the plant did not step within 60 s')
         wait_for_traffic(net)
         time.sleep(1.5)
         inject(net, fault)

@@ -21,7 +21,7 @@ from ehservo_ros.nodes.procs import NodeProcess, stop_all
 import yaml
 
 __all__ = ['CONFIG_HELP', 'Experiment', 'load_experiment', 'run_experiment', 'link_latest',
-           'plant_stepping', 'add_parser']
+           'plant_stepping', 'wait_for_first_step', 'add_parser']
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -198,6 +198,20 @@ def plant_stepping(out):
         return FIRST_STEP_LOG in log.read_text(errors='replace')
     except OSError:
         return False
+
+
+def wait_for_first_step(out, *, timeout, stop=None, poll=0.05):
+    """
+    Wait until :func:`plant_stepping` holds for ``out``; return whether it does.
+
+    Gives up after ``timeout`` [s], or when the ``threading.Event`` ``stop`` is set.
+    """
+    deadline = time.monotonic() + timeout
+    while not plant_stepping(out):
+        if time.monotonic() > deadline or (stop is not None and stop.is_set()):
+            return False
+        time.sleep(poll)
+    return True
 
 
 def read_stats(out, node):

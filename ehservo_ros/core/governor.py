@@ -20,8 +20,10 @@ back near zero. A machine tool's "following error re-sync" does the same.
 Safety: a re-plan moves the reference to the axis, so it could hide a jammed or runaway axis
 from the following-error trip. At most one re-plan is asked per ``holdoff``: a jam lets the
 re-planned reference leave the axis again and the trip fires before the next re-plan may
-(with the shipped limits, 1 rad/s, 20 rad/s^2, the window 0.087 rad is left about 0.11 s
-after a re-plan, and the trip's time-out is 0.1 s: 0.21 s against the holdoff 0.5 s). A
+(with the shipped limits and trip, an axis jammed at the start of a 0.5 rad move: re-plan
+at 0.064 s, trip at 0.287 s, 0.22 s later against the holdoff 0.5 s; without the governor
+the trip comes at 0.212 s; ``test/test_governor.py::test_a_jammed_axis_still_trips_despite_
+re_plans``). A
 runaway is also caught by the plant's over-speed trip. Signals (a sine) are not re-planned:
 the command node counts the request and the trip stays the rule.
 """
@@ -30,9 +32,9 @@ from dataclasses import dataclass
 import math
 from typing import Optional, Sequence
 
-from .paramspec import param, ParameterError
+from .paramspec import param, validate
 from .reference import Reference
-from .signals import SetpointShaper, ShaperParams
+from .signals import check_schedule, SetpointShaper, ShaperParams
 
 __all__ = ['GovernorParams', 'ReferenceGovernor', 'GovernedSetpoints']
 
@@ -116,10 +118,8 @@ class GovernedSetpoints:
 
     def __init__(self, targets: Sequence[float], times: Sequence[float], *,
                  params: Optional[ShaperParams] = None, initial: float = 0.0) -> None:
-        params = ShaperParams() if params is None else params
-        if len(targets) != len(times) or list(times) != sorted(times):
-            raise ParameterError(f"parameter 'times' = {list(times)!r} is not allowed: one "
-                                 'ascending time per target')
+        params = ShaperParams() if params is None else validate(params)
+        check_schedule(targets, times)
         self.dt = params.dt
         self.targets, self.times = list(targets), list(times)
         self.initial = initial

@@ -39,6 +39,7 @@ __all__ = [
     'ShaperParams',
     'SetpointShaper',
     'ShapedSetpoints',
+    'check_schedule',
 ]
 
 DEG = math.pi / 180.0
@@ -654,6 +655,13 @@ class SetpointShaper:
         return Reference(p1, v1, a1, j)
 
 
+def check_schedule(targets: Sequence[float], times: Sequence[float]) -> None:
+    """Refuse a setpoint schedule that is not one ascending time per target."""
+    if len(targets) != len(times) or list(times) != sorted(times):
+        raise ParameterError(f"parameter 'times' = {list(times)!r} is not allowed: one "
+                             'ascending time per target')
+
+
 class ShapedSetpoints:
     """
     A sequence of setpoints shaped by :class:`SetpointShaper`, as a signal (``evaluate``).
@@ -681,9 +689,7 @@ class ShapedSetpoints:
     def __init__(self, targets: Sequence[float], times: Sequence[float], duration: float, *,
                  params: Optional[ShaperParams] = None, initial: float = 0.0) -> None:
         params = ShaperParams() if params is None else validate(params)
-        if len(targets) != len(times) or list(times) != sorted(times):
-            raise ParameterError(f"parameter 'times' = {list(times)!r} is not allowed: one "
-                                 'ascending time per target')
+        check_schedule(targets, times)
         self.dt = params.dt
         shaper = SetpointShaper.from_params(params)
         shaper.reset(initial)

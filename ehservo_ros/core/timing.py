@@ -353,8 +353,9 @@ def refine_knots(ff: Any, knots: Any, tolerance: float) -> np.ndarray:
     kept exactly, neither lost nor smeared over a knot interval.
     """
     ff = np.asarray(ff, dtype=float)
-    # a mask, not np.union1d: its first call imported numpy.ma (22 ms, the first horizon of
-    # every real-time run, 2026-12-23), and a mask is cheaper anyway
+    # a mask, not np.union1d: its first call imports numpy.ma, 9-14 ms of CPU in a fresh
+    # interpreter (docs/realtime.md) and 22 ms inside the first horizon of every real-time
+    # run (2026-12-23), which left the next 20 states unanswered; a mask is cheaper anyway
     knot = np.zeros(len(ff), dtype=bool)
     knot[np.asarray(knots)] = True
     while True:

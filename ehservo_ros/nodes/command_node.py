@@ -303,9 +303,12 @@ class CommandNode(LoopNode):
     def _on_replan(self, msg):
         """Restart a setpoint move from the axis state a stalled loop left it at."""
         stamp = ns_from_stamp(msg.header.stamp)
+        # the angle bounded as a target is: a re-plan must not move the reference where
+        # no setpoint may go
         verdict = check_joint_sample(msg.name, msg.position, msg.velocity, msg.effort,
                                      joint=self.cfg.joint_name, stamp_ns=stamp,
-                                     last_stamp_ns=self.last_replan_ns)
+                                     last_stamp_ns=self.last_replan_ns,
+                                     max_abs_position=self.setpoint_params.max_abs_target)
         if not verdict.accepted:
             self.inputs.add(verdict)
             self.stats.rejected += 1
