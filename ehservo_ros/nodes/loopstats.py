@@ -11,19 +11,90 @@ answer, for that latency.
 """
 
 import collections
+import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 
-__all__ = ['AnswerTracker', 'LoopStats', 'diagnostics_array', 'status_values']
+__all__ = ['AnswerTracker', 'LoopStats', 'SampleWindow', 'diagnostics_array', 'status_values']
 
 # Samples kept per window for percentiles; older ones are dropped (memory stays bounded).
 WINDOW = 20000
 
 
-def _pct(samples, q):
-    return float(np.percentile(samples, q)) if samples else float('nan')
+class SampleWindow:
+    """
+    The last ``size`` samples of one quantity, in a ring buffer, and their statistics.
+
+    The statistics are computed on the buffer in place: the node's diagnostics did it on
+    Python lists, converting 20000 samples to an array eight times per call, and a call
+    took 8 to 22 ms of the controller's only thread, a burst of 10 to 24 missed deadlines
+    every second at SCHED_FIFO (docs/realtime.md, "Where the misses came from").
+
+    Parameters
+    ----------
+    size : int
+        Samples kept; the oldest is overwritten first.
+
+    """
+
+    __slots__ = ('_buf', '_count', '_next')
+
+    def __init__(self, size=WINDOW):
+        self._buf = np.empty(int(size))
+        self._count = 0
+        self._next = 0
+
+    def __len__(self):
+        return self._count
+
+    def add(self, value):
+        """Append one sample (overwriting the oldest when full)."""
+        buf, i = self._buf, self._next
+        buf[i] = value
+        self._next = i + 1 if i + 1 < len(buf) else 0
+        if self._count < len(buf):
+            self._count += 1
+
+    def values(self):
+        """Return the samples, oldest first (a copy)."""
+        if self._count < len(self._buf):
+            return self._buf[:self._count].copy()
+        return np.concatenate((self._buf[self._next:], self._buf[:self._next]))
+
+    def _filled(self):
+        return self._buf[:self._count]
+
+    def mean(self):
+        """Return the mean of the samples; NaN when empty."""
+        return float(self._filled().mean()) if self._count else math.nan
+
+    def std(self):
+        """Return the standard deviation (population, as :func:`numpy.std`); NaN if empty."""
+        return float(self._filled().std()) if self._count else math.nan
+
+    def largest(self):
+        """Return the largest sample; NaN when empty."""
+        return float(self._filled().max()) if self._count else math.nan
+
+    def percentiles(self, *qs):
+        """
+        Return the ``qs`` percentiles [0, 100], as :func:`numpy.percentile` (linear).
+
+        One partial sort for all of them, instead of a full sort per call: NaN when empty.
+        """
+        if not self._count:
+            return [math.nan] * len(qs)
+        n = self._count
+        pos = [q / 100.0 * (n - 1) for q in qs]
+        kth = sorted({int(math.floor(p)) for p in pos} | {int(math.ceil(p)) for p in pos})
+        part = np.partition(self._filled(), kth)
+        out = []
+        for p in pos:
+            lo, hi = int(math.floor(p)), int(math.ceil(p))
+            out.append(float(part[lo] + (part[hi] - part[lo]) * (p - lo)))
+        return out
 
 
 class LoopStats:
@@ -50,37 +121,32 @@ class LoopStats:
         self.message = ''
         self.level = DiagnosticStatus.OK
         self._last = None
-        self._periods = []
-        self._compute = []
-        self._latency = []
+        self._periods = SampleWindow()
+        self._compute = SampleWindow()
+        self._latency = SampleWindow()
         self._t0 = time.perf_counter()
 
     def tick(self, now=None):
         """Mark the start of one loop iteration; return ``now`` (perf_counter seconds)."""
         now = time.perf_counter() if now is None else now
         if self._last is not None:
-            self._add(self._periods, now - self._last)
+            self._periods.add(now - self._last)
         self._last = now
         self.steps += 1
         return now
 
     def computed(self, start):
         """Record the compute time since ``start`` (a :func:`time.perf_counter` value)."""
-        self._add(self._compute, time.perf_counter() - start)
+        self._compute.add(time.perf_counter() - start)
 
     def latency(self, seconds):
         """Record one round-trip latency sample [s]."""
-        self._add(self._latency, seconds)
-
-    @staticmethod
-    def _add(buf, value):
-        buf.append(value)
-        if len(buf) > WINDOW:
-            del buf[:len(buf) - WINDOW]
+        self._latency.add(seconds)
 
     def summary(self):
         """Return the statistics as a dict of floats and ints (us for times)."""
-        per = self._periods
+        per, compute = self._periods, self._compute
+        latency = self._latency.percentiles(50, 99)
         out = {
             'steps': self.steps,
             'missed_deadlines': self.missed_deadlines,
@@ -88,23 +154,21 @@ class LoopStats:
             'rejected_messages': self.rejected,
             'uptime_s': time.perf_counter() - self._t0,
             'period_nominal_us': self.period * 1e6,
-            'period_mean_us': float(np.mean(per)) * 1e6 if per else float('nan'),
-            'period_jitter_us': float(np.std(per)) * 1e6 if per else float('nan'),
-            'period_max_us': float(np.max(per)) * 1e6 if per else float('nan'),
-            'compute_mean_us': float(np.mean(self._compute)) * 1e6 if self._compute
-            else float('nan'),
-            'compute_p99_us': _pct(self._compute, 99) * 1e6,
-            'compute_max_us': float(np.max(self._compute)) * 1e6 if self._compute
-            else float('nan'),
-            'latency_p50_us': _pct(self._latency, 50) * 1e6,
-            'latency_p99_us': _pct(self._latency, 99) * 1e6,
+            'period_mean_us': per.mean() * 1e6,
+            'period_jitter_us': per.std() * 1e6,
+            'period_max_us': per.largest() * 1e6,
+            'compute_mean_us': compute.mean() * 1e6,
+            'compute_p99_us': compute.percentiles(99)[0] * 1e6,
+            'compute_max_us': compute.largest() * 1e6,
+            'latency_p50_us': latency[0] * 1e6,
+            'latency_p99_us': latency[1] * 1e6,
         }
         out.update(self.extra)
         return out
 
     def latency_samples(self):
         """Return the latency samples of the window [s] (for benchmarks)."""
-        return list(self._latency)
+        return self._latency.values().tolist()
 
     def status(self, hardware_id='ehservo'):
         """Return a ``DiagnosticStatus`` with the summary as key/values."""
