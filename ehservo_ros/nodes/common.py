@@ -8,6 +8,7 @@ that joins late still receives the references already published (docs/interface.
 
 import contextlib
 from dataclasses import dataclass
+import gc
 import os
 from pathlib import Path
 import signal
@@ -284,6 +285,10 @@ def run_node(name, factory, args=None):
     with stop_signals():
         try:
             node = factory()
+            # a full collection scans every object alive, the imported modules and the node
+            # included: 15 ms once in a 20 s real-time run, a burst of missed deadlines
+            # (docs/realtime.md, "Where the misses came from"). Frozen, those are not scanned.
+            gc.freeze()
             params = node.cfg
             spin_until_done(node, params.executor,
                             priority=getattr(params, 'sched_priority', 0),
