@@ -32,9 +32,10 @@ from ehservo_ros.rosenv import ensure_loopback  # noqa: E402
 
 ensure_loopback()
 
-import ehservo_ros.nodes.controller_node  # noqa: E402,F401,I100  (the modules a node holds)
-import ehservo_ros.nodes.plant_node  # noqa: E402,F401
+# the modules a node holds, for the collection's measurement
+import ehservo_ros.nodes.controller_node  # noqa: E402,F401,I100
 from ehservo_ros.nodes.loopstats import LoopStats, WINDOW  # noqa: E402
+import ehservo_ros.nodes.plant_node  # noqa: E402,F401
 import numpy as np  # noqa: E402
 
 
