@@ -89,11 +89,10 @@ def _missed(reached):
     return [(t, a) for t, a in zip(TARGETS, reached) if not abs(a - t) < 1e-3]
 
 
-# Issue 14 is open: on this 2-core machine the loop at normal priority with a hog still trips
-# at times (7 of 7 runs failed at load average 2-8 from other jobs, 1 of 1 passed on a quieter
-# machine, 2026-12-17): a known defect, reported by XFAIL/XPASS in every run, not hidden
-@pytest.mark.xfail(strict=False, reason='issue 14 open: a starved controller at normal '
-                   'priority with a CPU hog can still trip (following_error/overpressure)')
+# Issue 14: an XFAIL while the loop at normal priority with a hog still tripped at times (7 of 7
+# runs failed at load average 2-8 from other jobs, 2026-12-17). It XPASSed in every full run
+# noted on 2026-12-23 and passed 3 of 3 times alone on 2026-12-24, after the pauses of the
+# diagnostics and of the full collection were removed: a plain test now, a trip fails it.
 def test_setpoints_reached_at_normal_priority_with_hog_and_injected_delays(peer, tmp_path):
     reached, diags, codes, logs = _run_setpoints(
         peer, tmp_path, ['-p', 'node.inject_delay:=0.008', '-p', 'node.inject_delay_every:=0.15'],

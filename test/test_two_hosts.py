@@ -131,13 +131,13 @@ def realtime_run(tmp_path, name, inject, duration=8.0):
 
 def tracked_before(bag, stats, fault):
     """
-    Return the peak speed before the fault; xfail a run whose loop was not tracking then.
+    Return the peak speed before the fault; fail a run whose loop was not tracking then.
 
     A loop that went unstable on late commands before the fault is issue 14's subject
     (stalls of the machine: 40-60 ms without a command at SCHED_FIFO on a virtual machine
-    whose host took 2-15 % of its CPU, 2026-12-20), not this file's: such a run cannot show
-    what the fault does, and it is reported as an expected failure with the numbers. Every
-    check of the fault itself holds in the runs where the loop tracked before it.
+    whose host took 2-15 % of its CPU, 2026-12-20). Such a run cannot show what the fault
+    does. It was reported as an expected failure while issue 14 was open; with issue 14
+    resolved (2026-12-24) it fails, with the numbers, as a regression of that issue.
     """
     js = bag.series['joint_states']
     early = [(round(r[0] - fault.start, 3), r[1])
@@ -145,14 +145,14 @@ def tracked_before(bag, stats, fault):
              if r[0] < fault.start and r[2].get('fault', 'none') != 'none']
     misses = f"missed_deadlines={stats['missed_deadlines']} of {stats['steps']}"
     if early:
-        pytest.xfail(f'issue 14: tripped before the fault (late commands): {early[:1]}; '
-                     f'{misses}')
+        pytest.fail(f'issue 14 regression: tripped before the fault (late commands): '
+                    f'{early[:1]}; {misses}')
     before = (js.log_t < fault.start) & (js.log_t > fault.start - 0.4)
     assert before.any(), 'no joint state logged in the 0.4 s before the fault'
     moving = np.abs(js.fields['velocity'][before]).max()
     if moving <= 0.3:                       # 3 Hz, 0.03 rad: 0.57 rad/s peak
-        pytest.xfail(f'issue 14: not tracking before the fault (peak speed {moving:.2f} '
-                     f'rad/s of 0.57 in the last 0.4 s); {misses}')
+        pytest.fail(f'issue 14 regression: not tracking before the fault (peak speed '
+                    f'{moving:.2f} rad/s of 0.57 in the last 0.4 s); {misses}')
     return moving
 
 
@@ -302,7 +302,8 @@ FAULTS = {'partition': (_partition, 0.95), 'sigstop': (_stop_controller, 0.28)}
 # (docs/realtime.md) the file passed 7 of 7 times (every test of it), so they are plain
 # tests again. On 2026-12-20, on a virtual machine whose host took 2-15 % of its CPU, the
 # partition run's loop tripped or stopped tracking before the fault in about half the
-# runs: such a run is an expected failure that says so (tracked_before), not a pass.
+# runs: such a run was an expected failure that said so (tracked_before) while issue 14 was
+# open. Since it is resolved (2026-12-24) such a run fails (tracked_before).
 
 
 @pytest.fixture(scope='module', params=sorted(FAULTS))
