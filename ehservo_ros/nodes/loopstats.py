@@ -82,7 +82,7 @@ class SampleWindow:
         """
         Return the ``qs`` percentiles [0, 100], as :func:`numpy.percentile` (linear).
 
-        One partial sort for all of them, instead of a full sort per call: NaN when empty.
+        One partial sort (:func:`numpy.partition`) for all of them; NaN when empty.
         """
         if not self._count:
             return [math.nan] * len(qs)
