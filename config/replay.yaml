@@ -12,4 +12,5 @@ replay_node:
     clock_period: 0.01            # [s] of bag time between /clock messages
     qos_depth: 1000               # reliable keep-last depth of the publishers
     wait_for_subscribers: 0.0     # [s] wait this long for a subscriber on every topic first
+    settle_time: 0.3              # [s] then this long, for the subscribers to match too
     exit_at_end: true             # stop the node when the bag is done (unless loop)

@@ -67,6 +67,9 @@ class ReplayConfig:
                            low=1, high=100000)
     wait_for_subscribers: float = param(0.0, 'wait up to this long for a subscriber on every '
                                         'topic', 's', low=0.0, high=3600.0)
+    settle_time: float = param(0.3, 'then this long more, so that every subscriber has also '
+                               'matched the publisher (discovery is two-way)', 's', low=0.0,
+                               high=60.0)
     exit_at_end: bool = param(True, 'stop the node when the bag is done (unless loop)')
 
     def check(self, prefix=''):
@@ -158,8 +161,12 @@ class ReplayNode(Node):
 
     def play(self):
         """Replay the bag (and loop if asked); return when done or stopped."""
-        if self.config.wait_for_subscribers > 0:
-            self.wait_for_subscribers()
+        if self.config.wait_for_subscribers > 0 and self.wait_for_subscribers():
+            # a publisher that counts its subscriber can still be unknown to that subscriber:
+            # the reliable history then reaches it in one burst when it matches, not at the
+            # bag's pace (test_replay's slope 0.03 instead of 0.25, a fresh clone's CI,
+            # 2026-12-24)
+            self._stop.wait(self.config.settle_time)
         rate = self.config.rate
         offset_ns = int(round(self.config.start_offset * 1e9))
         clock_step = int(round(self.config.clock_period * 1e9))
