@@ -115,8 +115,8 @@ def realtime_run(tmp_path, name, inject, duration=8.0):
 
     def during(net):
         # the plant's first step first: traffic alone is not the loop (in a fresh clone's
-        # run the traffic wait returned, and the fault came, 4.3 s before the first joint
-        # state: 300 packets a second without the plant stepping, 2026-12-23)
+        # run the traffic wait, 300 packets a second for a second, returned and the fault
+        # came 4.3 s before the first joint state, 2026-12-23)
         if not wait_for_first_step(out, timeout=60.0):
             raise TimeoutError('the plant did not step within 60 s')
         wait_for_traffic(net)

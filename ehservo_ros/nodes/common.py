@@ -286,8 +286,9 @@ def run_node(name, factory, args=None):
         try:
             node = factory()
             # a full collection scans every object alive, the imported modules and the node
-            # included: 15 ms once in a 20 s real-time run, a burst of missed deadlines
-            # (docs/realtime.md, "Where the misses came from"). Frozen, those are not scanned.
+            # included: a burst of missed deadlines once per real-time run (a temporary
+            # trace, docs/realtime.md, "Where the misses came from"). Frozen, those are not
+            # scanned (benchmarks/diagnostics_cost.py, full_collection_ratio).
             gc.freeze()
             params = node.cfg
             spin_until_done(node, params.executor,

@@ -27,10 +27,11 @@ class SampleWindow:
     """
     The last ``size`` samples of one quantity, in a ring buffer, and their statistics.
 
-    The statistics are computed on the buffer in place: the node's diagnostics did it on
-    Python lists, converting 20000 samples to an array eight times per call, and a call
-    took 8 to 22 ms of the controller's only thread, a burst of 10 to 24 missed deadlines
-    every second at SCHED_FIFO (docs/realtime.md, "Where the misses came from").
+    The statistics are computed on the buffer in place. The node's diagnostics did it on
+    Python lists, converting 20000 samples to an array eight times per call: about 12 times
+    the cost (``python benchmarks/diagnostics_cost.py``, ``diagnostics_ratio``), which held
+    the controller's only thread long enough for a burst of missed deadlines every second
+    at SCHED_FIFO (a temporary trace: docs/realtime.md, "Where the misses came from").
 
     Parameters
     ----------
